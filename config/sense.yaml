@@ -25,6 +25,9 @@ defaults:
   kept_view_mask_ratio: 0.95
   single_view_mask_ratio: 0.75
   reward_loss_scale: 1.0
+  control_batch_fraction: 0.25     # batches cut into single frames, front view fully visible, other views hidden
+                                   # (the control setting of encode_front); 0 = the literal paper. Our choice:
+                                   # see docs/sense.md for the measured train/control gap it closes.
 
   # Pretraining.
   batch_size: 16
@@ -71,6 +74,7 @@ presets:
     masking: single_view
     segments: fixed_clip
     frames: 1
+    control_batch_fraction: 0.0    # one camera: a control batch would be an unmasked (identity) batch
   # KMV-MAE masking but fixed-length clips instead of key-horizons.
   fixed_clip:
     segments: fixed_clip

@@ -9,7 +9,7 @@ from robohorizon_nodes.sense.config import SenseConfig
 from robohorizon_nodes.sense.key_horizon_batch import resample_horizon
 from robohorizon_nodes.sense.keyframes import KeyHorizon
 from robohorizon_nodes.sense.kmv_mae import KMVMAE, symexp, symlog
-from robohorizon_nodes.sense.masking import ViewTubeMasker
+from robohorizon_nodes.sense.masking import ViewTubeMasker, control_setting
 
 torch.set_num_threads(1)
 
@@ -48,6 +48,26 @@ def test_view_random_masking_redraws_per_frame_with_the_same_ratios():
 def test_single_view_masking_keeps_a_quarter_of_the_tokens():
     keep = ViewTubeMasker("single_view")(8, 3, 1, 16, generator=torch.Generator().manual_seed(3))
     assert (keep.sum(-1) == 4).all()
+
+
+def test_control_setting_cuts_frames_apart_and_shows_only_the_whole_front_view():
+    images = torch.randint(0, 256, (2, 3, 4, 64, 64, 3), dtype=torch.uint8)
+    rewards = torch.arange(6, dtype=torch.float32).view(2, 3)
+    frames, r, keep = control_setting(images, rewards, views=4, tokens=16)
+    assert frames.shape == (6, 1, 4, 64, 64, 3) and r.shape == (6, 1) and keep.shape == (6, 1, 4, 16)
+    assert torch.equal(frames[4, 0], images[1, 1]) and r[4, 0] == rewards[1, 1]
+    assert keep[:, :, 0].all() and not keep[:, :, 1:].any()
+
+
+def test_a_control_batch_trains_exactly_the_encode_front_path():
+    model = KMVMAE(tiny_cfg()).eval()
+    images = torch.randint(0, 256, (2, 3, 4, 64, 64, 3), dtype=torch.uint8)
+    frames, _, keep = control_setting(images, None, model.views, model.tokens)
+    with torch.no_grad():
+        latent = model(frames, keep=keep)["latent"]
+        front = model.encode_front(frames[:, 0, 0])
+    assert latent.shape == front.shape == (6, 16, 32)
+    assert torch.allclose(latent, front, atol=1e-5)
 
 
 @pytest.mark.parametrize("frames", [1, 2, 4])

@@ -101,6 +101,17 @@ def test_pretraining_resumes_bit_identically_and_writes_its_outputs(demo_store, 
     assert model.encode_front(front).shape == (5, cfg.tokens_per_view, cfg.width)
 
 
+def test_control_batch_fraction_picks_control_batches_at_that_rate(demo_store, tmp_path):
+    never = build_pretrainer(_cfg(control_batch_fraction=0.0), [str(demo_store)], [SHORT], tmp_path / "never")
+    always = build_pretrainer(_cfg(control_batch_fraction=1.0), [str(demo_store)], [SHORT], tmp_path / "always")
+    assert [never.train_step()["control_batch"] for _ in range(3)] == [0.0] * 3
+    assert [always.train_step()["control_batch"] for _ in range(3)] == [1.0] * 3
+    # evaluation in the control setting scores every held-out frame, one at a time, and reports every view
+    result = always.evaluate(front_only=True)
+    assert result["masks"] == "front_only" and len(result["recon_mse_per_view"]) == 4
+    assert np.isfinite(result["recon_mse"])
+
+
 def test_rewards_come_from_the_gated_reward_program(demo_store, tmp_path):
     trainer = build_pretrainer(_cfg(reward_source="auto"), [str(demo_store)], [SHORT], tmp_path / "run")
     assert "recognize gated offline program" in trainer.reward_source_used

@@ -39,6 +39,11 @@ class SenseConfig:
     kept_view_mask_ratio: float = 0.95  # fraction of the remaining view's tokens masked
     single_view_mask_ratio: float = 0.75  # MWM masks 75% of the conv features of its one camera
     reward_loss_scale: float = 1.0
+    # Fraction of training batches shown as the robot sees at control time: each frame on its own, the front view
+    # fully visible, the other views hidden (our choice; the paper is silent on the train/control gap). With 0
+    # (the literal paper) a model trained on 1 visible token per frame reconstructs worse the *more* of the front
+    # view it is shown (measured, docs/sense.md), so encode_front features would be off-distribution.
+    control_batch_fraction: float = 0.25
 
     # --- pretraining ---
     batch_size: int = 16
@@ -77,6 +82,8 @@ class SenseConfig:
         for name in ("kept_view_mask_ratio", "single_view_mask_ratio"):
             if not 0.0 <= getattr(self, name) < 1.0:
                 raise ValueError(f"{name} must be in [0, 1), got {getattr(self, name)}")
+        if not 0.0 <= self.control_batch_fraction <= 1.0:
+            raise ValueError(f"control_batch_fraction must be in [0, 1], got {self.control_batch_fraction}")
         if self.width % self.heads or self.decoder_width % self.heads:
             raise ValueError(f"width {self.width} and decoder_width {self.decoder_width} must divide by heads")
         if self.frames < 1:

@@ -117,7 +117,9 @@ class KMVMAE(nn.Module):
         """images (B, T, V, H, W, 3) uint8, rewards (B, T) float or None, keep (B, T, V, N) bool or None (drawn).
 
         Returns loss, recon_loss, reward_loss (scalars), pred (B, T, V, 3, H, W) normalised, target (same),
-        reward_pred (B, T) in reward units (symexp of the head), keep (B, T, V, N).
+        reward_pred (B, T) in reward units (symexp of the head), keep (B, T, V, N), latent (B, K, D) the encoder's
+        output for the K visible tokens (in the control setting of ``masking.control_setting`` this equals
+        ``encode_front`` of each frame).
         """
         images = self._check(images)
         b, t, v = images.shape[:3]
@@ -152,4 +154,5 @@ class KMVMAE(nn.Module):
         loss = recon_loss + self.cfg.reward_loss_scale * reward_loss
         pred = unpatchify(patches.reshape(b * t * v, self.tokens, -1), self.side).view(b, t, v, 3, *x.shape[-2:])
         return {"loss": loss, "recon_loss": recon_loss.detach(), "reward_loss": reward_loss.detach(),
-                "pred": pred, "target": x, "reward_pred": symexp(reward_sym), "keep": keep}
+                "pred": pred, "target": x, "reward_pred": symexp(reward_sym), "keep": keep,
+                "latent": z}

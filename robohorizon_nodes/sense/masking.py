@@ -72,6 +72,20 @@ def _random_tokens(lead: tuple[int, ...], tokens: int, hidden: int, generator) -
     return rank >= hidden
 
 
+def control_setting(images: torch.Tensor, rewards: torch.Tensor | None, views: int, tokens: int):
+    """Samples as the robot sees them at control time (``KMVMAE.encode_front``): every frame on its own (frame
+    slot 0), the front view fully visible, the other views hidden.
+
+    images (B, T, V, H, W, 3), rewards (B, T) or None -> images (B*T, 1, V, H, W, 3), rewards (B*T, 1) or None,
+    keep (B*T, 1, V, N).
+    """
+    b, t = images.shape[:2]
+    images = images.reshape(b * t, 1, *images.shape[2:])
+    if rewards is not None:
+        rewards = rewards.reshape(b * t, 1)
+    return images, rewards, front_view_keep(b * t, 1, views, tokens)
+
+
 def front_view_keep(batch: int, frames: int, views: int, tokens: int) -> torch.Tensor:
     """(B, T, V, N) keep mask of the control setting: every token of view 0 (front) visible, all other views hidden."""
     keep = torch.zeros(batch, frames, views, tokens, dtype=torch.bool)

@@ -34,7 +34,7 @@ from robohorizon_nodes.sense.config import SenseConfig
 from robohorizon_nodes.sense.key_horizon_batch import KeyHorizonSampler
 from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
 from robohorizon_nodes.sense.kmv_mae import KMVMAE
-from robohorizon_nodes.sense.masking import front_view_keep
+from robohorizon_nodes.sense.masking import control_setting
 
 CHECKPOINT = "checkpoint.pt"
 
@@ -197,35 +197,47 @@ class KMVMAEPretrainer:
         for group in self.optimiser.param_groups:
             group["lr"] = lr
         self.model.train()
-        out = self.model(torch.from_numpy(batch.images), torch.from_numpy(batch.rewards),
-                         generator=self.mask_generator)
+        images, rewards = torch.from_numpy(batch.images), torch.from_numpy(batch.rewards)
+        # A control batch (cfg.control_batch_fraction; no draw at 0, so literal-paper runs keep their RNG stream):
+        # single frames, front view visible, other views hidden -- the setting encode_front is used in.
+        control = (self.model.views > 1 and self.cfg.control_batch_fraction > 0
+                   and self.rng.random() < self.cfg.control_batch_fraction)
+        if control:
+            images, rewards, keep = control_setting(images, rewards, self.model.views, self.model.tokens)
+            out = self.model(images, rewards, keep=keep)
+        else:
+            out = self.model(images, rewards, generator=self.mask_generator)
         self.optimiser.zero_grad(set_to_none=True)
         out["loss"].backward()
         grad_norm = torch.nn.utils.clip_grad_norm_(self.model.parameters(), self.cfg.grad_clip)
         self.optimiser.step()
         self.step += 1
         return {"loss": out["loss"].item(), "recon_loss": out["recon_loss"].item(),
-                "reward_loss": out["reward_loss"].item(), "grad_norm": float(grad_norm), "lr": lr}
+                "reward_loss": out["reward_loss"].item(), "grad_norm": float(grad_norm), "lr": lr,
+                "control_batch": float(control)}
 
     # -- held-out evaluation --
     @torch.no_grad()
     def evaluate(self, batch_size: int = 16, front_only: bool = False) -> dict[str, float]:
         """Every held-out key-horizon (evenly resampled): recon MSE and reward Pearson r over all held-out frames.
 
-        Masks are the training masks from a fixed seed, or with ``front_only`` the control setting (the whole front
-        view visible, the other views hidden: what the world model sees through ``encode_front``).
+        Masks are the training masks from a fixed seed, or with ``front_only`` the control setting (each frame on
+        its own, the whole front view visible, the other views hidden: what the world model sees through
+        ``encode_front``). ``recon_mse_per_view`` is the MSE of each view (front, left, right, wrist).
         """
         self.model.eval()
         picks = self.held_data.every_horizon()
         gen = torch.Generator().manual_seed(12345)
-        recon, preds, trues, tasks = [], [], [], []
+        recon, per_view, preds, trues, tasks = [], [], [], [], []
         for s in range(0, len(picks), batch_size):
             batch = self.held_data.gather(picks[s:s + batch_size])
-            b, t = batch.rewards.shape
-            keep = front_view_keep(b, t, self.model.views, self.model.tokens) if front_only else None
-            out = self.model(torch.from_numpy(batch.images), torch.from_numpy(batch.rewards), keep=keep,
-                             generator=gen)
+            images, rewards, keep = torch.from_numpy(batch.images), torch.from_numpy(batch.rewards), None
+            if front_only:
+                images, rewards, keep = control_setting(images, rewards, self.model.views, self.model.tokens)
+            out = self.model(images, rewards, keep=keep, generator=gen)
             recon.append(out["recon_loss"].item() * len(batch.images))
+            per_view.append(((out["pred"] - out["target"]) ** 2).mean(dim=(1, 3, 4, 5)).sum(0)
+                            * (len(batch.images) / len(images)))
             preds.append(out["reward_pred"].numpy().ravel())
             trues.append(batch.rewards.ravel())
             tasks += [self.held_data.episodes[i].task for i in batch.episodes for _ in range(batch.frames.shape[1])]
@@ -233,7 +245,9 @@ class KMVMAEPretrainer:
         per_task = {t: pearson(preds[tasks == t], trues[tasks == t]) for t in sorted(set(tasks.tolist()))}
         return {"step": self.step, "masks": "front_only" if front_only else "training",
                 "held_out_key_horizons": len(picks), "held_out_frames": int(trues.size),
-                "recon_mse": float(sum(recon) / len(picks)), "reward_pearson_r": pearson(preds, trues),
+                "recon_mse": float(sum(recon) / len(picks)),
+                "recon_mse_per_view": [round(float(x), 4) for x in (sum(per_view) / len(picks))],
+                "reward_pearson_r": pearson(preds, trues),
                 "reward_pearson_r_per_task": per_task, "reward_mae": float(np.abs(preds - trues).mean()),
                 "reward_source": self.reward_source_used}
 
@@ -252,10 +266,10 @@ class KMVMAEPretrainer:
         t = batch.images.shape[1] - 1
         target = batch.images[:, t]  # (S, V, H, W, 3)
         recon = self.model.denormalise(out["pred"][:, t]).numpy()
-        b, frames = batch.rewards.shape
-        front = self.model(torch.from_numpy(batch.images),
-                           keep=front_view_keep(b, frames, self.model.views, self.model.tokens))
-        front_recon = self.model.denormalise(front["pred"][:, t]).numpy()
+        last = torch.from_numpy(batch.images[:, t:t + 1])
+        last, _, keep_front = control_setting(last, None, self.model.views, self.model.tokens)
+        front = self.model(last, keep=keep_front)
+        front_recon = self.model.denormalise(front["pred"][:, 0]).numpy()
         keep = out["keep"][:, t].numpy()  # (S, V, N)
         side, res = self.model.side, self.cfg.resolution
         cell = res // side
