@@ -2,7 +2,8 @@
 
 Each preset runs in its own child process (so each peak RSS is that preset's alone): one warm-up train step
 (forward + backward + AdamW) on a random uint8 batch of the preset's shape (batch, T frames, 4 views, resolution),
-then timed steps. Run:  python benchmarks/kmv_mae_speed.py [--threads 2] [--steps 5] [--presets cpu paper]
+then timed steps; then the same for a control batch (the batch cut into single frames, front view fully visible:
+``control_batch_fraction`` of the training batches). Run:  python benchmarks/kmv_mae_speed.py [--threads 2] [--steps 5] [--presets cpu paper]
 Last line: JSON {preset: {samples_per_s, steps_per_s, peak_rss_mb, batch, frames, resolution, ...}}.
 """
 
@@ -23,6 +24,7 @@ def measure(preset: str, steps: int, threads: int) -> dict:
     from robohorizon_nodes.config import load_section
     from robohorizon_nodes.sense import config as _  # noqa: F401
     from robohorizon_nodes.sense.kmv_mae import KMVMAE
+    from robohorizon_nodes.sense.masking import control_setting
 
     torch.set_num_threads(threads)
     torch.manual_seed(0)
@@ -34,18 +36,29 @@ def measure(preset: str, steps: int, threads: int) -> dict:
                            dtype=torch.uint8, generator=g)
     rewards = torch.rand(cfg.batch_size, cfg.frames, generator=g)
 
-    def step():
-        out = model(images, rewards, generator=g)
+    frames, frame_rewards, control_keep = control_setting(images, rewards, model.views, model.tokens)
+
+    def step(control: bool):
+        if control:
+            out = model(frames, frame_rewards, keep=control_keep)
+        else:
+            out = model(images, rewards, generator=g)
         opt.zero_grad(set_to_none=True)
         out["loss"].backward()
         opt.step()
 
-    step()  # warm-up: allocator and kernels
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        step()
-    dt = time.perf_counter() - t0
+    def timed(control: bool) -> float:
+        step(control)  # warm-up: allocator and kernels
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            step(control)
+        return time.perf_counter() - t0
+
+    dt = timed(False)
+    dt_control = timed(True)
     return {"samples_per_s": round(steps * cfg.batch_size / dt, 2), "steps_per_s": round(steps / dt, 3),
+            "control_steps_per_s": round(steps / dt_control, 3),
+            "control_over_view_tube_step_time": round(dt_control / dt, 2),
             "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
             "batch": cfg.batch_size, "frames": cfg.frames, "resolution": cfg.resolution, "width": cfg.width,
             "encoder_depth": cfg.encoder_depth, "decoder_depth": cfg.decoder_depth,
@@ -76,7 +89,9 @@ def main() -> int:
         r = results[preset]
         print(f"{preset:>6}: {r['samples_per_s']:8.2f} samples/s  {r['steps_per_s']:6.3f} steps/s  "
               f"peak RSS {r['peak_rss_mb']:7.1f} MB  (batch {r['batch']}, T={r['frames']}, {r['resolution']} px, "
-              f"D={r['width']}, {r['encoder_depth']}/{r['decoder_depth']} layers, {r['params_m']} M params)")
+              f"D={r['width']}, {r['encoder_depth']}/{r['decoder_depth']} layers, {r['params_m']} M params); "
+              f"control batch {r['control_steps_per_s']:6.3f} steps/s "
+              f"(x{r['control_over_view_tube_step_time']} step time)")
     results["load_average_1min_after"] = round(os.getloadavg()[0], 2)
     print(json.dumps(results))
     return 0
