@@ -6,9 +6,11 @@ Example:
     robohorizon pretrain ... --out runs/kmv_mae --steps 4000 --resume      # continue the same run
     (a larger --steps on resume recomputes the warm-up + cosine learning-rate schedule for the new total)
 
-Writes RUN_DIR/checkpoint.pt (resumable), RUN_DIR/tb (TensorBoard), RUN_DIR/images/*.png (masked input /
-reconstruction / reconstruction from the front view alone / target of held-out key-horizons, all four views) and RUN_DIR/eval.json (held-out reconstruction
-MSE and the Pearson correlation between predicted and true rewards).
+Writes RUN_DIR/checkpoint.pt (resumable), RUN_DIR/tb (TensorBoard), RUN_DIR/images/*.png (held-out
+key-horizons, all four views: masked input / reconstruction / reconstruction from the front view alone / target)
+and RUN_DIR/eval.json: held-out reconstruction MSE (overall and per view) and the Pearson correlation between
+predicted and true rewards, both with the training masks and in the control setting ("front_only": each frame
+alone, the front view fully visible -- what the world model gets from encode_front).
 """
 
 from __future__ import annotations
