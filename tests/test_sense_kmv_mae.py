@@ -9,7 +9,7 @@ from robohorizon_nodes.sense.config import SenseConfig
 from robohorizon_nodes.sense.key_horizon_batch import resample_horizon
 from robohorizon_nodes.sense.keyframes import KeyHorizon
 from robohorizon_nodes.sense.kmv_mae import KMVMAE, symexp, symlog
-from robohorizon_nodes.sense.masking import ViewTubeMasker, control_setting
+from robohorizon_nodes.sense.masking import ViewTubeMasker, control_setting, front_tokens_keep
 
 torch.set_num_threads(1)
 
@@ -57,6 +57,13 @@ def test_control_setting_cuts_frames_apart_and_shows_only_the_whole_front_view()
     assert frames.shape == (6, 1, 4, 64, 64, 3) and r.shape == (6, 1) and keep.shape == (6, 1, 4, 16)
     assert torch.equal(frames[4, 0], images[1, 1]) and r[4, 0] == rewards[1, 1]
     assert keep[:, :, 0].all() and not keep[:, :, 1:].any()
+
+
+def test_front_tokens_keep_shows_k_tube_tokens_of_the_front_view_only():
+    keep = front_tokens_keep(5, 3, 4, 16, visible=4, generator=torch.Generator().manual_seed(0))
+    assert (keep[:, :, 0].sum(-1) == 4).all() and not keep[:, :, 1:].any() and (keep == keep[:, :1]).all()
+    with pytest.raises(ValueError):
+        front_tokens_keep(1, 1, 4, 16, visible=17)
 
 
 def test_a_control_batch_trains_exactly_the_encode_front_path():

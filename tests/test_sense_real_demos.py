@@ -96,6 +96,8 @@ def test_pretraining_resumes_bit_identically_and_writes_its_outputs(demo_store, 
     assert (run / "images" / "step_000006.png").is_file()
     saved = json.loads((run / "eval.json").read_text())
     assert saved["step"] == 6 and np.isfinite(saved["recon_mse"]) and result["held_out_frames"] > 0
+    assert list(saved["front_visible_tokens_mse"]) == ["1", "2", "4", "8", "16"]
+    assert json.loads((run / "config.json").read_text())["steps"] == cfg.steps
     model = load_pretrained(run)
     front = torch.from_numpy(np.load(demo_store / "episodes" / "episode_000000.npz")["images"][:5, 0])
     assert model.encode_front(front).shape == (5, cfg.tokens_per_view, cfg.width)

@@ -91,3 +91,14 @@ def front_view_keep(batch: int, frames: int, views: int, tokens: int) -> torch.T
     keep = torch.zeros(batch, frames, views, tokens, dtype=torch.bool)
     keep[:, :, 0] = True
     return keep
+
+
+def front_tokens_keep(batch: int, frames: int, views: int, tokens: int, visible: int,
+                      generator: torch.Generator | None = None) -> torch.Tensor:
+    """(B, T, V, N) keep mask: ``visible`` random token positions of the front view (the same in every frame, a
+    tube), all other views hidden. Between the training mask (1-2 tokens) and the control setting (all N)."""
+    if not 1 <= visible <= tokens:
+        raise ValueError(f"visible must be 1..{tokens}, got {visible}")
+    keep = torch.zeros(batch, frames, views, tokens, dtype=torch.bool)
+    keep[:, :, 0] = _random_tokens((batch, 1), tokens, tokens - visible, generator)
+    return keep

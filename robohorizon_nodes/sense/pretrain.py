@@ -34,7 +34,7 @@ from robohorizon_nodes.sense.config import SenseConfig
 from robohorizon_nodes.sense.key_horizon_batch import KeyHorizonSampler
 from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
 from robohorizon_nodes.sense.kmv_mae import KMVMAE
-from robohorizon_nodes.sense.masking import control_setting
+from robohorizon_nodes.sense.masking import control_setting, front_tokens_keep
 
 CHECKPOINT = "checkpoint.pt"
 
@@ -149,7 +149,6 @@ class KMVMAEPretrainer:
         self.rng = np.random.default_rng(cfg.seed)
         self.mask_generator = torch.Generator().manual_seed(cfg.seed)
         self.step = 0
-        (self.run_dir / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
 
     # -- checkpoints --
     def save(self) -> Path:
@@ -218,12 +217,15 @@ class KMVMAEPretrainer:
 
     # -- held-out evaluation --
     @torch.no_grad()
-    def evaluate(self, batch_size: int = 16, front_only: bool = False) -> dict[str, float]:
+    def evaluate(self, batch_size: int = 16, front_only: bool = False,
+                 front_tokens: int | None = None) -> dict[str, float]:
         """Every held-out key-horizon (evenly resampled): recon MSE and reward Pearson r over all held-out frames.
 
         Masks are the training masks from a fixed seed, or with ``front_only`` the control setting (each frame on
         its own, the whole front view visible, the other views hidden: what the world model sees through
-        ``encode_front``). ``recon_mse_per_view`` is the MSE of each view (front, left, right, wrist).
+        ``encode_front``), or with ``front_tokens=k`` k tube positions of the front view visible in every frame of
+        the key-horizon and the other views hidden. ``recon_mse_per_view`` is the MSE of each view (front, left,
+        right, wrist).
         """
         self.model.eval()
         picks = self.held_data.every_horizon()
@@ -234,6 +236,9 @@ class KMVMAEPretrainer:
             images, rewards, keep = torch.from_numpy(batch.images), torch.from_numpy(batch.rewards), None
             if front_only:
                 images, rewards, keep = control_setting(images, rewards, self.model.views, self.model.tokens)
+            elif front_tokens is not None:
+                keep = front_tokens_keep(len(images), images.shape[1], self.model.views, self.model.tokens,
+                                         front_tokens, generator=gen)
             out = self.model(images, rewards, keep=keep, generator=gen)
             recon.append(out["recon_loss"].item() * len(batch.images))
             per_view.append(((out["pred"] - out["target"]) ** 2).mean(dim=(1, 3, 4, 5)).sum(0)
@@ -243,7 +248,8 @@ class KMVMAEPretrainer:
             tasks += [self.held_data.episodes[i].task for i in batch.episodes for _ in range(batch.frames.shape[1])]
         preds, trues, tasks = np.concatenate(preds), np.concatenate(trues), np.array(tasks)
         per_task = {t: pearson(preds[tasks == t], trues[tasks == t]) for t in sorted(set(tasks.tolist()))}
-        return {"step": self.step, "masks": "front_only" if front_only else "training",
+        masks = "front_only" if front_only else f"front_tokens_{front_tokens}" if front_tokens else "training"
+        return {"step": self.step, "masks": masks,
                 "held_out_key_horizons": len(picks), "held_out_frames": int(trues.size),
                 "recon_mse": float(sum(recon) / len(picks)),
                 "recon_mse_per_view": [round(float(x), 4) for x in (sum(per_view) / len(picks))],
@@ -300,6 +306,7 @@ class KMVMAEPretrainer:
         from tqdm import tqdm  # noqa: PLC0415
 
         cfg = self.cfg
+        (self.run_dir / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
         writer = SummaryWriter(str(self.run_dir / "tb"), purge_step=self.step)
         bar = tqdm(total=steps, initial=self.step, desc="pretrain KMV-MAE", unit="step", disable=not progress,
                    dynamic_ncols=True)
@@ -335,6 +342,11 @@ class KMVMAEPretrainer:
         """Held-out evaluation with training masks and front-only masks, and the PNG grid of the current step."""
         result = self.evaluate()
         result["front_only"] = {k: v for k, v in self.evaluate(front_only=True).items() if k != "reward_source"}
+        if self.model.views > 1:
+            # Does the model use more of the front view when it gets it? (It should reconstruct better, not worse.)
+            counts = sorted({1, 2, 4, self.model.tokens // 2, self.model.tokens})
+            result["front_visible_tokens_mse"] = {
+                str(k): round(self.evaluate(front_tokens=k)["recon_mse"], 4) for k in counts}
         result["grid_png"] = str(self.write_grid(self.run_dir / "images" / f"step_{self.step:06d}.png"))
         (self.run_dir / "eval.json").write_text(json.dumps(result, indent=2))
         return result
