@@ -344,7 +344,8 @@ class KMVMAEPretrainer:
         result["front_only"] = {k: v for k, v in self.evaluate(front_only=True).items() if k != "reward_source"}
         if self.model.views > 1:
             # Does the model use more of the front view when it gets it? (It should reconstruct better, not worse.)
-            counts = sorted({1, 2, 4, self.model.tokens // 2, self.model.tokens})
+            n = self.model.tokens
+            counts = sorted({k for k in (1, 2, 4, n // 2, n) if 1 <= k <= n})
             result["front_visible_tokens_mse"] = {
                 str(k): round(self.evaluate(front_tokens=k)["recon_mse"], 4) for k in counts}
         result["grid_png"] = str(self.write_grid(self.run_dir / "images" / f"step_{self.step:06d}.png"))
