@@ -104,7 +104,8 @@ class KMVMAE(nn.Module):
         """World-model features from the front camera alone: (B, H, W, 3) uint8 -> (B, N, D).
 
         The other views are masked (absent), every front token is visible, frame slot 0. This is how the paper
-        controls from one camera after multi-view pretraining.
+        controls from one camera after multi-view pretraining; the pretrainer's control batches
+        (``control_batch_fraction``, ``masking.control_setting``) train exactly this path.
         """
         with torch.set_grad_enabled(grad):
             x = self.normalise(images)[:, None, None]  # (B, 1, 1, 3, H, W)
