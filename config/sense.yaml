@@ -37,7 +37,9 @@ defaults:
   grad_clip: 1.0
   steps: 2000
   seed: 0
-  threads: 1                       # on the shared 2-core machine 1 thread trained 3x faster than 2 (measured)
+  threads: 0                       # 0 = every core (torch's default). Measured on the 2-core machine: idle, 2 threads
+                                   # 5.75 train steps/s vs 3.34 on 1; next to other jobs (load 2-4) 1 thread was
+                                   # 3x faster than 2 -- pass --threads 1 on a shared machine
   holdout_episodes: 2
   log_every: 25
   image_every: 250

@@ -36,7 +36,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="continue from RUN_DIR/checkpoint.pt (model, optimiser, step, RNG states)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a sense config value, e.g. --set batch_size=8 (repeatable)")
-    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: config `threads`)")
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: config `threads`, 0 = every core; "
+                             "1 is faster when other jobs share the CPU)")
     parser.add_argument("--eval-only", action="store_true",
                         help="do not train: load RUN_DIR/checkpoint.pt, write the PNG grid and eval.json, print them "
                              "(pass the same --task/--demos/--preset/--set as for training: same held-out split)")
@@ -75,7 +76,8 @@ def run(args: argparse.Namespace) -> int:
 
     from robohorizon_nodes.sense.pretrain import build_pretrainer  # noqa: PLC0415
 
-    torch.set_num_threads(cfg.threads)
+    if cfg.threads > 0:
+        torch.set_num_threads(cfg.threads)
     try:
         trainer = build_pretrainer(cfg, args.demos, args.task, out)
         if args.eval_only:

@@ -53,7 +53,7 @@ class SenseConfig:
     grad_clip: float = 1.0
     steps: int = 2000
     seed: int = 0
-    threads: int = 1  # matches config/sense.yaml (1 thread measured faster on the shared 2-core machine)
+    threads: int = 0  # 0 = torch's default (every core); 1 is faster on a machine shared with other jobs
     holdout_episodes: int = 2  # per task, never trained on; used for the PNG and reward correlation
     log_every: int = 25
     image_every: int = 250
@@ -86,6 +86,8 @@ class SenseConfig:
             raise ValueError(f"control_batch_fraction must be in [0, 1], got {self.control_batch_fraction}")
         if self.width % self.heads or self.decoder_width % self.heads:
             raise ValueError(f"width {self.width} and decoder_width {self.decoder_width} must divide by heads")
+        if self.threads < 0:
+            raise ValueError(f"threads must be >= 0 (0 = every core), got {self.threads}")
         if self.frames < 1:
             raise ValueError("frames must be >= 1")
         if self.reward_source not in ("auto", "episode"):
