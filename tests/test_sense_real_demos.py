@@ -97,6 +97,8 @@ def test_pretraining_resumes_bit_identically_and_writes_its_outputs(demo_store, 
     saved = json.loads((run / "eval.json").read_text())
     assert saved["step"] == 6 and np.isfinite(saved["recon_mse"]) and result["held_out_frames"] > 0
     assert list(saved["front_visible_tokens_mse"]) == ["1", "2", "4", "8", "16"]
+    baseline = saved["baseline_per_task_mean_image"]
+    assert len(baseline["recon_mse_per_view"]) == 4 and baseline["recon_mse"] > 0
     assert json.loads((run / "config.json").read_text())["steps"] == cfg.steps
     model = load_pretrained(run)
     front = torch.from_numpy(np.load(demo_store / "episodes" / "episode_000000.npz")["images"][:5, 0])

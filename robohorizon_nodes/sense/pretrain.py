@@ -258,6 +258,27 @@ class KMVMAEPretrainer:
                 "reward_source": self.reward_source_used}
 
     @torch.no_grad()
+    def mean_image_baseline(self, stride: int = 5) -> dict:
+        """What the reconstruction MSE would be without looking at the input: each task's mean training image (every
+        ``stride``-th frame, per view) scored on the frames ``evaluate`` uses. Context for eval.json's numbers."""
+        views = self.model.views
+        mean = {}
+        for task in sorted({ep.task for ep in self.train_data.episodes}):
+            frames = np.concatenate([ep.images[::stride, :views] for ep in self.train_data.episodes
+                                     if ep.task == task])
+            mean[task] = self.model.normalise(torch.from_numpy(frames)).mean(0)  # (V, 3, H, W)
+        errors = []
+        for i, f in self.held_data.every_horizon():
+            ep = self.held_data.episodes[i]
+            if ep.task not in mean:
+                continue
+            x = self.model.normalise(torch.from_numpy(ep.images[f, :views]))  # (T, V, 3, H, W)
+            errors.append(((x - mean[ep.task]) ** 2).mean(dim=(0, 2, 3, 4)))
+        per_view = torch.stack(errors).mean(0)
+        return {"recon_mse": round(float(per_view.mean()), 4),
+                "recon_mse_per_view": [round(float(v), 4) for v in per_view]}
+
+    @torch.no_grad()
     def write_grid(self, path: Path, samples: int = 3) -> Path:
         """PNG: for ``samples`` held-out key-horizons (last frame), rows: masked input (training mask; hidden tokens
         dimmed) / its reconstruction / reconstruction from the front view alone (control setting) / target;
@@ -348,6 +369,7 @@ class KMVMAEPretrainer:
             counts = sorted({k for k in (1, 2, 4, n // 2, n) if 1 <= k <= n})
             result["front_visible_tokens_mse"] = {
                 str(k): round(self.evaluate(front_tokens=k)["recon_mse"], 4) for k in counts}
+        result["baseline_per_task_mean_image"] = self.mean_image_baseline()
         result["grid_png"] = str(self.write_grid(self.run_dir / "images" / f"step_{self.step:06d}.png"))
         (self.run_dir / "eval.json").write_text(json.dumps(result, indent=2))
         return result
