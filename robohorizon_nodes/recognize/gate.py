@@ -26,6 +26,7 @@ from __future__ import annotations
 import ast
 import dataclasses
 import time
+import warnings
 from typing import Any, Sequence
 
 import numpy as np
@@ -284,7 +285,9 @@ class _StaticChecker(ast.NodeVisitor):
 def static_check(source: str, state_names: Sequence[str], max_loop_bound: int = 100) -> None:
     """Raise :class:`ProgramRejected` ("parse" or "static") with a reason; return None when the source is fine."""
     try:
-        tree = ast.parse(source, "<reward program>")
+        with warnings.catch_warnings():  # e.g. "invalid decimal literal": the program's problem, not the caller's
+            warnings.simplefilter("ignore")
+            tree = ast.parse(source, "<reward program>")
     except SyntaxError as exc:
         raise ProgramRejected("parse", f"syntax error at line {exc.lineno}: {exc.msg}") from None
     except (ValueError, RecursionError, MemoryError) as exc:   # null bytes, absurd nesting
