@@ -29,6 +29,7 @@ import numpy as np
 import torch
 
 from robohorizon_nodes.config import from_dict
+from robohorizon_nodes.data.episode import VIEW_NAMES
 from robohorizon_nodes.data.episode_store import EpisodeStore
 from robohorizon_nodes.sense.config import SenseConfig
 from robohorizon_nodes.sense.key_horizon_batch import KeyHorizonSampler
@@ -316,6 +317,10 @@ class KMVMAEPretrainer:
         grid = cv2.resize(grid, None, fx=3, fy=3, interpolation=cv2.INTER_NEAREST)
         for i, name in enumerate(["masked", "recon", "recon from front view", "target"] * len(target)):
             cv2.putText(grid, name, (4, i * res * 3 + 14), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 0), 1)
+        for v, name in enumerate(VIEW_NAMES[: keep.shape[1]]):  # which column is which camera, on every sample
+            for s in range(len(target)):
+                cv2.putText(grid, name, (v * res * 3 + 4, (4 * s + 1) * res * 3 - 6), cv2.FONT_HERSHEY_SIMPLEX,
+                            0.45, (0, 255, 255), 1)
         path.parent.mkdir(parents=True, exist_ok=True)
         cv2.imwrite(str(path), cv2.cvtColor(grid, cv2.COLOR_RGB2BGR))
         return path
