@@ -3,7 +3,8 @@
 Each preset runs in its own child process (so each peak RSS is that preset's alone): one warm-up train step
 (forward + backward + AdamW) on a random uint8 batch of the preset's shape (batch, T frames, 4 views, resolution),
 then timed steps; then the same for a control batch (the batch cut into single frames, front view fully visible:
-``control_batch_fraction`` of the training batches). Run:  python benchmarks/kmv_mae_speed.py [--threads 2] [--steps 5] [--presets cpu paper]
+``control_batch_fraction`` of the training batches).
+Run:  python benchmarks/kmv_mae_speed.py [--threads 2] [--steps 5] [--presets cpu paper]
 Last line: JSON {preset: {samples_per_s, steps_per_s, peak_rss_mb, batch, frames, resolution, ...}}.
 """
 

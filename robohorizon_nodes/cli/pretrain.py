@@ -36,7 +36,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="continue from RUN_DIR/checkpoint.pt (model, optimiser, step, RNG states)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a sense config value, e.g. --set batch_size=8 (repeatable)")
-    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: config `threads`, 0 = every core; "
+    parser.add_argument("--threads", type=int, default=None,
+                        help="torch CPU threads (default: config `threads`, 0 = every core; "
                              "1 is faster when other jobs share the CPU)")
     parser.add_argument("--eval-only", action="store_true",
                         help="do not train: load RUN_DIR/checkpoint.pt, write the PNG grid and eval.json, print them "

@@ -270,9 +270,7 @@ class KMVMAEPretrainer:
             mean[task] = self.model.normalise(torch.from_numpy(frames)).mean(0)  # (V, 3, H, W)
         errors = []
         for i, f in self.held_data.every_horizon():
-            ep = self.held_data.episodes[i]
-            if ep.task not in mean:
-                continue
+            ep = self.held_data.episodes[i]  # every held-out task also trains (split_holdout works per task)
             x = self.model.normalise(torch.from_numpy(ep.images[f, :views]))  # (T, V, 3, H, W)
             errors.append(((x - mean[ep.task]) ** 2).mean(dim=(0, 2, 3, 4)))
         per_view = torch.stack(errors).mean(0)
