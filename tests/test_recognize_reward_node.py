@@ -12,6 +12,7 @@ from rclpy.parameter import Parameter
 
 from robohorizon_msgs.msg import MultiViewObservation, StepReward
 from robohorizon_msgs.srv import GenerateReward
+from robohorizon_nodes import graph_names
 from robohorizon_nodes.data.episode import VIEW_NAMES
 from robohorizon_nodes.data.episode_store import EpisodeStore
 from robohorizon_nodes.nodes.reward_node import RewardNode
@@ -38,10 +39,10 @@ def reward_graph(ros, tmp_path):
         store.append(ep)
     node = ros.add(RewardNode(context=ros.context, parameter_overrides=[
         Parameter("run_dir", value=str(tmp_path / "run")), Parameter("demo_store", value=str(tmp_path / "demos"))]))
-    peer = ros.add(Node("test_peer", namespace=qos.DEFAULT_NAMESPACE, context=ros.context))
+    peer = ros.add(Node("test_peer", namespace=graph_names.DEFAULT_NAMESPACE, context=ros.context))
     rewards: list[StepReward] = []
-    peer.create_subscription(StepReward, qos.REWARD_TOPIC, rewards.append, qos.LOCKSTEP)
-    obs_pub = peer.create_publisher(MultiViewObservation, qos.OBSERVATION_TOPIC, qos.LOCKSTEP)
+    peer.create_subscription(StepReward, graph_names.REWARD_TOPIC, rewards.append, qos.LOCKSTEP)
+    obs_pub = peer.create_publisher(MultiViewObservation, graph_names.OBSERVATION_TOPIC, qos.LOCKSTEP)
     client = peer.create_client(GenerateReward, "/robohorizon/reward_node/generate")
     ros.spin_until(lambda: obs_pub.get_subscription_count() > 0 and node.reward_pub.get_subscription_count() > 0,
                    what="discovery between reward_node and the test peer")
@@ -95,10 +96,10 @@ def test_reward_node_process_generates_on_start_and_rates_observations(node_proc
                           "-p", "generate_on_start:=true", "-p", f"run_dir:={run_dir}")
     ros = RosHarness(domain_id=node_processes.domain_id)
     try:
-        peer = ros.add(Node("test_peer", namespace=qos.DEFAULT_NAMESPACE, context=ros.context))
+        peer = ros.add(Node("test_peer", namespace=graph_names.DEFAULT_NAMESPACE, context=ros.context))
         rewards: list[StepReward] = []
-        peer.create_subscription(StepReward, qos.REWARD_TOPIC, rewards.append, qos.LOCKSTEP)
-        obs_pub = peer.create_publisher(MultiViewObservation, qos.OBSERVATION_TOPIC, qos.LOCKSTEP)
+        peer.create_subscription(StepReward, graph_names.REWARD_TOPIC, rewards.append, qos.LOCKSTEP)
+        obs_pub = peer.create_publisher(MultiViewObservation, graph_names.OBSERVATION_TOPIC, qos.LOCKSTEP)
         ros.spin_until(lambda: obs_pub.get_subscription_count() > 0 and peer.count_publishers(
             "/robohorizon/reward") > 0, timeout_s=90, what="reward_node to start")
         ros.spin_until(lambda: (run_dir / TASK / "reward_program.py").is_file(), timeout_s=90,

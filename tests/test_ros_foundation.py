@@ -10,10 +10,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message, serialize_message
 
-from robohorizon_msgs.msg import MultiViewObservation
+from robohorizon_msgs.msg import EpisodeChunk, MultiViewObservation
 from robohorizon_msgs.srv import Reset
-from robohorizon_nodes.data.episode import VIEW_NAMES
+from robohorizon_nodes.data.episode import VIEW_NAMES, Episode
 from robohorizon_nodes.ros import convert
 from robohorizon_nodes.ros.discovery_guard import discovery_problem
 from robohorizon_nodes.ros.qos import LOCKSTEP
@@ -96,6 +97,67 @@ def test_action_round_trip_and_shape_check():
     assert np.array_equal(convert.msg_to_action(convert.action_to_msg(a, episode_id=1, step_id=4)), a)
     with pytest.raises(ValueError, match=r"action: expected shape \(4,\)"):
         convert.action_to_msg(np.zeros(3), episode_id=1, step_id=0)
+
+
+_TEXT = st.text(st.characters(blacklist_categories=("Cs", "Cc")), max_size=12)
+_JSON = st.recursive(st.none() | st.booleans() | st.integers(-2**53, 2**53) | st.floats(allow_nan=False) | _TEXT,
+                     lambda inner: st.lists(inner, max_size=3) | st.dictionaries(_TEXT, inner, max_size=3),
+                     max_leaves=8)
+
+
+@st.composite
+def episodes(draw):
+    t, v, r = draw(st.integers(1, 4)), draw(st.integers(1, 4)), draw(st.integers(1, 5))
+    j, a = draw(st.integers(1, 9)), draw(st.integers(1, 5))
+    state_names = tuple(draw(st.lists(_TEXT, max_size=4, unique=True)))
+    f32 = st.floats(width=32, allow_nan=True, allow_infinity=True)  # NaN/inf too: the round trip is bitwise
+
+    def arr(dtype, shape, elements=None):
+        return draw(hnp.arrays(dtype, shape, elements=elements))
+
+    return Episode(
+        task=draw(_TEXT), seed=draw(st.integers(-2**62, 2**62)), images=arr(np.uint8, (t, v, r, r, 3)),
+        joint_pos=arr(np.float32, (t, j), f32), joint_vel=arr(np.float32, (t, j), f32),
+        gripper_open=arr(np.float32, (t,), f32), gripper_opening_m=arr(np.float32, (t,), f32),
+        action=arr(np.float32, (t, a), f32), state=arr(np.float32, (t, len(state_names)), f32),
+        reward=arr(np.float32, (t,), f32), stage=arr(np.int16, (t,)), success=arr(np.bool_, (t,)),
+        state_names=state_names, view_names=tuple(draw(st.lists(_TEXT, min_size=v, max_size=v))),
+        description=draw(_TEXT), meta=draw(st.dictionaries(_TEXT, _JSON, max_size=4)))
+
+
+def assert_same_episode(back: Episode, ep: Episode) -> None:
+    """Every field equal; arrays bit for bit (dtype, shape and bytes, so NaN payloads and -0.0 count)."""
+    for name, arr in ep.arrays().items():
+        got = back.arrays()[name]
+        assert got.dtype == arr.dtype and got.shape == arr.shape and got.tobytes() == arr.tobytes(), name
+    for name in ("task", "seed", "state_names", "view_names", "description", "meta"):
+        assert getattr(back, name) == getattr(ep, name), name
+        assert type(getattr(back, name)) is type(getattr(ep, name)), name
+
+
+@settings(max_examples=60, deadline=None)
+@given(episodes())
+def test_episode_chunk_round_trip_keeps_every_episode_field_bit_identical(ep):
+    msg = convert.episode_to_chunk(ep, actor_id="actor3", episode_id=17, chunk_index=2, last_chunk=False)
+    wire = deserialize_message(serialize_message(msg), EpisodeChunk)  # what the replay node receives
+    assert (wire.actor_id, wire.episode_id, wire.chunk_index, wire.last_chunk) == ("actor3", 17, 2, False)
+    assert_same_episode(convert.chunk_to_episode(wire), ep)
+
+
+def test_episode_chunk_with_wrong_sizes_names_the_field():
+    ep = Episode(task="t", seed=1, images=np.zeros((2, 1, 2, 2, 3), np.uint8), joint_pos=np.zeros((2, 3), np.float32),
+                 joint_vel=np.zeros((2, 3), np.float32), gripper_open=np.ones(2, np.float32),
+                 gripper_opening_m=np.zeros(2, np.float32), action=np.zeros((2, 4), np.float32),
+                 state=np.zeros((2, 1), np.float32), reward=np.zeros(2, np.float32), stage=np.zeros(2, np.int16),
+                 success=np.zeros(2, np.bool_), state_names=("x",), view_names=("front",))
+    msg = convert.episode_to_chunk(ep, actor_id="a", episode_id=0)
+    msg.num_steps = 3
+    with pytest.raises(ValueError, match="images: 24 bytes, expected 3x1x2x2x3"):
+        convert.chunk_to_episode(msg)
+    msg = convert.episode_to_chunk(ep, actor_id="a", episode_id=0)
+    msg.joint_dim = 4
+    with pytest.raises(ValueError, match="joint_pos: 6 values, expected 8"):
+        convert.chunk_to_episode(msg)
 
 
 def test_two_nodes_exchange_a_four_view_observation_and_a_service_call(ros):

@@ -8,10 +8,10 @@ import pytest
 from rclpy.node import Node
 
 from robohorizon_msgs.srv import SegmentKeyframes
+from robohorizon_nodes import graph_names
 from robohorizon_nodes.config import load_section
 from robohorizon_nodes.data.episode_store import EpisodeStore
 from robohorizon_nodes.nodes.keyframe_node import KeyframeNode
-from robohorizon_nodes.ros import qos
 from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
 
 SERVICE = "/robohorizon/keyframe_node/segment"
@@ -32,7 +32,7 @@ def demo_store(tmp_path_factory):
 @pytest.fixture
 def client(ros):
     ros.add(KeyframeNode(context=ros.context))
-    peer = ros.add(Node("test_peer", namespace=qos.DEFAULT_NAMESPACE, context=ros.context))
+    peer = ros.add(Node("test_peer", namespace=graph_names.DEFAULT_NAMESPACE, context=ros.context))
     return peer.create_client(SegmentKeyframes, SERVICE)
 
 

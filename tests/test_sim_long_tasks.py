@@ -126,6 +126,7 @@ def test_generated_furniture_has_the_documented_joints_and_frames():
     from pybullet_utils.bullet_client import BulletClient
 
     from robohorizon_nodes.sim import articulated as art
+    from robohorizon_nodes.sim import frames
 
     pb = BulletClient(connection_mode=pybullet.DIRECT)
     try:
@@ -142,9 +143,9 @@ def test_generated_furniture_has_the_documented_joints_and_frames():
                      for j in range(pb.getNumJoints(body))}
             assert found == joints
             # The base-link frame, not PyBullet's centre-of-mass frame, is what to_world/to_local use.
-            assert np.allclose(art.to_world(pb, body, (0.0, 0.0, 0.0)), (0.1, -0.2, 0.625), atol=1e-6)
+            assert np.allclose(frames.to_world(pb, body, (0.0, 0.0, 0.0)), (0.1, -0.2, 0.625), atol=1e-6)
             point = (0.03, -0.07, 0.11)
-            assert np.allclose(art.to_local(pb, body, art.to_world(pb, body, point)), point, atol=1e-6)
+            assert np.allclose(frames.to_local(pb, body, frames.to_world(pb, body, point)), point, atol=1e-6)
     finally:
         pb.disconnect()
 
@@ -152,17 +153,17 @@ def test_generated_furniture_has_the_documented_joints_and_frames():
 def test_held_lid_handle_stays_level_while_the_lid_opens(scene):
     """The drop handle turns on its pin by about minus the lid angle: its tilt barely changes while held, so the
     fingers never have to twist it (a handle fixed to the lid wedged the fingers open or slipped)."""
-    from robohorizon_nodes.sim import articulated as art
+    from robohorizon_nodes.sim import frames
 
     task = make_task("take_shoes_out_of_box")
     scene.reset(task, 8, render=False)
-    handle_joint = art.joint_index(scene.pb, task.bodies["box"], "lid_handle")
+    handle_joint = frames.joint_index(scene.pb, task.bodies["box"], "lid_handle")
     tilts = []
     for action in task.expert(scene):
         obs = scene.step(action, render=False)
         lid_q = obs.task_state["lid.q"]
         if 0.3 < lid_q < 1.7 and not obs.gripper_open:
-            tilts.append(lid_q + art.joint_position(scene.pb, task.bodies["box"], handle_joint))
+            tilts.append(lid_q + frames.joint_position(scene.pb, task.bodies["box"], handle_joint))
         if obs.task_state["open.box"] > 0.5 and obs.gripper_open:
             break
     # The lid turns through ~1.4 rad over these steps; a handle fixed to it would tilt just as much.

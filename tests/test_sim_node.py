@@ -6,6 +6,7 @@ from rclpy.node import Node
 
 from robohorizon_msgs.msg import MultiViewObservation
 from robohorizon_msgs.srv import Reset
+from robohorizon_nodes import graph_names
 from robohorizon_nodes.nodes.sim_node import SimNode
 from robohorizon_nodes.ros import convert, qos
 
@@ -15,11 +16,11 @@ class Actor:
 
     def __init__(self, ros):
         self.ros = ros
-        self.node = ros.add(Node("test_actor", namespace=qos.DEFAULT_NAMESPACE, context=ros.context))
+        self.node = ros.add(Node("test_actor", namespace=graph_names.DEFAULT_NAMESPACE, context=ros.context))
         self.observations: list[MultiViewObservation] = []
-        self.node.create_subscription(MultiViewObservation, qos.OBSERVATION_TOPIC, self.observations.append,
+        self.node.create_subscription(MultiViewObservation, graph_names.OBSERVATION_TOPIC, self.observations.append,
                                       qos.LOCKSTEP)
-        self.pub = self.node.create_publisher(convert.Action, qos.ACTION_TOPIC, qos.LOCKSTEP)
+        self.pub = self.node.create_publisher(convert.Action, graph_names.ACTION_TOPIC, qos.LOCKSTEP)
         self.reset_client = self.node.create_client(Reset, "reset")
 
     def reset(self, task="phone_on_base", seed=0):

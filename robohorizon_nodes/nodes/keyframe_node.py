@@ -16,8 +16,8 @@ import numpy as np
 from rclpy.node import Node
 
 from robohorizon_msgs.srv import SegmentKeyframes
+from robohorizon_nodes import graph_names
 from robohorizon_nodes.config import load_section
-from robohorizon_nodes.ros import qos
 from robohorizon_nodes.ros.node_main import run_node
 from robohorizon_nodes.sense import config as _sense_config  # noqa: F401  (registers "sense")
 from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
@@ -25,7 +25,7 @@ from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
 
 class KeyframeNode(Node):
     def __init__(self, **kwargs):
-        super().__init__("keyframe_node", namespace=kwargs.pop("namespace", qos.DEFAULT_NAMESPACE), **kwargs)
+        super().__init__("keyframe_node", namespace=kwargs.pop("namespace", graph_names.DEFAULT_NAMESPACE), **kwargs)
         self.declare_parameter("preset", "cpu")
         self.declare_parameter("vel_threshold", -1.0)
         self.declare_parameter("stop_buffer", -1)
@@ -36,7 +36,7 @@ class KeyframeNode(Node):
         if self.get_parameter("stop_buffer").value >= 0:
             overrides["keyframe_stop_buffer"] = int(self.get_parameter("stop_buffer").value)
         self.segmenter = KeyHorizonSegmenter.from_config(load_section("sense", preset=preset, overrides=overrides))
-        self.create_service(SegmentKeyframes, "~/segment", self.on_segment)
+        self.create_service(SegmentKeyframes, graph_names.SEGMENT_KEYFRAMES_SERVICE, self.on_segment)
         self.get_logger().info(f"keyframe_node ready: vel_threshold={self.segmenter.vel_threshold} "
                                f"stop_buffer={self.segmenter.stop_buffer}")
 

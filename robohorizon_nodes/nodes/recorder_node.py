@@ -14,16 +14,17 @@ from pathlib import Path
 
 from rclpy.node import Node
 
+from robohorizon_nodes import graph_names
 from robohorizon_nodes.data.mcap_recorder import McapRecorder
 from robohorizon_nodes.ros import qos
 from robohorizon_nodes.ros.node_main import run_node
 
-DEFAULT_TOPICS = [qos.OBSERVATION_TOPIC, qos.ACTION_TOPIC, qos.REWARD_TOPIC]
+DEFAULT_TOPICS = [graph_names.OBSERVATION_TOPIC, graph_names.ACTION_TOPIC, graph_names.REWARD_TOPIC]
 
 
 class RecorderNode(Node):
     def __init__(self, **kwargs):
-        super().__init__("recorder_node", namespace=kwargs.pop("namespace", qos.DEFAULT_NAMESPACE), **kwargs)
+        super().__init__("recorder_node", namespace=kwargs.pop("namespace", graph_names.DEFAULT_NAMESPACE), **kwargs)
         self.declare_parameter("topics", DEFAULT_TOPICS)
         self.declare_parameter("output", "")
         topics = list(self.get_parameter("topics").value)

@@ -17,6 +17,7 @@ from rclpy.node import Node
 
 from robohorizon_msgs.msg import MultiViewObservation, StepReward
 from robohorizon_msgs.srv import GenerateReward
+from robohorizon_nodes import graph_names
 from robohorizon_nodes.config import ConfigError, load_section
 from robohorizon_nodes.recognize.sandbox import RewardProgramSession, SandboxError
 from robohorizon_nodes.recognize.service import RewardService, save_generation
@@ -26,7 +27,7 @@ from robohorizon_nodes.ros.node_main import run_node
 
 class RewardNode(Node):
     def __init__(self, **kwargs):
-        super().__init__("reward_node", namespace=kwargs.pop("namespace", qos.DEFAULT_NAMESPACE), **kwargs)
+        super().__init__("reward_node", namespace=kwargs.pop("namespace", graph_names.DEFAULT_NAMESPACE), **kwargs)
         self.declare_parameter("preset", "")
         self.declare_parameter("run_dir", "runs/reward")
         self.declare_parameter("demo_store", "")
@@ -42,9 +43,9 @@ class RewardNode(Node):
         self.session: RewardProgramSession | None = None
         self.active: dict = {}
 
-        self.reward_pub = self.create_publisher(StepReward, qos.REWARD_TOPIC, qos.LOCKSTEP)
-        self.create_subscription(MultiViewObservation, qos.OBSERVATION_TOPIC, self.on_observation, qos.LOCKSTEP)
-        self.create_service(GenerateReward, "~/generate", self.on_generate)
+        self.reward_pub = self.create_publisher(StepReward, graph_names.REWARD_TOPIC, qos.LOCKSTEP)
+        self.create_subscription(MultiViewObservation, graph_names.OBSERVATION_TOPIC, self.on_observation, qos.LOCKSTEP)
+        self.create_service(GenerateReward, graph_names.GENERATE_REWARD_SERVICE, self.on_generate)
         self.get_logger().info(f"reward_node ready: backend={self.cfg.backend} run_dir={self.run_dir}")
         if p["task"] and p["generate_on_start"]:
             response = self.on_generate(GenerateReward.Request(task=p["task"], activate=True),

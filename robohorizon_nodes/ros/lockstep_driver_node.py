@@ -10,21 +10,22 @@ from rclpy.node import Node
 
 from robohorizon_msgs.msg import Action, MultiViewObservation
 from robohorizon_msgs.srv import Reset
+from robohorizon_nodes import graph_names
 from robohorizon_nodes.driver.lockstep import LockstepGate
 from robohorizon_nodes.ros import qos
 
 
 class LockstepDriverNode(Node):
     def __init__(self, name: str, gate: LockstepGate, **kwargs):
-        super().__init__(name, namespace=kwargs.pop("namespace", qos.DEFAULT_NAMESPACE), **kwargs)
+        super().__init__(name, namespace=kwargs.pop("namespace", graph_names.DEFAULT_NAMESPACE), **kwargs)
         self.gate = gate
         self.last_msg: MultiViewObservation | None = None
-        self.obs_pub = self.create_publisher(MultiViewObservation, qos.OBSERVATION_TOPIC, qos.LOCKSTEP)
+        self.obs_pub = self.create_publisher(MultiViewObservation, graph_names.OBSERVATION_TOPIC, qos.LOCKSTEP)
 
     def start_serving(self) -> None:
         """Subscribe to actions and offer ``reset``; call at the end of the subclass's ``__init__``."""
-        self.create_subscription(Action, qos.ACTION_TOPIC, self.on_action, qos.LOCKSTEP)
-        self.create_service(Reset, "reset", self.on_reset)
+        self.create_subscription(Action, graph_names.ACTION_TOPIC, self.on_action, qos.LOCKSTEP)
+        self.create_service(Reset, graph_names.RESET_SERVICE, self.on_reset)
 
     # ---- for subclasses -------------------------------------------------------------------------------------
     def reset_episode(self, task: str, seed: int) -> tuple[MultiViewObservation, str]:

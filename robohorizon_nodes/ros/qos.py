@@ -1,4 +1,5 @@
-"""QoS profiles of the graph's topics, in one place so publishers and subscribers agree.
+"""QoS profiles of the graph's topics, in one place so publishers and subscribers agree (the topic names:
+``robohorizon_nodes.graph_names``).
 
 Lock-step topics are RELIABLE with a deep KEEP_LAST history: FINDINGS measured 2-4% loss at the default depth 10
 at 600-1000 Hz, none at depth 100. Policy weights are TRANSIENT_LOCAL so an actor that starts late still gets the
@@ -13,13 +14,3 @@ EPISODES = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=Rel
                       durability=DurabilityPolicy.VOLATILE)
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-# Relative names: nodes live in the namespace ``/robohorizon`` by default (so these resolve to
-# ``/robohorizon/observation`` ...); a namespaced sim+actor pair (``--ros-args -r __ns:=/robohorizon/pair3``)
-# gets its own lock-step topics without code changes.
-DEFAULT_NAMESPACE = "/robohorizon"
-OBSERVATION_TOPIC = "observation"
-ACTION_TOPIC = "action"
-REWARD_TOPIC = "reward"
-EPISODE_TOPIC = "episode"
-POLICY_TOPIC = "policy"

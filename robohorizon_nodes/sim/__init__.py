@@ -13,5 +13,9 @@ Map of the package:
     cameras.py      front / left_shoulder / right_shoulder / wrist views, intrinsics K
     shapes.py       rigid bodies from primitives (open_box_parts: bins, stands);  assets.py: the low-poly Panda URDF
     articulated.py  URDF-text furniture (drawers, cabinets, shoe box) for the long-horizon tasks
+    frames.py       frames, joints and contacts of PyBullet bodies (to_world, joint_index, fingers_touch_link)
+
+Imports run one way: task_spec <- task <- tasks/ <- scene <- env (a task sees the scene only through the
+``TaskScene`` protocol in task.py, so task.py never imports scene.py).
     env.py          gymnasium env, ``rollout_expert`` (scripted demo -> Episode)
 """

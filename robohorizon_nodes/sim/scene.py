@@ -42,6 +42,7 @@ from robohorizon_nodes.sim.robot import JOINT_NAMES, PandaRobot
 from robohorizon_nodes.sim.shapes import box, create_body
 from robohorizon_nodes.sim.task import Task
 from robohorizon_nodes.sim.task_spec import completed_stages
+from robohorizon_nodes.sim.tasks import make_task
 
 ACTION_DIM = 4
 TABLE_HALF_M = (0.75, 0.6, 0.025)
@@ -128,7 +129,6 @@ class Scene:
     def reset(self, task: Task | str, seed: int, render: bool = True) -> Observation:
         """Rebuild the world for ``task`` (a Task or a registered name) from ``seed``."""
         if isinstance(task, str):
-            from robohorizon_nodes.sim.tasks import make_task
             task = make_task(task)
         pb, cfg = self.pb, self.cfg
         pb.resetSimulation()

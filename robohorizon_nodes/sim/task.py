@@ -34,17 +34,24 @@ finds them.
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING, ClassVar, Iterator, Mapping
+from typing import Any, ClassVar, Iterator, Mapping, Protocol
 
 import numpy as np
 
-from robohorizon_nodes.sim.articulated import fingers_touch_link
+from robohorizon_nodes.sim.frames import fingers_touch_link
 from robohorizon_nodes.sim.robot import FINGER_JOINTS
 from robohorizon_nodes.sim.shapes import body_pose
 from robohorizon_nodes.sim.task_spec import TaskSpec
 
-if TYPE_CHECKING:  # the scene imports tasks; avoid the cycle at run time
-    from robohorizon_nodes.sim.scene import Scene
+
+
+class TaskScene(Protocol):
+    """What a task reads of the scene that holds it (``sim.scene.Scene`` is one): the physics client, the robot
+    and the sim config. A protocol, so task.py needs no import of scene.py (which imports the tasks)."""
+
+    pb: Any
+    robot: Any
+    cfg: Any
 
 
 def gripper_interface() -> tuple[tuple[str, str, str], ...]:
@@ -118,10 +125,10 @@ class Task:
         return self.spec.name
 
     # ---- to implement --------------------------------------------------------------------------------------
-    def build(self, scene: "Scene", rng: np.random.Generator) -> None:
+    def build(self, scene: TaskScene, rng: np.random.Generator) -> None:
         raise NotImplementedError
 
-    def predicates(self, scene: "Scene", state: Mapping[str, float]) -> dict[str, float]:
+    def predicates(self, scene: TaskScene, state: Mapping[str, float]) -> dict[str, float]:
         raise NotImplementedError
 
     def success(self, state: Mapping[str, float]) -> bool:
@@ -129,20 +136,20 @@ class Task:
             raise NotImplementedError(f"task {self.name}: set success_when or override success()")
         return all(state[p] > 0.5 for p in self.success_when)
 
-    def expert_waypoints(self, scene: "Scene") -> list[Waypoint]:
+    def expert_waypoints(self, scene: TaskScene) -> list[Waypoint]:
         raise NotImplementedError
 
     # ---- may override --------------------------------------------------------------------------------------
-    def entity_poses(self, scene: "Scene") -> dict[str, tuple[np.ndarray, float]]:
+    def entity_poses(self, scene: TaskScene) -> dict[str, tuple[np.ndarray, float]]:
         """World position (3,) m and yaw (rad) of every entity in ``spec.objects`` (default: its body base)."""
         return {name: body_pose(scene.pb, self.bodies[name]) for name in self.spec.objects}
 
-    def joint_values(self, scene: "Scene") -> dict[str, float]:
+    def joint_values(self, scene: TaskScene) -> dict[str, float]:
         """Articulated joint values named ``<joint>.q`` (for tasks with drawers, lids, doors)."""
         return {}
 
     # ---- shared --------------------------------------------------------------------------------------------
-    def task_state(self, scene: "Scene") -> dict[str, float]:
+    def task_state(self, scene: TaskScene) -> dict[str, float]:
         """The privileged task state, keys in ``spec.state_names`` order."""
         robot = scene.robot
         grasp = robot.grasp_position_m()
@@ -161,7 +168,7 @@ class Task:
                                f"extra {sorted(set(state) - set(names))}, missing {sorted(set(names) - set(state))}")
         return {n: state[n] for n in names}
 
-    def grasped(self, scene: "Scene", name: str, link: int | None = None) -> bool:
+    def grasped(self, scene: TaskScene, name: str, link: int | None = None) -> bool:
         """Both fingers touch the object while the gripper is commanded closed and not fully shut.
 
         ``link``: only that link of the body counts (a drawer's handle, not anywhere on the cabinet).
@@ -173,7 +180,7 @@ class Task:
             return all(robot.touching(self.bodies[name]))
         return fingers_touch_link(scene.pb, robot.body, FINGER_JOINTS, self.bodies[name], link)
 
-    def expert(self, scene: "Scene") -> Iterator[np.ndarray]:
+    def expert(self, scene: TaskScene) -> Iterator[np.ndarray]:
         """Scripted demonstration: yields actions (4,) = (dx, dy, dz, gripper) until the plan is done.
 
         Closed loop on the commanded target, so it is deterministic given the seed. Stops with zero velocity

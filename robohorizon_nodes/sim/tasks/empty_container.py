@@ -16,6 +16,7 @@ from typing import Mapping
 import numpy as np
 
 from robohorizon_nodes.sim import articulated as art
+from robohorizon_nodes.sim import frames
 from robohorizon_nodes.sim.placement import random_side, sample_apart
 from robohorizon_nodes.sim.shapes import box, create_body, cylinder
 from robohorizon_nodes.sim.task import (Task, Waypoint, gripper_interface, object_interface, position,
@@ -104,20 +105,20 @@ class EmptyContainer(Task):
         placed = sample_apart(rng, [((-half_x, half_x), (-half_y, half_y))] * len(ITEMS),
                               lambda xy, i, others: _far_enough(xy, others))
         for name, (x, y) in zip(ITEMS, placed):
-            pos = art.to_world(pb, self.bodies["large_container"], (x, y, WALL_M + ITEM_HALF_HEIGHT_M + 0.001))
+            pos = frames.to_world(pb, self.bodies["large_container"], (x, y, WALL_M + ITEM_HALF_HEIGHT_M + 0.001))
             self.bodies[name] = create_body(pb, _item_parts(name), ITEM_MASS_KG, pos,
                                             yaw_rad=rng.uniform(-0.4, 0.4),
                                             lateral_friction=scene.cfg.object_lateral_friction)
 
     def entity_poses(self, scene):
-        return {name: art.base_pose_xyz_yaw(scene.pb, self.bodies[name]) for name in self.spec.objects}
+        return {name: frames.base_pose_xyz_yaw(scene.pb, self.bodies[name]) for name in self.spec.objects}
 
     def _inside(self, scene, container: str, inner_m, height_m: float, pos) -> bool:
         """Centre within the bin's inner outline and below ``DROP_COUNTS_FROM_M`` above its rim: an item
         released over the bin counts as dropped in while it falls, so the stage does not flicker."""
-        local = art.to_local(scene.pb, self.bodies[container], pos)
+        local = frames.to_local(scene.pb, self.bodies[container], pos)
         half = (inner_m[0] / 2, inner_m[1] / 2)
-        return art.point_in_local_box(local, (-half[0], -half[1], 0.0),
+        return frames.point_in_local_box(local, (-half[0], -half[1], 0.0),
                                       (half[0], half[1], height_m + DROP_COUNTS_FROM_M))
 
     def predicates(self, scene, state: Mapping[str, float]) -> dict[str, float]:
@@ -144,7 +145,7 @@ class EmptyContainer(Task):
         waypoints: list[Waypoint] = []
         for item in ITEMS:
             grasp = np.asarray(pb.getBasePositionAndOrientation(self.bodies[item])[0]) + (0.0, 0.0, 0.002)
-            drop = art.to_world(pb, self.bodies["small_container"], (*DROP_SLOTS_M[item], 0.0))
+            drop = frames.to_world(pb, self.bodies["small_container"], (*DROP_SLOTS_M[item], 0.0))
             # Dropped from above the rim (straight from the lift, no stop over it), then back up.
             waypoints += [
                 *pick(grasp, safe_z, above_tolerance_m=0.01), lift(grasp, safe_z, tolerance_m=0.01),

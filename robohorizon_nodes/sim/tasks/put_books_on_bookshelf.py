@@ -16,6 +16,7 @@ from typing import Mapping
 import numpy as np
 
 from robohorizon_nodes.sim import articulated as art
+from robohorizon_nodes.sim import frames
 from robohorizon_nodes.sim.placement import random_side
 from robohorizon_nodes.sim.shapes import box, create_body
 from robohorizon_nodes.sim.task import (Task, Waypoint, gripper_interface, object_interface, position,
@@ -87,11 +88,11 @@ class PutBooksOnBookshelf(Task):
 
     def entity_poses(self, scene):
         pb = scene.pb
-        shelf_pos, shelf_yaw = art.base_pose_xyz_yaw(pb, self.bodies["bookshelf"])
+        shelf_pos, shelf_yaw = frames.base_pose_xyz_yaw(pb, self.bodies["bookshelf"])
         poses = {"bookshelf": (shelf_pos, shelf_yaw),
-                 "top_shelf": (art.to_world(pb, self.bodies["bookshelf"], self._top_shelf_local()), shelf_yaw)}
+                 "top_shelf": (frames.to_world(pb, self.bodies["bookshelf"], self._top_shelf_local()), shelf_yaw)}
         for name in BOOKS:
-            poses[name] = art.base_pose_xyz_yaw(pb, self.bodies[name])
+            poses[name] = frames.base_pose_xyz_yaw(pb, self.bodies[name])
         return poses
 
     def predicates(self, scene, state: Mapping[str, float]) -> dict[str, float]:
@@ -99,7 +100,7 @@ class PutBooksOnBookshelf(Task):
         half_x, half_y = SHELF.depth_m / 2, SHELF.width_m / 2
         for name in BOOKS:
             grasped = self.grasped(scene, name)
-            local = art.to_local(scene.pb, self.bodies["bookshelf"], position(state, name))
+            local = frames.to_local(scene.pb, self.bodies["bookshelf"], position(state, name))
             lying = SHELF.height_m < local[2] < SHELF.height_m + 2 * BOOK_HALF_M[2] + 0.01
             on = abs(local[0]) < half_x and abs(local[1]) < half_y and lying and not grasped
             out[f"grasped.{name}"] = float(grasped)
@@ -113,7 +114,7 @@ class PutBooksOnBookshelf(Task):
         waypoints: list[Waypoint] = []
         for name in BOOKS:
             grasp = np.asarray(pb.getBasePositionAndOrientation(self.bodies[name])[0]) + (0.0, 0.0, 0.002)
-            release = art.to_world(pb, self.bodies["bookshelf"],
+            release = frames.to_world(pb, self.bodies["bookshelf"],
                                    (0.0, SHELF_SLOT_Y_M[name], SHELF.height_m + BOOK_HALF_M[2] + 0.012))
             waypoints += pick_and_place(grasp, release, carry_z)
         return waypoints

@@ -18,6 +18,7 @@ from typing import Mapping
 import numpy as np
 
 from robohorizon_nodes.sim import articulated as art
+from robohorizon_nodes.sim import frames
 from robohorizon_nodes.sim.shapes import box, create_body
 from robohorizon_nodes.sim.task import (Task, Waypoint, gripper_interface, object_interface, position,
                                         predicate_interface)
@@ -84,8 +85,8 @@ class PutItemInDrawer(Task):
         cabinet_yaw = np.pi + rng.uniform(-0.08, 0.08)
         self.bodies["cabinet"] = art.load_urdf_text(
             scene.pb, art.drawer_cabinet_urdf(CABINET), (*cabinet_xy, top), cabinet_yaw, fixed=True)
-        art.apply_joint_friction(scene.pb, self.bodies["cabinet"], JOINT_FRICTION_N)
-        self.drawer_joint = art.joint_index(scene.pb, self.bodies["cabinet"], "middle_drawer")
+        frames.apply_joint_friction(scene.pb, self.bodies["cabinet"], JOINT_FRICTION_N)
+        self.drawer_joint = frames.joint_index(scene.pb, self.bodies["cabinet"], "middle_drawer")
         # Beside the cabinet, on the robot's left, far enough that the 21 cm wide hand reaching for it clears
         # the carcass side, and level with the carcass' back half. On the robot's right, or beside the
         # cabinet's front, the Panda's forearm (link 5) hit the carcass while reaching down (measured: 11 of
@@ -98,7 +99,7 @@ class PutItemInDrawer(Task):
 
     # ---- state --------------------------------------------------------------------------------------------
     def _drawer_q(self, scene) -> float:
-        return art.joint_position(scene.pb, self.bodies["cabinet"], self.drawer_joint)
+        return frames.joint_position(scene.pb, self.bodies["cabinet"], self.drawer_joint)
 
     def _open_part_local(self, q_m: float) -> np.ndarray:
         """Centre of the pulled-out part of the drawer at its inner floor, cabinet frame."""
@@ -108,11 +109,11 @@ class PutItemInDrawer(Task):
 
     def entity_poses(self, scene):
         pb, cabinet = scene.pb, self.bodies["cabinet"]
-        cab_pos, cab_yaw = art.base_pose_xyz_yaw(pb, cabinet)
+        cab_pos, cab_yaw = frames.base_pose_xyz_yaw(pb, cabinet)
         q = self._drawer_q(scene)
-        handle = art.to_world(pb, cabinet, np.add(art.drawer_handle_local(CABINET), (-q, 0.0, 0.0)))
-        open_part = art.to_world(pb, cabinet, self._open_part_local(q))
-        block_pos, block_yaw = art.base_pose_xyz_yaw(pb, self.bodies["block"])
+        handle = frames.to_world(pb, cabinet, np.add(art.drawer_handle_local(CABINET), (-q, 0.0, 0.0)))
+        open_part = frames.to_world(pb, cabinet, self._open_part_local(q))
+        block_pos, block_yaw = frames.base_pose_xyz_yaw(pb, self.bodies["block"])
         return {"cabinet": (cab_pos, cab_yaw), "middle_drawer_handle": (handle, cab_yaw),
                 "middle_drawer": (open_part, cab_yaw), "block": (block_pos, block_yaw)}
 
@@ -125,7 +126,7 @@ class PutItemInDrawer(Task):
         block_grasped = self.grasped(scene, "block")
         block = position(state, "block")
         lo, hi = CABINET.drawer_interior_local()
-        inside = art.point_in_local_box(art.link_to_local(pb, cabinet, self.drawer_joint, block), lo, hi)
+        inside = frames.point_in_local_box(frames.link_to_local(pb, cabinet, self.drawer_joint, block), lo, hi)
         return {"grasped.middle_drawer_handle": float(on_handle),
                 "open.middle_drawer": float(state["middle_drawer.q"] >= OPEN_Q_M),
                 "grasped.block": float(block_grasped),
@@ -135,10 +136,10 @@ class PutItemInDrawer(Task):
     def expert_waypoints(self, scene) -> list[Waypoint]:
         pb, cabinet = scene.pb, self.bodies["cabinet"]
         handle_local = np.array(art.drawer_handle_local(CABINET))
-        handle = art.to_world(pb, cabinet, handle_local)
-        pulled = art.to_world(pb, cabinet, handle_local + (-PULL_M, 0.0, 0.0))
+        handle = frames.to_world(pb, cabinet, handle_local)
+        pulled = frames.to_world(pb, cabinet, handle_local + (-PULL_M, 0.0, 0.0))
         block = np.asarray(pb.getBasePositionAndOrientation(self.bodies["block"])[0])
-        place_at = art.to_world(pb, cabinet, self._open_part_local(PULL_M) + (0.0, 0.0, BLOCK_HALF_M + 0.012))
+        place_at = frames.to_world(pb, cabinet, self._open_part_local(PULL_M) + (0.0, 0.0, BLOCK_HALF_M + 0.012))
         top = scene.cfg.table_top_z_m
         up = np.array([0.0, 0.0, 0.10])
         # Every move between places happens above the cabinet's top: the robot reaches over the cabinet,

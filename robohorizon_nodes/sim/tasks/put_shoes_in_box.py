@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robohorizon_nodes.sim import articulated as art
+from robohorizon_nodes.sim import frames
 from robohorizon_nodes.sim.task import gripper_interface
 from robohorizon_nodes.sim.task_spec import TaskSpec
 from robohorizon_nodes.sim.tasks.shoe_box import (SHOE_TASK_CONDITIONS, SOLE_HALF_Z_M, ShoeBoxTask, shoe_interface,
@@ -40,11 +40,11 @@ class PutShoesInBox(ShoeBoxTask):
 
     def build(self, scene, rng: np.random.Generator) -> None:
         self._build_box(scene, rng)
-        box_yaw = art.base_pose_xyz_yaw(scene.pb, self.bodies["box"])[1]
+        box_yaw = frames.base_pose_xyz_yaw(scene.pb, self.bodies["box"])[1]
         for name, side in (("shoe1", 1.0), ("shoe2", -1.0)):
             # Beside the box, far enough out that the 21 cm wide hand reaching for a shoe clears the box.
             local = (rng.uniform(-0.03, 0.03), side * rng.uniform(0.26, 0.29), SOLE_HALF_Z_M + 0.001)
-            self._make_shoe(scene, name, art.to_world(scene.pb, self.bodies["box"], local),
+            self._make_shoe(scene, name, frames.to_world(scene.pb, self.bodies["box"], local),
                             box_yaw + rng.uniform(-0.25, 0.25))
 
     def _shoe_goal(self, scene, name: str) -> np.ndarray:

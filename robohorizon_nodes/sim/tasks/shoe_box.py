@@ -20,6 +20,7 @@ from typing import Mapping
 import numpy as np
 
 from robohorizon_nodes.sim import articulated as art
+from robohorizon_nodes.sim import frames
 from robohorizon_nodes.sim.shapes import box, create_body
 from robohorizon_nodes.sim.task import Task, Waypoint, object_interface, position, predicate_interface
 from robohorizon_nodes.sim.task_spec import Stage
@@ -90,11 +91,11 @@ class ShoeBoxTask(Task):
         # box and front camera, so the front view (the policy's only view in the paper) sees into the box.
         self.bodies["box"] = art.load_urdf_text(scene.pb, art.shoe_box_urdf(BOX), (*xy, top),
                                                 np.pi + rng.uniform(-0.1, 0.1), fixed=True)
-        art.apply_joint_friction(scene.pb, self.bodies["box"], LID_FRICTION_NM)
-        self.lid_joint = art.joint_index(scene.pb, self.bodies["box"], "lid")
-        handle_joint = art.joint_index(scene.pb, self.bodies["box"], "lid_handle")
+        frames.apply_joint_friction(scene.pb, self.bodies["box"], LID_FRICTION_NM)
+        self.lid_joint = frames.joint_index(scene.pb, self.bodies["box"], "lid")
+        handle_joint = frames.joint_index(scene.pb, self.bodies["box"], "lid_handle")
         # Just enough friction that the handle stays level at rest; the grasp turns it freely.
-        art.set_joint_friction(scene.pb, self.bodies["box"], handle_joint, HANDLE_FRICTION_NM)
+        frames.set_joint_friction(scene.pb, self.bodies["box"], handle_joint, HANDLE_FRICTION_NM)
 
     def _make_shoe(self, scene, name: str, pos_m, yaw_rad: float) -> None:
         colour = SHOE_COLOURS[name]
@@ -116,19 +117,19 @@ class ShoeBoxTask(Task):
     def _slot_world(self, scene, name: str) -> np.ndarray:
         """Where a shoe's sole centre sits when lying in its place in the box."""
         y = SHOE_SLOT_Y_M if name == "shoe1" else -SHOE_SLOT_Y_M
-        return art.to_world(scene.pb, self.bodies["box"], (0.0, y, BOX.wall_m + SOLE_HALF_Z_M))
+        return frames.to_world(scene.pb, self.bodies["box"], (0.0, y, BOX.wall_m + SOLE_HALF_Z_M))
 
     # ---- state --------------------------------------------------------------------------------------------
     def _lid_q(self, scene) -> float:
-        return art.joint_position(scene.pb, self.bodies["box"], self.lid_joint)
+        return frames.joint_position(scene.pb, self.bodies["box"], self.lid_joint)
 
     def entity_poses(self, scene):
         pb = scene.pb
-        box_pos, box_yaw = art.base_pose_xyz_yaw(pb, self.bodies["box"])
-        handle = art.to_world(pb, self.bodies["box"], art.lid_handle_grasp_local(BOX, self._lid_q(scene)))
+        box_pos, box_yaw = frames.base_pose_xyz_yaw(pb, self.bodies["box"])
+        handle = frames.to_world(pb, self.bodies["box"], art.lid_handle_grasp_local(BOX, self._lid_q(scene)))
         poses = {"box": (box_pos, box_yaw), "lid_handle": (handle, box_yaw)}
         for name in ("shoe1", "shoe2"):
-            poses[name] = art.base_pose_xyz_yaw(pb, self.bodies[name])
+            poses[name] = frames.base_pose_xyz_yaw(pb, self.bodies[name])
         return poses
 
     def joint_values(self, scene) -> dict[str, float]:
@@ -139,9 +140,9 @@ class ShoeBoxTask(Task):
         if grasped:
             return False, False
         pos = position(state, name)
-        local = art.to_local(scene.pb, self.bodies["box"], pos)
+        local = frames.to_local(scene.pb, self.bodies["box"], pos)
         half_x, half_y = BOX.inner_x_m / 2, BOX.inner_y_m / 2
-        inside = art.point_in_local_box(local, (-half_x, -half_y, 0.0), (half_x, half_y, BOX.height_m))
+        inside = frames.point_in_local_box(local, (-half_x, -half_y, 0.0), (half_x, half_y, BOX.height_m))
         footprint = abs(local[0]) < half_x + BOX.wall_m + 0.01 and abs(local[1]) < half_y + BOX.wall_m + 0.01
         resting = abs(pos[2] - (scene.cfg.table_top_z_m + SOLE_HALF_Z_M)) < 0.01
         return inside, resting and not footprint
@@ -162,8 +163,8 @@ class ShoeBoxTask(Task):
 
     def _open_lid_waypoints(self, scene) -> list[Waypoint]:
         pb, body = scene.pb, self.bodies["box"]
-        handle = art.to_world(pb, body, art.lid_handle_grasp_local(BOX, 0.0))
-        arc = [art.to_world(pb, body, art.lid_handle_grasp_local(BOX, q))
+        handle = frames.to_world(pb, body, art.lid_handle_grasp_local(BOX, 0.0))
+        arc = [frames.to_world(pb, body, art.lid_handle_grasp_local(BOX, q))
                for q in np.linspace(0.0, LID_OPENED_Q_RAD, 30)[1:]]
         # Leave upwards, clear of the lid's top edge, before going anywhere else.
         clear = arc[-1] + (0.0, 0.0, 0.08)

@@ -19,6 +19,7 @@ from typing import Mapping
 import numpy as np
 
 from robohorizon_nodes.sim import articulated as art
+from robohorizon_nodes.sim import frames
 from robohorizon_nodes.sim.shapes import create_body, cylinder
 from robohorizon_nodes.sim.task import (Task, Waypoint, gripper_interface, object_interface, position,
                                         predicate_interface)
@@ -88,16 +89,16 @@ class SlideCabinetOpenAndPlaceCups(Task):
         cabinet_xy = (rng.uniform(0.08, 0.14), rng.uniform(-0.14, 0.0))
         self.bodies["cabinet"] = art.load_urdf_text(pb, art.sliding_cabinet_urdf(CABINET), (*cabinet_xy, top),
                                                     rng.uniform(-0.1, 0.1))
-        art.apply_joint_friction(pb, self.bodies["cabinet"], DOOR_FRICTION_N)
-        self.door_joint = art.joint_index(pb, self.bodies["cabinet"], "left_door")
+        frames.apply_joint_friction(pb, self.bodies["cabinet"], DOOR_FRICTION_N)
+        self.door_joint = frames.joint_index(pb, self.bodies["cabinet"], "left_door")
         cup_local = (rng.uniform(-0.26, -0.20), rng.uniform(0.0, 0.20), CUP_HALF_HEIGHT_M + 0.001)
         self.bodies["cup"] = create_body(pb, [cylinder(CUP_RADIUS_M, 2 * CUP_HALF_HEIGHT_M,
                                                        rgba=(0.85, 0.85, 0.95, 1.0))], CUP_MASS_KG,
-                                         art.to_world(pb, self.bodies["cabinet"], cup_local),
+                                         frames.to_world(pb, self.bodies["cabinet"], cup_local),
                                          lateral_friction=scene.cfg.object_lateral_friction)
 
     def _door_q(self, scene) -> float:
-        return art.joint_position(scene.pb, self.bodies["cabinet"], self.door_joint)
+        return frames.joint_position(scene.pb, self.bodies["cabinet"], self.door_joint)
 
     def _compartment_floor_local(self) -> np.ndarray:
         lo, hi = CABINET.left_compartment_local()
@@ -105,12 +106,12 @@ class SlideCabinetOpenAndPlaceCups(Task):
 
     def entity_poses(self, scene):
         pb, cabinet = scene.pb, self.bodies["cabinet"]
-        cab_pos, cab_yaw = art.base_pose_xyz_yaw(pb, cabinet)
+        cab_pos, cab_yaw = frames.base_pose_xyz_yaw(pb, cabinet)
         handle_local = np.add(art.sliding_handle_local(CABINET), (0.0, -self._door_q(scene), 0.0))
-        handle = art.to_world(pb, cabinet, handle_local)
+        handle = frames.to_world(pb, cabinet, handle_local)
         return {"cabinet": (cab_pos, cab_yaw), "left_handle": (handle, cab_yaw),
-                "left_compartment": (art.to_world(pb, cabinet, self._compartment_floor_local()), cab_yaw),
-                "cup": art.base_pose_xyz_yaw(pb, self.bodies["cup"])}
+                "left_compartment": (frames.to_world(pb, cabinet, self._compartment_floor_local()), cab_yaw),
+                "cup": frames.base_pose_xyz_yaw(pb, self.bodies["cup"])}
 
     def joint_values(self, scene) -> dict[str, float]:
         return {"left_door.q": self._door_q(scene)}
@@ -121,11 +122,11 @@ class SlideCabinetOpenAndPlaceCups(Task):
         cup_grasped = self.grasped(scene, "cup")
         cup = position(state, "cup")
         lo, hi = CABINET.left_compartment_local()
-        local = art.to_local(pb, cabinet, cup)
-        inside = art.point_in_local_box(local, lo, (hi[0], hi[1], hi[2] + 0.02))
+        local = frames.to_local(pb, cabinet, cup)
+        inside = frames.point_in_local_box(local, lo, (hi[0], hi[1], hi[2] + 0.02))
         # Lifted over the cabinet: above the doors, or still held while being lowered into the compartment
         # (it can only have got there over the walls), so the stage does not undo itself on the way down.
-        over_compartment = cup_grasped and art.point_in_local_box(local[:2], lo[:2], hi[:2])
+        over_compartment = cup_grasped and frames.point_in_local_box(local[:2], lo[:2], hi[:2])
         lifted = cup[2] - CUP_HALF_HEIGHT_M > scene.cfg.table_top_z_m + CABINET.doors_top_z_m or over_compartment
         return {"grasped.left_handle": float(on_handle),
                 "open.left_door": float(state["left_door.q"] >= OPEN_Q_M),
@@ -136,12 +137,12 @@ class SlideCabinetOpenAndPlaceCups(Task):
     def expert_waypoints(self, scene) -> list[Waypoint]:
         pb, cabinet, top = scene.pb, self.bodies["cabinet"], scene.cfg.table_top_z_m
         handle_local = np.array(art.sliding_handle_local(CABINET))
-        handle = art.to_world(pb, cabinet, handle_local)
-        slid = art.to_world(pb, cabinet, handle_local + (0.0, -SLIDE_M, 0.0))
+        handle = frames.to_world(pb, cabinet, handle_local)
+        slid = frames.to_world(pb, cabinet, handle_local + (0.0, -SLIDE_M, 0.0))
         cup = np.asarray(pb.getBasePositionAndOrientation(self.bodies["cup"])[0])
         grasp = cup + (0.0, 0.0, CUP_GRASP_ABOVE_CENTRE_M)
         floor = CABINET.left_compartment_local()[0][2]
-        place_at = art.to_world(pb, cabinet, (0.0, PLACE_Y_M, floor + CUP_HALF_HEIGHT_M + 0.006
+        place_at = frames.to_world(pb, cabinet, (0.0, PLACE_Y_M, floor + CUP_HALF_HEIGHT_M + 0.006
                                               + CUP_GRASP_ABOVE_CENTRE_M))
         # Carry with the cup's bottom above the slid door's handle fin.
         carry_z = top + CABINET.doors_top_z_m + CABINET.handle_height_m + CUP_HALF_HEIGHT_M \

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robohorizon_nodes.sim import articulated as art
+from robohorizon_nodes.sim import frames
 from robohorizon_nodes.sim.task import gripper_interface, object_interface
 from robohorizon_nodes.sim.task_spec import TaskSpec
 from robohorizon_nodes.sim.tasks.shoe_box import (SHOE_TASK_CONDITIONS, SOLE_HALF_Z_M, ShoeBoxTask, shoe_interface,
@@ -50,17 +50,17 @@ class TakeShoesOutOfBox(ShoeBoxTask):
     def entity_poses(self, scene):
         poses = super().entity_poses(scene)
         for name, spot in self._side_spots_local().items():
-            poses[f"{name}_spot"] = (art.to_world(scene.pb, self.bodies["box"], spot), poses["box"][1])
+            poses[f"{name}_spot"] = (frames.to_world(scene.pb, self.bodies["box"], spot), poses["box"][1])
         return poses
 
     def build(self, scene, rng: np.random.Generator) -> None:
         self._build_box(scene, rng)
         for name in ("shoe1", "shoe2"):
             slot = self._slot_world(scene, name) + (rng.uniform(-0.01, 0.01), rng.uniform(-0.008, 0.008), 0.001)
-            box_yaw = art.base_pose_xyz_yaw(scene.pb, self.bodies["box"])[1]
+            box_yaw = frames.base_pose_xyz_yaw(scene.pb, self.bodies["box"])[1]
             self._make_shoe(scene, name, slot, box_yaw + rng.uniform(-0.08, 0.08))
         # Where the expert sets the shoes down: on the table beside the box, each on its own side.
-        self.table_spots = {name: art.to_world(scene.pb, self.bodies["box"], np.add(spot, (0, 0, SOLE_HALF_Z_M)))
+        self.table_spots = {name: frames.to_world(scene.pb, self.bodies["box"], np.add(spot, (0, 0, SOLE_HALF_Z_M)))
                             for name, spot in self._side_spots_local().items()}
 
     def _shoe_goal(self, scene, name: str) -> np.ndarray:

@@ -1,0 +1,285 @@
+"""The wire layout of observations, actions and episode chunks, written once, without ROS.
+
+Encoders return nested dicts whose keys are the fields of ``robohorizon_msgs`` messages (images as ``bytes``,
+float sequences as ``array.array``); ``ros/convert.py`` fills ROS messages from them and ``data/mcap_io.py`` hands
+them to mcap-ros2-support's dynamic encoder, so both carry the same bytes. Decoders read any object with the
+message's attributes: an rclpy message or an MCAP-decoded one. Every conversion is exact on a round trip; wrong
+shapes, dtypes or encodings raise ``ValueError`` naming the field, e.g.
+``"front: expected uint8 (H, W, 3) for rgb8, got float32 (64, 64, 3)"``.
+
+Observation layout: one ``sensor_msgs/Image`` per view of ``VIEW_NAMES`` (rgb8, frame_id = the view name), the
+header in frame ``world``, optional ``camera_info`` (one per view, plumb_bob, no distortion, P = [K | 0]), the joint
+state as float64, the task state as ``state_names`` / ``state_values``.
+
+EpisodeChunk: arrays flattened row-major (float32, stages int16). The message has no fields for ``seed``,
+``description`` and ``meta`` yet; until it does they travel as one JSON object in ``header.frame_id``
+(:data:`CHUNK_INFO_KEYS`), so a chunk round trip keeps every Episode field.
+"""
+
+from __future__ import annotations
+
+import array
+import json
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from robohorizon_nodes.data.episode import VIEW_NAMES, Episode
+
+WORLD_FRAME = "world"
+OBSERVATION_ENCODING = "rgb8"
+
+# encoding -> (dtype, channels); channels 0 means a 2-D image
+IMAGE_ENCODINGS: dict[str, tuple[np.dtype, int]] = {
+    "rgb8": (np.dtype(np.uint8), 3),
+    "bgr8": (np.dtype(np.uint8), 3),
+    "rgba8": (np.dtype(np.uint8), 4),
+    "mono8": (np.dtype(np.uint8), 0),
+    "mono16": (np.dtype(np.uint16), 0),
+    "16UC1": (np.dtype(np.uint16), 0),
+    "32FC1": (np.dtype(np.float32), 0),
+}
+
+CHUNK_INFO_KEYS = ("seed", "description", "meta")
+
+
+# ---- primitives -------------------------------------------------------------------------------------------------
+def stamp_fields(ns: int) -> dict:
+    return {"sec": int(ns // 1_000_000_000), "nanosec": int(ns % 1_000_000_000)}
+
+
+def stamp_ns(stamp: Any) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def float_sequence(values, typecode: str, field: str) -> array.array:
+    """``values`` as ``array.array`` of little-endian float32 (``"f"``) or float64 (``"d"``), flattened."""
+    arr = np.asarray(values)
+    if not np.issubdtype(arr.dtype, np.number) and arr.dtype != np.bool_:
+        raise ValueError(f"{field}: expected numbers, got dtype {arr.dtype}")
+    out = array.array(typecode)
+    out.frombytes(np.ascontiguousarray(arr, dtype="<f4" if typecode == "f" else "<f8").ravel().tobytes())
+    return out
+
+
+def as_array(values, dtype) -> np.ndarray:
+    """A read-only view of a message sequence (array.array / bytes share their buffer; lists are copied)."""
+    if isinstance(values, (array.array, bytes, bytearray, memoryview)):
+        return np.frombuffer(values, dtype=dtype)
+    return np.asarray(values, dtype=dtype)
+
+
+def _shape_text(channels: int) -> str:
+    return "(H, W)" if channels == 0 else f"(H, W, {channels})"
+
+
+# ---- images -----------------------------------------------------------------------------------------------------
+def image_fields(image: np.ndarray, encoding: str = OBSERVATION_ENCODING, field: str = "image",
+                 frame_id: str = "", stamp: int = 0) -> dict:
+    """A ``sensor_msgs/Image`` as fields; ``image`` (H, W[, C]) of the encoding's dtype."""
+    if encoding not in IMAGE_ENCODINGS:
+        raise ValueError(f"{field}: unsupported encoding {encoding!r}; supported: {sorted(IMAGE_ENCODINGS)}")
+    dtype, channels = IMAGE_ENCODINGS[encoding]
+    if not isinstance(image, np.ndarray):
+        raise ValueError(f"{field}: expected a numpy array, got {type(image).__name__}")
+    want_ndim = 2 if channels == 0 else 3
+    if image.dtype != dtype or image.ndim != want_ndim or (channels and image.shape[2] != channels):
+        raise ValueError(f"{field}: expected {dtype} {_shape_text(channels)} for {encoding}, "
+                         f"got {image.dtype} {image.shape}")
+    return {"header": {"stamp": stamp_fields(stamp), "frame_id": frame_id},
+            "height": int(image.shape[0]), "width": int(image.shape[1]), "encoding": encoding, "is_bigendian": 0,
+            "step": int(image.shape[1] * max(channels, 1) * dtype.itemsize),
+            "data": np.ascontiguousarray(image, dtype=dtype.newbyteorder("<")).tobytes()}
+
+
+def decode_image(msg: Any, field: str = "image") -> np.ndarray:
+    """Inverse of :func:`image_fields`: (H, W[, C]) array, a copy."""
+    if msg.encoding not in IMAGE_ENCODINGS:
+        raise ValueError(f"{field}: unsupported encoding {msg.encoding!r}; supported: {sorted(IMAGE_ENCODINGS)}")
+    dtype, channels = IMAGE_ENCODINGS[msg.encoding]
+    row = msg.width * max(channels, 1) * dtype.itemsize
+    if msg.step != row:
+        raise ValueError(f"{field}: step {msg.step} does not match width {msg.width} x {msg.encoding} ({row})")
+    expected = msg.height * row
+    if len(msg.data) != expected:
+        raise ValueError(f"{field}: {len(msg.data)} data bytes, expected {expected} for "
+                         f"{msg.height}x{msg.width} {msg.encoding}")
+    dt = dtype.newbyteorder(">" if msg.is_bigendian else "<")
+    flat = as_array(bytes(msg.data) if isinstance(msg.data, list) else msg.data, dt)
+    shape = (msg.height, msg.width) if channels == 0 else (msg.height, msg.width, channels)
+    return flat.reshape(shape).astype(dtype, copy=True)
+
+
+def camera_info_fields(k: np.ndarray, resolution: int, frame_id: str, stamp: int = 0) -> dict:
+    """A ``sensor_msgs/CameraInfo`` for a square, undistorted pinhole camera with intrinsics ``k`` (3, 3)."""
+    k = np.asarray(k, dtype=np.float64)
+    if k.shape != (3, 3):
+        raise ValueError(f"camera_info[{frame_id}]: intrinsics K must be 3x3, got {k.shape}")
+    p = np.zeros((3, 4))
+    p[:, :3] = k
+    return {"header": {"stamp": stamp_fields(stamp), "frame_id": frame_id},
+            "height": int(resolution), "width": int(resolution), "distortion_model": "plumb_bob",
+            "d": [0.0] * 5, "k": k.ravel().tolist(), "r": np.eye(3).ravel().tolist(), "p": p.ravel().tolist(),
+            "binning_x": 0, "binning_y": 0,
+            "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False}}
+
+
+# ---- observations -----------------------------------------------------------------------------------------------
+def observation_fields(
+    *,
+    images: Mapping[str, np.ndarray],
+    joint_names: Sequence[str],
+    joint_pos: np.ndarray,
+    joint_vel: np.ndarray,
+    gripper_opening_m: float,
+    gripper_open: bool,
+    state: Mapping[str, float],
+    episode_id: int,
+    step_id: int,
+    task: str,
+    done: bool = False,
+    success: bool = False,
+    status: str = "",
+    camera_k: Mapping[str, np.ndarray] | None = None,
+    stamp_ns: int = 0,
+) -> dict:
+    """A ``MultiViewObservation`` as fields; ``images`` maps each of VIEW_NAMES to (H, W, 3) uint8; no
+    ``camera_info`` when ``camera_k`` is None or empty."""
+    missing = [v for v in VIEW_NAMES if v not in images]
+    if missing:
+        raise ValueError(f"images: missing view(s) {missing}; expected {list(VIEW_NAMES)}")
+    joint_pos = np.asarray(joint_pos, dtype=np.float64)
+    joint_vel = np.asarray(joint_vel, dtype=np.float64)
+    if joint_pos.shape != (len(joint_names),) or joint_vel.shape != (len(joint_names),):
+        raise ValueError(f"joint_state: {len(joint_names)} names but positions {joint_pos.shape} "
+                         f"and velocities {joint_vel.shape}")
+    res = images[VIEW_NAMES[0]].shape[0]
+    fields = {"header": {"stamp": stamp_fields(stamp_ns), "frame_id": WORLD_FRAME},
+              "episode_id": int(episode_id), "step_id": int(step_id), "task": str(task)}
+    for view in VIEW_NAMES:
+        fields[view] = image_fields(images[view], OBSERVATION_ENCODING, field=view, frame_id=view, stamp=stamp_ns)
+    fields["camera_info"] = ([camera_info_fields(camera_k[v], res, v, stamp_ns) for v in VIEW_NAMES]
+                             if camera_k else [])
+    fields["joint_state"] = {"header": {"stamp": stamp_fields(stamp_ns), "frame_id": ""},
+                             "name": list(joint_names),
+                             "position": float_sequence(joint_pos, "d", "joint_state.position"),
+                             "velocity": float_sequence(joint_vel, "d", "joint_state.velocity"), "effort": []}
+    fields.update({
+        "gripper_opening_m": float(gripper_opening_m), "gripper_open": bool(gripper_open),
+        "state_names": list(state.keys()),
+        "state_values": float_sequence(np.fromiter(state.values(), dtype=np.float64, count=len(state)), "d",
+                                       "state_values"),
+        "done": bool(done), "success": bool(success), "status": str(status),
+    })
+    return fields
+
+
+def episode_step_observation_fields(ep: Episode, t: int, *, episode_id: int, joint_names: Sequence[str],
+                                    stamp_ns: int, camera_k: Mapping[str, np.ndarray] | None = None) -> dict:
+    """Step ``t`` of a stored episode as ``MultiViewObservation`` fields (done on its last step)."""
+    return observation_fields(
+        images={v: ep.images[t, i] for i, v in enumerate(ep.view_names)}, joint_names=joint_names,
+        joint_pos=ep.joint_pos[t], joint_vel=ep.joint_vel[t], gripper_opening_m=float(ep.gripper_opening_m[t]),
+        gripper_open=bool(ep.gripper_open[t] >= 0.5), state=ep.state_dict(t), episode_id=episode_id, step_id=t,
+        task=ep.task, done=t == len(ep) - 1, success=bool(ep.success[t]), camera_k=camera_k, stamp_ns=stamp_ns)
+
+
+def decode_observation(msg: Any) -> dict:
+    """Inverse of :func:`observation_fields`, plus ``images_array`` (V, H, W, 3) in VIEW_NAMES order."""
+    images = {view: decode_image(getattr(msg, view), field=view) for view in VIEW_NAMES}
+    shapes = {v: im.shape for v, im in images.items()}
+    if len(set(shapes.values())) != 1:
+        raise ValueError(f"images: views differ in shape {shapes}")
+    if len(msg.state_names) != len(msg.state_values):
+        raise ValueError(f"state_values: {len(msg.state_values)} values for {len(msg.state_names)} names")
+    return {
+        "images": images,
+        "images_array": np.stack([images[v] for v in VIEW_NAMES]),
+        "joint_names": list(msg.joint_state.name),
+        "joint_pos": as_array(msg.joint_state.position, np.float64),
+        "joint_vel": as_array(msg.joint_state.velocity, np.float64),
+        "gripper_opening_m": float(msg.gripper_opening_m),
+        "gripper_open": bool(msg.gripper_open),
+        "state": dict(zip(msg.state_names, as_array(msg.state_values, np.float64).tolist())),
+        "episode_id": int(msg.episode_id),
+        "step_id": int(msg.step_id),
+        "task": msg.task,
+        "done": bool(msg.done),
+        "success": bool(msg.success),
+        "status": msg.status,
+        "camera_k": {info.header.frame_id: np.asarray(info.k, dtype=np.float64).reshape(3, 3)
+                     for info in msg.camera_info},
+        "stamp_ns": stamp_ns(msg.header.stamp),
+    }
+
+
+# ---- actions ----------------------------------------------------------------------------------------------------
+def action_fields(action: np.ndarray, *, episode_id: int, step_id: int, yaw_delta_rad: float = 0.0,
+                  stamp_ns: int = 0) -> dict:
+    """``action`` = (dx_m, dy_m, dz_m, gripper) with gripper >= 0.5 meaning open, as ``Action`` fields."""
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape != (4,):
+        raise ValueError(f"action: expected shape (4,) = (dx_m, dy_m, dz_m, gripper), got {a.shape}")
+    return {"header": {"stamp": stamp_fields(stamp_ns), "frame_id": WORLD_FRAME},
+            "episode_id": int(episode_id), "step_id": int(step_id),
+            "ee_delta_m": {"x": float(a[0]), "y": float(a[1]), "z": float(a[2])},
+            "yaw_delta_rad": float(yaw_delta_rad), "gripper_open": bool(a[3] >= 0.5)}
+
+
+def decode_action(msg: Any) -> np.ndarray:
+    """(4,) float64 (dx_m, dy_m, dz_m, 1 open / 0 closed)."""
+    d = msg.ee_delta_m
+    return np.array([d.x, d.y, d.z, 1.0 if msg.gripper_open else 0.0], dtype=np.float64)
+
+
+# ---- episode chunks ---------------------------------------------------------------------------------------------
+def episode_chunk_fields(ep: Episode, *, actor_id: str, episode_id: int, chunk_index: int = 0,
+                         last_chunk: bool = True) -> dict:
+    """A whole episode as ``EpisodeChunk`` fields (seed, description, meta as JSON in ``header.frame_id``)."""
+    info = json.dumps({"seed": int(ep.seed), "description": ep.description, "meta": ep.meta}, sort_keys=True)
+    return {
+        "header": {"stamp": stamp_fields(0), "frame_id": info},
+        "actor_id": str(actor_id), "episode_id": int(episode_id), "chunk_index": int(chunk_index),
+        "last_chunk": bool(last_chunk), "task": ep.task, "num_steps": len(ep), "resolution": ep.resolution,
+        "view_names": list(ep.view_names), "images": np.ascontiguousarray(ep.images).tobytes(),
+        "joint_dim": int(ep.joint_pos.shape[1]),
+        "joint_pos": float_sequence(ep.joint_pos, "f", "joint_pos"),
+        "joint_vel": float_sequence(ep.joint_vel, "f", "joint_vel"),
+        "gripper_open": float_sequence(ep.gripper_open, "f", "gripper_open"),
+        "gripper_opening_m": float_sequence(ep.gripper_opening_m, "f", "gripper_opening_m"),
+        "action_dim": int(ep.action.shape[1]), "actions": float_sequence(ep.action, "f", "actions"),
+        "rewards": float_sequence(ep.reward, "f", "rewards"),
+        "stages": array.array("h", np.ascontiguousarray(ep.stage, dtype="<i2").tobytes()),
+        "success": [bool(s) for s in ep.success],
+        "state_names": list(ep.state_names), "state_values": float_sequence(ep.state, "f", "state_values"),
+    }
+
+
+def decode_episode_chunk(msg: Any) -> Episode:
+    """Inverse of :func:`episode_chunk_fields`; a chunk without the JSON info gets seed -1, no description."""
+    t, v, r = int(msg.num_steps), len(msg.view_names), int(msg.resolution)
+    images = as_array(msg.images, np.uint8)
+    if images.size != t * v * r * r * 3:
+        raise ValueError(f"images: {images.size} bytes, expected {t}x{v}x{r}x{r}x3")
+    try:
+        info = json.loads(msg.header.frame_id) if msg.header.frame_id else {}
+    except json.JSONDecodeError:
+        raise ValueError(f"header.frame_id: expected the chunk's JSON info {CHUNK_INFO_KEYS}, "
+                         f"got {msg.header.frame_id[:60]!r}") from None
+
+    def column(field: str, cols: int | None, dtype=np.float32) -> np.ndarray:
+        a = as_array(getattr(msg, field), dtype)
+        want = t * cols if cols is not None else t
+        if a.size != want:
+            raise ValueError(f"{field}: {a.size} values, expected {want}")
+        return a.reshape((t, cols) if cols is not None else (t,)).copy()
+
+    return Episode(
+        task=msg.task, seed=int(info.get("seed", -1)), images=images.reshape(t, v, r, r, 3).copy(),
+        joint_pos=column("joint_pos", msg.joint_dim), joint_vel=column("joint_vel", msg.joint_dim),
+        gripper_open=column("gripper_open", None), gripper_opening_m=column("gripper_opening_m", None),
+        action=column("actions", msg.action_dim), state=column("state_values", len(msg.state_names)),
+        reward=column("rewards", None), stage=column("stages", None, np.dtype("<i2")).astype(np.int16),
+        success=np.asarray(list(msg.success), dtype=np.bool_), state_names=tuple(msg.state_names),
+        view_names=tuple(msg.view_names), description=info.get("description", ""), meta=info.get("meta", {}),
+    )

@@ -1,0 +1,31 @@
+"""Names of the graph's topics, services and message types, in one place (no ROS import: MCAP writing uses them too).
+
+Topic names are relative: nodes live in the namespace ``/robohorizon`` by default (so ``observation`` resolves to
+``/robohorizon/observation``); a namespaced sim+actor pair (``--ros-args -r __ns:=/robohorizon/pair3``) gets its
+own lock-step topics without code changes. Services named ``~/x`` are private to their node
+(``/robohorizon/reward_node/generate``).
+"""
+
+from __future__ import annotations
+
+DEFAULT_NAMESPACE = "/robohorizon"
+
+OBSERVATION_TOPIC = "observation"     # MultiViewObservation, sim/playback -> actor, reward, recorder
+ACTION_TOPIC = "action"               # Action, actor -> sim/playback
+REWARD_TOPIC = "reward"               # StepReward, reward_node -> recorder, replay
+EPISODE_TOPIC = "episode"             # EpisodeChunk, actor -> replay
+POLICY_TOPIC = "policy"               # PolicyWeights, learner -> actors (latched)
+
+RESET_SERVICE = "reset"                           # Reset, on the sim / playback driver
+GENERATE_REWARD_SERVICE = "~/generate"            # GenerateReward, on reward_node
+SEGMENT_KEYFRAMES_SERVICE = "~/segment"           # SegmentKeyframes, on keyframe_node
+
+OBSERVATION_TYPE = "robohorizon_msgs/msg/MultiViewObservation"
+ACTION_TYPE = "robohorizon_msgs/msg/Action"
+REWARD_TYPE = "robohorizon_msgs/msg/StepReward"
+EPISODE_CHUNK_TYPE = "robohorizon_msgs/msg/EpisodeChunk"
+
+
+def absolute(name: str, namespace: str = DEFAULT_NAMESPACE) -> str:
+    """``"observation"`` -> ``"/robohorizon/observation"`` (what a recording or ``ros2 topic`` shows)."""
+    return name if name.startswith("/") else f"{namespace.rstrip('/')}/{name}"
