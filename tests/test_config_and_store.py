@@ -57,13 +57,16 @@ def test_command_line_override_parses_yaml_values():
         parse_override("resolution")
 
 
-def episode(steps=4, seed=0, res=8):
+def episode(steps=4, seed=0, res=8, task="phone_on_base"):
+    """Every field distinct from its default: random proprioception, rewards and stages, meta set."""
     rng = np.random.default_rng(seed)
-    b = EpisodeBuilder("phone_on_base", seed, ("phone.x",), description="put the phone on the base")
+    b = EpisodeBuilder(task, seed, ("phone.x", "grasped.phone"), description="put the phone on the base",
+                       meta={"expert": "waypoints", "attempt": seed, "limits_m": [0.01, -0.0]})
     for t in range(steps):
-        b.add(images=rng.integers(0, 256, (4, res, res, 3), dtype=np.uint8), joint_pos=np.zeros(9),
-              joint_vel=np.zeros(9), gripper_open=1.0, gripper_opening_m=0.08, state=[t * 0.1],
-              action=[0.0, 0.0, 0.01, 1.0], stage=min(t, 2), success=t == steps - 1)
+        b.add(images=rng.integers(0, 256, (4, res, res, 3), dtype=np.uint8), joint_pos=rng.normal(size=9),
+              joint_vel=rng.normal(size=9), gripper_open=float(t < 2), gripper_opening_m=rng.uniform(0, 0.08),
+              state=[t * 0.1, rng.normal()], action=rng.normal(size=4), reward=rng.normal(), stage=min(t, 2),
+              success=t == steps - 1)
     return b.build()
 
 
@@ -80,6 +83,50 @@ def test_store_round_trip_and_documented_meta(tmp_path):
     assert info["num_episodes"] == 2 and info["num_steps"] == 10 and info["fields"]["images"]["dtype"] == "uint8"
     with np.load(tmp_path / "s/episodes/episode_000000.npz") as z:  # readable without our code
         assert z["images"].shape == (4, 4, 8, 8, 3)
+
+
+def test_store_round_trip_keeps_every_episode_field(tmp_path):
+    """append + load from a freshly opened store gives back every field: arrays bit for bit (rewards and stages
+    included), task, seed, names, description, meta."""
+    eps = [episode(seed=1), episode(steps=6, seed=2, task="stack_wine")]
+    store = EpisodeStore(tmp_path / "s")
+    for ep in eps:
+        store.append(ep)
+    again = EpisodeStore(tmp_path / "s", create=False)
+    for i, ep in enumerate(eps):
+        assert np.any(ep.reward != 0) and len(set(ep.stage.tolist())) > 1  # the fixture really sets them
+        assert again.load(i).differences(ep) == []
+    light = again.load(1, with_images=False)
+    assert light.differences(eps[1]) == ["images"]
+
+
+def test_episodes_of_gives_a_tasks_episodes_in_append_order(tmp_path):
+    store = EpisodeStore(tmp_path / "s")
+    for seed, task in enumerate(["phone_on_base", "stack_wine", "phone_on_base", "phone_on_base"]):
+        store.append(episode(seed=seed, task=task))
+    assert [ep.seed for ep in store.episodes_of("phone_on_base")] == [0, 2, 3]
+    assert [ep.seed for ep in store.episodes_of("phone_on_base", limit=2)] == [0, 2]
+    assert [ep.seed for ep in store.episodes_of("stack_wine", with_images=False)] == [1]
+    assert store.episodes_of("put_item_in_drawer") == [] and store.tasks() == ["phone_on_base", "stack_wine"]
+
+
+def test_reward_labels_written_into_the_store_survive_reopening(tmp_path):
+    store = EpisodeStore(tmp_path / "s")
+    eps = [episode(seed=1), episode(seed=2)]
+    for ep in eps:
+        store.append(ep)
+    reward, stage = np.linspace(0, 1, 4).astype(np.float32), np.array([0, 0, 1, 2], np.int16)
+    store.write_reward_labels(1, reward, stage, {"program_sha256": "ab12", "backend": "offline"})
+    again = EpisodeStore(tmp_path / "s", create=False)
+    back = again.load(1)
+    assert back.reward.tobytes() == reward.tobytes() and back.stage.tobytes() == stage.tobytes()
+    assert back.reward_labels == {"program_sha256": "ab12", "backend": "offline", "sim_stage": [0, 1, 2, 2]}
+    assert back.differences(eps[1]) == ["reward", "stage", "meta"]
+    assert again.load(0).differences(eps[0]) == [] and again.load(0).reward_labels is None
+    store.write_reward_labels(1, reward, stage[::-1].copy(), {"program_sha256": "cd34"})  # relabel: sim kept
+    assert EpisodeStore(tmp_path / "s", create=False).load(1).reward_labels["sim_stage"] == [0, 1, 2, 2]
+    with pytest.raises(ValueError, match="Episode.reward: has 3 steps"):
+        store.write_reward_labels(0, reward[:3], stage[:3], {})
 
 
 def test_torn_index_line_from_a_crash_loses_only_that_episode(tmp_path):

@@ -1,6 +1,7 @@
 """Keyframes and KMV-MAE pretraining on real expert demos from the PyBullet simulator."""
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -9,7 +10,9 @@ import torch
 from robohorizon_nodes.config import load_section
 from robohorizon_nodes.data.episode_store import EpisodeStore
 from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
-from robohorizon_nodes.sense.pretrain import CHECKPOINT, build_pretrainer, load_pretrained
+from robohorizon_nodes.sense.pretrain import CHECKPOINT, load_pretrained
+from robohorizon_nodes.sense.pretrain_data import build_pretrainer
+from robohorizon_nodes.sense.report import PretrainReport
 
 torch.set_num_threads(1)
 
@@ -90,7 +93,7 @@ def test_pretraining_resumes_bit_identically_and_writes_its_outputs(demo_store, 
     tail = [second.train_step()["loss"] for _ in range(2)]
     assert head + tail == straight
 
-    result = second.train(cfg.steps, progress=False)
+    result = second.train(cfg.steps, progress=False, reporter=PretrainReport(second))
     run = tmp_path / "resumed"
     assert (run / CHECKPOINT).is_file() and list((run / "tb").iterdir())
     assert (run / "images" / "step_000006.png").is_file()
@@ -111,16 +114,31 @@ def test_control_batch_fraction_picks_control_batches_at_that_rate(demo_store, t
     assert [never.train_step()["control_batch"] for _ in range(3)] == [0.0] * 3
     assert [always.train_step()["control_batch"] for _ in range(3)] == [1.0] * 3
     # evaluation in the control setting scores every held-out frame, one at a time, and reports every view
-    result = always.evaluate(front_only=True)
+    result = PretrainReport(always).evaluate(front_only=True)
     assert result["masks"] == "front_only" and len(result["recon_mse_per_view"]) == 4
     assert np.isfinite(result["recon_mse"])
 
 
-def test_rewards_come_from_the_gated_reward_program(demo_store, tmp_path):
-    trainer = build_pretrainer(_cfg(reward_source="auto"), [str(demo_store)], [SHORT], tmp_path / "run")
-    assert "recognize gated offline program" in trainer.reward_source_used
+def test_rewards_come_from_the_labels_the_reward_step_wrote_into_the_store(demo_store, tmp_path, capsys):
+    """run.sh's order: `robohorizon reward --demos DIR` labels the store, then pretraining trains on those labels;
+    before that step, pretraining refuses and says which step to run."""
+    from robohorizon_nodes.cli.main import main
+    from robohorizon_nodes.recognize.label import gated_offline_program, label_episodes
+
+    store_dir = tmp_path / "demos"
+    shutil.copytree(demo_store, store_dir)
+    with pytest.raises(ValueError, match=f"run `robohorizon reward --task {SHORT} --demos DIR`"):
+        build_pretrainer(_cfg(reward_source="auto"), [str(store_dir)], [SHORT], tmp_path / "run")
+    assert main(["reward", "--task", SHORT, "--demos", str(store_dir), "--no-progress"]) == 0
+    assert f"labels: rewards and stages of 2 {SHORT} episode(s) written into {store_dir}" in capsys.readouterr().out
+    trainer = build_pretrainer(_cfg(reward_source="auto"), [str(store_dir)], [SHORT], tmp_path / "run")
+    assert "store reward labels" in trainer.reward_source_used
+    stored = EpisodeStore(store_dir, create=False).episodes_of(SHORT, with_images=False)
+    expected = label_episodes(stored, gated_offline_program(SHORT, demos=stored))
+    for ep, (reward, stage) in zip(stored, expected):
+        assert np.array_equal(ep.reward, reward) and np.array_equal(ep.stage, stage)
     rewards = trainer.train_data.rewards[0]
-    assert rewards[-1] > rewards[0]  # the staged dense reward grows over an expert demo
+    assert np.array_equal(rewards, expected[0][0]) and rewards[-1] > rewards[0]  # grows over an expert demo
 
 
 @pytest.mark.parametrize("ablation", ["mvmae", "mwm", "fixed_clip"])
@@ -133,5 +151,6 @@ def test_ablation_presets_train_with_the_same_code(ablation, demo_store, tmp_pat
     trainer = build_pretrainer(cfg, [str(demo_store)], [SHORT], tmp_path / ablation)
     losses = [trainer.train_step()["loss"] for _ in range(2)]
     assert all(np.isfinite(losses))
-    assert trainer.write_grid(tmp_path / ablation / "grid.png").is_file()
-    assert np.isfinite(trainer.evaluate()["recon_mse"])
+    report = PretrainReport(trainer)
+    assert report.write_grid(tmp_path / ablation / "grid.png").is_file()
+    assert np.isfinite(report.evaluate()["recon_mse"])

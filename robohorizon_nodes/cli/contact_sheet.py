@@ -50,14 +50,11 @@ def run(args: argparse.Namespace) -> int:
     from robohorizon_nodes.config import load_section
     from robohorizon_nodes.sim.env import rollout_expert
     from robohorizon_nodes.sim.scene import Scene
-    from robohorizon_nodes.sim.tasks import TASKS
+    from robohorizon_nodes.sim.tasks import TASKS, task_class
 
     names = list(TASKS) if args.all else args.task
-    unknown = [n for n in names if n not in TASKS]
-    if unknown:
-        print(f"robohorizon contact-sheet: unknown task(s) {', '.join(unknown)}; known: {', '.join(TASKS)}",
-              file=sys.stderr)
-        return 2
+    for name in names:
+        task_class(name)  # an unknown name: exit 2 in cli.main, before any rendering
     if not args.out.lower().endswith(".png"):
         print("robohorizon contact-sheet: --out must end in .png", file=sys.stderr)
         return 2

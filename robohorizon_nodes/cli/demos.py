@@ -37,11 +37,9 @@ def run(args: argparse.Namespace) -> int:
     from robohorizon_nodes.sim.env import rollout_expert
     from robohorizon_nodes.sim.robot import JOINT_NAMES
     from robohorizon_nodes.sim.scene import Scene
-    from robohorizon_nodes.sim.tasks import TASKS
+    from robohorizon_nodes.sim.tasks import task_class
 
-    if args.task not in TASKS:
-        print(f"robohorizon demos: unknown task {args.task!r}; known: {', '.join(TASKS)}", file=sys.stderr)
-        return 2
+    task_class(args.task)  # an unknown name: exit 2 in cli.main
     if args.num < 1:
         print("robohorizon demos: --num must be at least 1", file=sys.stderr)
         return 2

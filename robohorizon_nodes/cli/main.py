@@ -58,10 +58,11 @@ def main(argv: list[str] | None = None) -> int:
     module.add_arguments(verb_parser)
     args = verb_parser.parse_args(rest)
     from robohorizon_nodes.config import ConfigError
+    from robohorizon_nodes.sim.tasks import UnknownTaskError
 
     try:
         return int(module.run(args) or 0)
-    except ConfigError as exc:  # a bad config file or override: one line, no traceback, usage error
+    except (ConfigError, UnknownTaskError) as exc:  # bad config, override or task name: one line, usage error
         print(f"robohorizon {verb}: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -1,5 +1,8 @@
 """Pretrain the KMV-MAE multi-view representation on stored expert demos (paper §3.3).
 
+Rewards come from the demo store's reward labels: run `robohorizon reward --task T --demos DIR` first (it writes
+them; launch_scripts/run.sh does), or pass --set reward_source=episode to use the stored reward column as it is.
+
 Example:
     robohorizon pretrain --task phone_on_base --task put_item_in_drawer --demos data/demos \\
         --preset cpu --out runs/kmv_mae --steps 2000
@@ -75,7 +78,8 @@ def run(args: argparse.Namespace) -> int:
 
     import torch  # noqa: PLC0415
 
-    from robohorizon_nodes.sense.pretrain import build_pretrainer  # noqa: PLC0415
+    from robohorizon_nodes.sense.pretrain_data import build_pretrainer  # noqa: PLC0415
+    from robohorizon_nodes.sense.report import PretrainReport  # noqa: PLC0415
 
     if cfg.threads > 0:
         torch.set_num_threads(cfg.threads)
@@ -83,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
         trainer = build_pretrainer(cfg, args.demos, args.task, out)
         if args.eval_only:
             trainer.restore()
-            print(json.dumps(trainer.report()))
+            print(json.dumps(PretrainReport(trainer).report()))
             return 0
         if args.resume and trainer.restore():
             print(f"resumed {out} at step {trainer.step}", file=sys.stderr)
@@ -95,6 +99,6 @@ def run(args: argparse.Namespace) -> int:
     print(f"training on {len(trainer.train_data.episodes)} demos ({len(trainer.train_data.horizons)} key-horizons), "
           f"holding out {len(trainer.held_data.episodes)}; rewards from {trainer.reward_source_used}",
           file=sys.stderr)
-    result = trainer.train(cfg.steps, progress=not args.no_progress)
+    result = trainer.train(cfg.steps, progress=not args.no_progress, reporter=PretrainReport(trainer))
     print(json.dumps(result))
     return 0

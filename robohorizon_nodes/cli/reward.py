@@ -9,6 +9,9 @@ Prints the Stage-1 plan, the Stage-2 program and the gate report (one line per a
 --check runs the accepted program over the demos and plots reward per step with the keyframes
 (sense.keyframes, the ARM/PerAct heuristic) and the ground-truth stage changes (the episode's stage column)
 marked. Network answers are cached (config/recognize.yaml: cache_dir); a cached run needs no network.
+With --demos DIR, the accepted program's rewards and stages for every episode of the task are written into
+that store (meta["reward_labels"] records the program; the simulator's stages are kept there as sim_stage):
+`robohorizon pretrain` trains its reward head on these labels, so run this step before it.
 Exit status: 0 accepted, 1 no program passed the gate, 2 bad input.
 """
 
@@ -37,7 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override any recognize config value, e.g. --set cpu_seconds=10 (repeatable)")
     parser.add_argument("--demos", default=None, metavar="DIR",
-                        help="episode store with expert demos of the task (default: record --num-demos fresh ones)")
+                        help="episode store with expert demos of the task (default: record --num-demos fresh ones); "
+                             "once a program passes the gate, the rewards and stages it gives every episode of the "
+                             "task are written into this store (what `robohorizon pretrain` trains on)"),
     parser.add_argument("--num-demos", type=int, default=None, metavar="N",
                         help="demos to gate on: the first N of --demos, or N freshly recorded (default: all / 2)")
     parser.add_argument("--check", action="store_true",
@@ -63,10 +68,9 @@ def _load_demos(args, cfg, spec) -> list:
             store = EpisodeStore(args.demos, create=False)
         except EpisodeStoreError as exc:
             raise ValueError(str(exc)) from None
-        rows = [r["index"] for r in store.index if r["task"] == spec.name]
+        rows = store.indices_of(spec.name)[: args.num_demos]
         if not rows:
             raise ValueError(f"{args.demos} holds no episodes of {spec.name}")
-        rows = rows[: args.num_demos] if args.num_demos else rows
         return [store.load(i, with_images=False)
                 for i in tqdm(rows, desc="load demos", unit="demo", disable=args.no_progress)]
     from robohorizon_nodes.recognize.label import record_gate_demos
@@ -105,7 +109,8 @@ def plot_check(episodes, labels, num_stages: int, title: str, out: Path) -> None
         keyframes, kf_label = _keyframes(ep)
         for i, k in enumerate(keyframes):
             ax.axvline(k, color="tab:orange", ls="--", lw=1, label=kf_label if i == 0 else None)
-        changes = np.flatnonzero(np.diff(ep.stage) > 0) + 1
+        truth = np.asarray(ep.reward_labels["sim_stage"]) if ep.reward_labels else ep.stage  # the simulator's
+        changes = np.flatnonzero(np.diff(truth) > 0) + 1
         for i, t in enumerate(changes):
             ax.axvline(t, color="tab:green", ls="-", lw=2, alpha=0.5,
                        label="true stage change (episode.stage)" if i == 0 else None)
@@ -125,14 +130,29 @@ def plot_check(episodes, labels, num_stages: int, title: str, out: Path) -> None
     plt.close(fig)
 
 
+def write_store_labels(store_dir: str, task: str, result, cfg) -> int:
+    """Label every ``task`` episode of the store with the accepted program and write the labels into it (what
+    ``robohorizon pretrain`` trains its reward head on); returns the number of episodes labelled."""
+    from robohorizon_nodes.data.episode_store import EpisodeStore
+    from robohorizon_nodes.recognize.label import label_episodes
+
+    store = EpisodeStore(store_dir, create=False)
+    rows = store.indices_of(task)
+    labels = label_episodes([store.load(i, with_images=False) for i in rows], result.program, cfg)
+    provenance = {"program_sha256": result.program.sha256, "backend": result.report.backend,
+                  "model": result.report.model, "written_by": "robohorizon reward"}
+    for i, (rewards, stages) in zip(rows, labels):
+        store.write_reward_labels(i, rewards, stages, provenance)
+    return len(rows)
+
+
 def run(args: argparse.Namespace) -> int:
     from robohorizon_nodes.config import ConfigError, load_section, parse_override
     from robohorizon_nodes.recognize.label import RewardProgramError, label_episodes
     from robohorizon_nodes.recognize.service import RewardService, save_generation
-    from robohorizon_nodes.sim.tasks import TASKS, make_task
+    from robohorizon_nodes.sim.tasks import make_task
 
-    if args.task not in TASKS:
-        return _fail(f"unknown task {args.task!r}; known: {', '.join(TASKS)}")
+    spec = make_task(args.task).spec  # an unknown name: exit 2 in cli.main
     overrides = {}
     try:
         overrides.update(dict(parse_override(s) for s in args.set))
@@ -145,7 +165,6 @@ def run(args: argparse.Namespace) -> int:
         return _fail(str(exc))
     if args.num_demos is not None and args.num_demos < 1:
         return _fail("--num-demos must be at least 1")
-    spec = make_task(args.task).spec
     try:
         demos = _load_demos(args, cfg, spec)
     except ValueError as exc:
@@ -171,6 +190,13 @@ def run(args: argparse.Namespace) -> int:
     if not result.ok:
         print(f"robohorizon reward: no program for {spec.name} passed the gate", file=sys.stderr)
         return 1
+    if args.demos:
+        try:
+            count = write_store_labels(args.demos, spec.name, result, cfg)
+        except RewardProgramError as exc:
+            print(f"robohorizon reward: {exc}", file=sys.stderr)
+            return 1
+        print(f"labels: rewards and stages of {count} {spec.name} episode(s) written into {args.demos}")
     if args.check:
         try:
             labels = label_episodes(demos, result.program, cfg)

@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,14 +22,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from robohorizon_nodes.sim.tasks import TASKS
+    from robohorizon_nodes.sim.tasks import TASKS, task_class
 
-    names = args.task or list(TASKS)
-    unknown = [n for n in names if n not in TASKS]
-    if unknown:
-        print(f"robohorizon tasks: unknown task(s) {', '.join(unknown)}; known: {', '.join(TASKS)}", file=sys.stderr)
-        return 2
-    specs = [TASKS[n].spec for n in names]
+    specs = [task_class(n).spec for n in args.task or list(TASKS)]  # an unknown name: exit 2 in cli.main
     if args.json:
         print(json.dumps([dataclasses.asdict(s) for s in specs], indent=2))
         return 0

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 VIEW_NAMES = ("front", "left_shoulder", "right_shoulder", "wrist")
+REWARD_LABELS_KEY = "reward_labels"  # meta key written by EpisodeStore.write_reward_labels
 
 _ARRAY_FIELDS = {
     "images": (np.uint8, 5),
@@ -105,6 +106,22 @@ class Episode:
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {name: getattr(self, name) for name in _ARRAY_FIELDS}
+
+    def differences(self, other: "Episode") -> list[str]:
+        """Names of the fields in which ``other`` differs: arrays bit for bit (dtype, shape, bytes: NaN payloads
+        and -0.0 count), the rest by value and type. ``[]`` means identical."""
+        diff = [name for name, arr in self.arrays().items()
+                if not (getattr(other, name).dtype == arr.dtype and getattr(other, name).shape == arr.shape
+                        and getattr(other, name).tobytes() == arr.tobytes())]
+        return diff + [name for name in ("task", "seed", "state_names", "view_names", "description", "meta")
+                       if getattr(other, name) != getattr(self, name)
+                       or type(getattr(other, name)) is not type(getattr(self, name))]
+
+    @property
+    def reward_labels(self) -> dict | None:
+        """Where ``reward`` / ``stage`` came from when a reward program labelled them (``meta["reward_labels"]``:
+        program sha256, backend, ...), else None (rewards as recorded, stages from the simulator)."""
+        return self.meta.get(REWARD_LABELS_KEY)
 
 
 class EpisodeBuilder:

@@ -4,25 +4,27 @@ Layout (format version 1)::
 
     DIR/meta/info.json        format version, field dtypes and shapes, view names, resolution, episode count
     DIR/meta/episodes.jsonl   one JSON line per episode: index, file, task, seed, length, success, description,
-                              state_names
+                              state_names, view_names, meta (``meta["reward_labels"]``: which reward program
+                              wrote the episode's ``reward`` / ``stage``, see :meth:`EpisodeStore.write_reward_labels`)
     DIR/episodes/episode_000000.npz   one uncompressed ``.npz`` per episode (the chunk), arrays as in
                               :mod:`robohorizon_nodes.data.episode` (images uint8 (T, V, H, W, 3), ...)
 
 Every file is written to a temporary name and renamed into place, and an episode is listed in
 ``episodes.jsonl`` only after its ``.npz`` is complete, so a crash never leaves a listed, half-written
-episode. Reading another tool's data: ``np.load("DIR/episodes/episode_000000.npz")``.
+episode. Relabelling rewrites an episode's ``.npz`` and then the whole index, each atomically. Reading another tool's data: ``np.load("DIR/episodes/episode_000000.npz")``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from pathlib import Path
-from typing import Iterator
+from typing import Any, Iterator, Mapping
 
 import numpy as np
 
-from robohorizon_nodes.data.episode import _ARRAY_FIELDS, Episode
+from robohorizon_nodes.data.episode import _ARRAY_FIELDS, REWARD_LABELS_KEY, Episode
 
 FORMAT_VERSION = 1
 
@@ -102,6 +104,18 @@ class EpisodeStore:
         for i in range(len(self)):
             yield self.load(i)
 
+    def indices_of(self, task: str) -> list[int]:
+        """Store indices of ``task``'s episodes, in the order they were appended."""
+        return [int(row["index"]) for row in self._index if row["task"] == task]
+
+    def episodes_of(self, task: str, limit: int | None = None, with_images: bool = True) -> list[Episode]:
+        """The first ``limit`` (default all) episodes of ``task``, in append order; ``[]`` if there are none."""
+        return [self.load(i, with_images) for i in self.indices_of(task)[:limit]]
+
+    def tasks(self) -> list[str]:
+        """Tasks with at least one episode, sorted."""
+        return sorted({row["task"] for row in self._index})
+
     # ---- writing -------------------------------------------------------------------------------------------
     def append(self, episode: Episode) -> int:
         """Write ``episode`` and return its index."""
@@ -126,6 +140,23 @@ class EpisodeStore:
         self._index.append(row)
         self._write_info(episode)
         return i
+
+    def write_reward_labels(self, i: int, reward: np.ndarray, stage: np.ndarray,
+                            provenance: Mapping[str, Any]) -> None:
+        """Replace episode ``i``'s ``reward`` (T,) float32 and ``stage`` (T,) int16 with a reward program's labels and
+        record ``provenance`` (e.g. program sha256, backend) as ``meta["reward_labels"]``, with the simulator's own
+        stages (before any labelling) kept there as ``sim_stage`` (a list of ints)."""
+        episode = self.load(i)
+        prior = episode.reward_labels
+        sim_stage = prior["sim_stage"] if prior and "sim_stage" in prior else episode.stage.tolist()
+        labelled = dataclasses.replace(
+            episode, reward=np.asarray(reward, np.float32), stage=np.asarray(stage, np.int16),
+            meta={**episode.meta, REWARD_LABELS_KEY: {**provenance, "sim_stage": sim_stage}})  # validates lengths and dtypes
+        row = self._index[i]
+        _atomic_write_bytes(self.episode_dir / row["file"], lambda f: np.savez(f, **labelled.arrays()))
+        self._index[i] = {**row, "meta": labelled.meta}
+        payload = "".join(json.dumps(r) + "\n" for r in self._index).encode()
+        _atomic_write_bytes(self.meta_dir / "episodes.jsonl", lambda f: f.write(payload))
 
     def _write_info(self, episode: Episode) -> None:
         fields = {name: {"dtype": str(arr.dtype), "shape_per_step": list(arr.shape[1:])}

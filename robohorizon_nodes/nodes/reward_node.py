@@ -57,18 +57,20 @@ class RewardNode(Node):
             from robohorizon_nodes.data.episode_store import EpisodeStore
 
             store = EpisodeStore(self.demo_store, create=False)
-            rows = [r["index"] for r in store.index if r["task"] == task][:count]
-            if rows:
-                return [store.load(i) for i in rows]
+            demos = store.episodes_of(task, limit=count)
+            if demos:
+                return demos
         from robohorizon_nodes.recognize.label import record_gate_demos
 
         return record_gate_demos(task, count, self.cfg.demo_resolution_px)
 
     def on_generate(self, request: GenerateReward.Request, response: GenerateReward.Response):
-        from robohorizon_nodes.sim.tasks import TASKS, make_task
+        from robohorizon_nodes.sim.tasks import UnknownTaskError, make_task
 
-        if request.task not in TASKS:
-            response.ok, response.message = False, f"unknown task {request.task!r}; known: {', '.join(TASKS)}"
+        try:
+            spec = make_task(request.task).spec
+        except UnknownTaskError as exc:
+            response.ok, response.message = False, str(exc)
             return response
         overrides = {k: v for k, v in (("backend", request.backend), ("model", request.model),
                                        ("base_url", request.base_url),
@@ -78,7 +80,6 @@ class RewardNode(Node):
         except ConfigError as exc:
             response.ok, response.message = False, str(exc)
             return response
-        spec = make_task(request.task).spec
         result = RewardService(cfg).generate(spec, self._demos(spec.name, self.num_demos or cfg.gate_demos))
         saved = save_generation(result, self.run_dir)
         report = result.report

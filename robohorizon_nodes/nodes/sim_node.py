@@ -30,9 +30,9 @@ class SimNode(LockstepDriverNode):
         p = {name: self.declare_parameter(name, default).value for name, default in PARAMETERS.items()}
 
         from robohorizon_nodes.sim.scene import Scene  # pybullet only when the node really starts
-        from robohorizon_nodes.sim.tasks import TASKS
+        from robohorizon_nodes.sim.tasks import task_class
 
-        self._tasks = TASKS
+        self._task_class = task_class
         self.cfg = load_section("sim", preset=p["preset"],
                                 overrides={"resolution": p["resolution"]} if p["resolution"] else {})
         self.gate.max_delta_m, self.gate.max_yaw_delta_rad = self.cfg.max_delta_m, self.cfg.max_yaw_delta_rad
@@ -48,8 +48,8 @@ class SimNode(LockstepDriverNode):
             self.publish_observation(self.reset_episode(self.task, int(p["seed"]))[0])
 
     def validate_reset(self, task: str) -> None:
-        if task and task not in self._tasks:
-            raise ValueError(f"unknown task {task!r}; known: {sorted(self._tasks)}")
+        if task:
+            self._task_class(task)  # UnknownTaskError (a ValueError) names the known tasks
 
     def _message(self, obs) -> MultiViewObservation:
         return convert.observation_to_msg(

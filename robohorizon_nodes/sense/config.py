@@ -58,7 +58,7 @@ class SenseConfig:
     log_every: int = 25
     image_every: int = 250
     checkpoint_every: int = 250
-    reward_source: str = "auto"  # auto (recognize.label, else reward, else stage) | episode
+    reward_source: str = "auto"  # auto: the store's reward labels (`robohorizon reward` first) | episode
 
     @property
     def tokens_per_side(self) -> int:

@@ -36,7 +36,19 @@ def task_names() -> list[str]:
     return list(TASKS)
 
 
-def make_task(name: str) -> Task:
+class UnknownTaskError(ValueError, KeyError):
+    """A task name the registry does not hold (a ValueError for bad input; a KeyError as a failed lookup)."""
+
+    def __str__(self) -> str:  # KeyError would print the message quoted
+        return str(self.args[0])
+
+
+def task_class(name: str) -> type[Task]:
+    """The registered Task subclass of ``name``; the one place an unknown task name is reported."""
     if name not in TASKS:
-        raise KeyError(f"unknown task {name!r}; known tasks: {', '.join(TASKS)}")
-    return TASKS[name]()
+        raise UnknownTaskError(f"unknown task {name!r}; known tasks: {', '.join(TASKS)}")
+    return TASKS[name]
+
+
+def make_task(name: str) -> Task:
+    return task_class(name)()
