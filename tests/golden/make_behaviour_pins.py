@@ -1,0 +1,255 @@
+"""Compute, and with ``--write`` store, the behaviour pins that tests/test_behaviour_pins.py compares against.
+
+    python tests/golden/make_behaviour_pins.py            # compute and print how they compare to the stored pins
+    python tests/golden/make_behaviour_pins.py --write    # overwrite tests/golden/behaviour_pins.json
+
+Regenerate ONLY when a behaviour change is intended (a new expert waypoint, a new gate check, a new KMV-MAE
+init...), and say so in the commit message: which pins changed and why. A refactor must leave every pin as it is.
+
+What is pinned (arrays as sha256 of dtype, shape and raw bytes; floats as exact JSON floats):
+  expert          every registered task, seeds 0 and 1, headless scripted-expert rollout: actions (float64
+                  cast of what the expert yields), task state (float64, spec order), joint positions, gripper,
+                  stage and success per step, step count
+  expert_episode  one full ``rollout_expert`` Episode (phone_on_base, seed 0, 16 px images): every array field
+  gate_attacks    the attack programs of tests/test_recognize_gate_attacks.py (and its GOOD program) through
+                  that test's gate: accepted, failed check, the reason's first words; rewards/stages if accepted
+  compiled        the offline plan compiler's program for every task (source sha256) gated against the headless
+                  expert traces above (seeds 0, 1): verdict, reason's first words, rewards and stages
+  kmv_mae         KMVMAEPretrainer on the ``cpu`` preset with synthetic seeded episodes, 1 torch thread: the
+                  initial parameters' sha256 and the first 3 train steps' losses, grad norms and learning rates
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+GOLDEN_PATH = Path(__file__).with_name("behaviour_pins.json")
+EXPERT_SEEDS = (0, 1)
+EPISODE_PIN = ("phone_on_base", 0, 16)          # task, seed, image resolution (px)
+CANARY = "/nonexistent/robohorizon-pin-canary"  # a fixed path so reasons never hold a tmp dir's name
+REASON_WORDS = 6                                # leading words of a gate reason that are pinned
+KMV_MAE_STEPS = 3
+
+
+def array_sha256(a) -> str:
+    """sha256 over dtype, shape and the raw C-order bytes (so a dtype or shape change shows too)."""
+    a = np.ascontiguousarray(a)
+    h = hashlib.sha256(f"{a.dtype.str}{a.shape}".encode())
+    h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def reason_start(reason: str) -> str:
+    return " ".join(reason.split()[:REASON_WORDS])
+
+
+# ---- scripted expert ------------------------------------------------------------------------------------------
+def expert_traces() -> dict[str, dict]:
+    """``"task/seedN"`` -> per-step arrays of the headless expert rollout (same loop as ``rollout_expert``)."""
+    from robohorizon_nodes.sim.scene import Scene
+    from robohorizon_nodes.sim.tasks import TASKS, make_task
+
+    traces = {}
+    with Scene() as scene:
+        for name in TASKS:
+            for seed in EXPERT_SEEDS:
+                task = make_task(name)
+                names = task.spec.state_names
+                o = scene.reset(task, seed, render=False)
+                actions, obs = [], [o]
+                for action in task.expert(scene):
+                    if scene.step_id >= scene.max_steps:
+                        break
+                    actions.append(np.asarray(action, np.float64))
+                    o = scene.step(action, render=False)
+                    obs.append(o)
+                traces[f"{name}/seed{seed}"] = {
+                    "state_names": tuple(names),
+                    "action": np.array(actions, np.float64).reshape(-1, 4),
+                    "task_state": np.array([[x.task_state[n] for n in names] for x in obs], np.float64),
+                    "joint_pos": np.array([x.joint_pos for x in obs], np.float64),
+                    "gripper_open": np.array([float(x.gripper_open) for x in obs], np.float64),
+                    "stage": np.array([x.stage for x in obs], np.int64),
+                    "success": np.array([bool(x.success) for x in obs], np.bool_),
+                }
+    return traces
+
+
+def expert_pins(traces: dict[str, dict]) -> dict[str, dict]:
+    pins = {}
+    for key, tr in traces.items():
+        pins[key] = {"steps": int(len(tr["action"])), "success": bool(tr["success"][-1]),
+                     "final_stage": int(tr["stage"][-1]),
+                     "state_names_sha256": hashlib.sha256("\n".join(tr["state_names"]).encode()).hexdigest(),
+                     **{f"{k}_sha256": array_sha256(tr[k])
+                        for k in ("action", "task_state", "joint_pos", "gripper_open", "stage", "success")}}
+    return pins
+
+
+def expert_episode_pins() -> dict[str, dict]:
+    from robohorizon_nodes.config import load_section
+    from robohorizon_nodes.sim.env import rollout_expert
+    from robohorizon_nodes.sim.scene import Scene
+
+    task, seed, px = EPISODE_PIN
+    with Scene(load_section("sim", preset="cpu", overrides={"resolution": px})) as scene:
+        episode = rollout_expert(scene, task, seed)
+    pin = {f"{k}_sha256": array_sha256(v) for k, v in episode.arrays().items()}
+    pin["state_names"] = list(episode.state_names)
+    pin["description"] = episode.description
+    return {f"{task}/seed{seed}/{px}px": pin}
+
+
+# ---- reward-program gate --------------------------------------------------------------------------------------
+def _verdict_pin(verdict) -> dict:
+    pin = {"accepted": bool(verdict.accepted), "check": verdict.check, "reason_start": reason_start(verdict.reason)}
+    if verdict.accepted:
+        pin["rewards_sha256"] = [array_sha256(r) for r in verdict.rewards]
+        pin["stages_sha256"] = [array_sha256(s) for s in verdict.stages]
+    return pin
+
+
+def gate_attack_pins() -> dict[str, dict]:
+    """Every program of the attack-suite test module, through the same gate as its ``gate`` fixture."""
+    from robohorizon_nodes.config import load_section
+    from robohorizon_nodes.recognize.gate import RewardProgramGate
+    from tests import test_recognize_gate_attacks as attacks
+    from tests.recognize_demos import expert_demos, task_spec
+
+    cfg = dataclasses.replace(load_section("recognize"), cpu_seconds=1, timeout_s=10.0)
+    gate = RewardProgramGate.for_task(task_spec(attacks.TASK), expert_demos(attacks.TASK), cfg)
+    programs = [(name, source) for name, source, *_ in attacks.ATTACKS] + [("GOOD", attacks.GOOD)]
+    pins = {}
+    for name, source in programs:
+        source = source.replace("CANARY_DIR", CANARY + "_dir").replace("CANARY", CANARY)
+        pins[name] = _verdict_pin(gate.check(source))
+    return pins
+
+
+def compiled_program_pins(traces: dict[str, dict]) -> dict[str, dict]:
+    """The offline compiler's program of every task, gated against that task's headless expert traces."""
+    from robohorizon_nodes.config import load_section
+    from robohorizon_nodes.recognize.compiler import compile_reward_program
+    from robohorizon_nodes.recognize.gate import DemoTrace, RewardProgramGate
+    from robohorizon_nodes.sim.tasks import TASKS, make_task
+
+    cfg = load_section("recognize")
+    pins = {}
+    for name in TASKS:
+        spec = make_task(name).spec
+        demos = [DemoTrace(tr["state_names"], tr["task_state"], bool(tr["success"][-1]), tr["stage"], key)
+                 for key, tr in traces.items() if key.split("/")[0] == name]
+        source = compile_reward_program(spec, cfg)
+        pin = {"source_sha256": hashlib.sha256(source.encode()).hexdigest()}
+        pin.update(_verdict_pin(RewardProgramGate.for_task(spec, demos, cfg).check(source)))
+        pins[name] = pin
+    return pins
+
+
+# ---- KMV-MAE --------------------------------------------------------------------------------------------------
+def synthetic_episodes(count: int, steps: int = 30, resolution: int = 64) -> tuple[list, list]:
+    """Seeded episodes (uniform uint8 images, 4 views) with two joint stops and one gripper close, so the
+    key-horizon segmenter finds several horizons; rewards rise linearly. -> (episodes, rewards)."""
+    from robohorizon_nodes.data.episode import EpisodeBuilder
+
+    rng = np.random.default_rng(20240)
+    episodes, rewards = [], []
+    for i in range(count):
+        builder = EpisodeBuilder("synthetic", i, ("a.x", "b.x"))
+        for t in range(steps):
+            moving = t not in (9, 10, 20, 21)
+            builder.add(images=rng.integers(0, 256, (4, resolution, resolution, 3), dtype=np.uint8),
+                        joint_pos=rng.normal(size=9), joint_vel=np.full(9, 0.5 if moving else 0.0),
+                        gripper_open=1.0 if t < 15 else 0.0, gripper_opening_m=0.08 if t < 15 else 0.02,
+                        state=rng.normal(size=2), stage=int(t >= 15), success=t == steps - 1)
+        episodes.append(builder.build())
+        rewards.append(np.linspace(0.0, 10.0, steps, dtype=np.float32) + i)
+    return episodes, rewards
+
+
+def kmv_mae_pins(run_dir: str | os.PathLike) -> dict:
+    import torch
+
+    from robohorizon_nodes.config import load_section
+    from robohorizon_nodes.sense.pretrain import KMVMAEPretrainer
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        cfg = load_section("sense", preset="cpu")
+        episodes, rewards = synthetic_episodes(3, resolution=cfg.resolution)
+        run = KMVMAEPretrainer(cfg, run_dir, episodes[:2], rewards[:2], episodes[2:], rewards[2:])
+        params = hashlib.sha256()
+        for key, value in run.model.state_dict().items():
+            params.update(key.encode())
+            params.update(array_sha256(value.detach().cpu().numpy()).encode())
+        steps = [run.train_step() for _ in range(KMV_MAE_STEPS)]
+    finally:
+        torch.set_num_threads(threads)
+    return {"seed": cfg.seed, "init_params_sha256": params.hexdigest(),
+            "steps": [{k: float(v) for k, v in sorted(s.items())} for s in steps]}
+
+
+# ---- all ------------------------------------------------------------------------------------------------------
+def compute_all(run_dir: str | os.PathLike) -> dict:
+    traces = expert_traces()
+    return {"expert": expert_pins(traces), "expert_episode": expert_episode_pins(),
+            "gate_attacks": gate_attack_pins(), "compiled": compiled_program_pins(traces),
+            "kmv_mae": kmv_mae_pins(run_dir)}
+
+
+def differences(expected, actual, where: str = "") -> list[str]:
+    """Every leaf where two pin trees differ, as ``path: expected -> actual`` lines."""
+    if isinstance(expected, dict) and isinstance(actual, dict):
+        out = []
+        for k in sorted(set(expected) | set(actual), key=str):
+            if k not in actual or k not in expected:
+                out.append(f"{where}/{k}: {'missing now' if k not in actual else 'new, not pinned'}")
+            else:
+                out += differences(expected[k], actual[k], f"{where}/{k}")
+        return out
+    if isinstance(expected, list) and isinstance(actual, list) and len(expected) == len(actual):
+        return [d for i, (e, a) in enumerate(zip(expected, actual)) for d in differences(e, a, f"{where}[{i}]")]
+    return [] if expected == actual else [f"{where}: {expected!r} -> {actual!r}"]
+
+
+def write_atomically(pins: dict, path: Path) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    with open(tmp, "w") as f:
+        json.dump(pins, f, indent=1, sort_keys=True)
+        f.write("\n")
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import tempfile
+
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--write", action="store_true",
+                        help=f"overwrite {GOLDEN_PATH.name} (only for an intended behaviour change)")
+    args = parser.parse_args(argv)
+    print("computing behaviour pins (about 20-40 s) ...", file=sys.stderr)
+    with tempfile.TemporaryDirectory() as run_dir:
+        pins = compute_all(run_dir)
+    if GOLDEN_PATH.is_file():
+        diff = differences(json.loads(GOLDEN_PATH.read_text()), pins)
+        print("\n".join(diff) if diff else "identical to the stored pins", file=sys.stderr)
+    if args.write:
+        write_atomically(pins, GOLDEN_PATH)
+        print(f"wrote {GOLDEN_PATH}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))   # so `tests.` imports work when run as a script
+    sys.exit(main())
