@@ -1,14 +1,5 @@
-# PyBullet simulator (robohorizon_nodes/sim/config.py: SimConfig).
-defaults:
-  resolution: 64
-  physics_hz: 240
-  substeps: 8              # 30 Hz control
-  max_delta_m: 0.02        # MV-MWM / ARM-style end-effector delta limit per step
-  max_yaw_delta_rad: 0.1
-  cache_dir: ~/.cache/robohorizon
-  max_steps: null
-  expert_pause_steps: 4
-  expert_gripper_steps: 6
+# PyBullet simulator presets. Every default, with its reason, is a field of SimConfig
+# (robohorizon_nodes/sim/config.py); a preset overrides some of them.
 presets:
   cpu:
     resolution: 64

@@ -1,18 +1,23 @@
-"""One config system: YAML files under ``config/`` loaded into typed dataclasses.
+"""One config system: typed dataclasses hold every default; ``config/<section>.yaml`` holds named presets.
 
-Each stage owns one YAML file (``config/<section>.yaml``) with a ``defaults`` mapping and a ``presets``
-mapping of named overrides (``cpu``, ``paper``, ...). A stage declares its dataclass and registers it with
-:func:`register_section`; :func:`load_section` returns a validated instance:
+The registry below knows every section and the module that defines it, and imports that module on demand, so
+``load_section("sim")`` works in a fresh process that has imported nothing else. A section's dataclass carries
+its defaults (with the reason for each beside the field); its YAML file holds only ``presets:`` (``cpu``,
+``paper``, ...), each a partial mapping layered over those defaults. :func:`load_section` returns a validated
+instance:
 
-    cfg = load_section("sim", preset="cpu", overrides={"resolution": 96})
+    cfg = load_section("sim", preset="cpu", overrides={"resolution": 96, "front_camera.fov_deg": 50})
 
-Unknown keys and values of the wrong type raise :class:`ConfigError` naming the file and the key, so a
-typo in a YAML file or on the command line fails loudly instead of being ignored.
+Layering: dataclass defaults, then the preset, then ``overrides``; a nested dataclass field is merged key by
+key, and an override key may name a nested field with dots (``front_camera.fov_deg``). Unknown keys and
+values of the wrong type raise :class:`ConfigError` naming the file and the key, so a typo in a YAML file,
+on the command line or in a ROS parameter fails loudly instead of being ignored.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import os
 import typing
 from pathlib import Path
@@ -25,7 +30,15 @@ T = TypeVar("T")
 REPO_ROOT = Path(__file__).resolve().parent.parent
 CONFIG_DIR = Path(os.environ.get("ROBOHORIZON_CONFIG_DIR", REPO_ROOT / "config"))
 
-_SECTIONS: dict[str, type] = {}
+# Every config section: name -> "module:Class". The module is imported only when the section is asked for,
+# so a section whose module fails to import breaks only the callers of that section.
+SECTIONS: dict[str, str] = {
+    "sim": "robohorizon_nodes.sim.config:SimConfig",
+    "recognize": "robohorizon_nodes.recognize.config:RecognizeConfig",
+    "sense": "robohorizon_nodes.sense.config:SenseConfig",
+    "agent": "robohorizon_nodes.act.config:AgentConfig",
+    "replay": "robohorizon_nodes.data.replay_config:ReplayConfig",
+}
 
 
 class ConfigError(ValueError):
@@ -33,21 +46,37 @@ class ConfigError(ValueError):
 
 
 def register_section(name: str):
-    """Class decorator: make a dataclass loadable as ``config/<name>.yaml``."""
+    """Class decorator marking a dataclass as config section ``name``; the row in :data:`SECTIONS` must name
+    it (``module:Class``), so the registry, not import order, decides what a section is."""
 
-    def wrap(cls: type[T]) -> type[T]:
+    def check(cls: type[T]) -> type[T]:
         if not dataclasses.is_dataclass(cls):
             raise TypeError(f"{cls.__name__} must be a dataclass to be a config section")
-        _SECTIONS[name] = cls
+        where = f"{cls.__module__}:{cls.__qualname__}"
+        if SECTIONS.get(name) != where:
+            listed = f"lists {SECTIONS[name]!r}" if name in SECTIONS else "has no row for it"
+            raise TypeError(f"config section {name!r} is {where}, but robohorizon_nodes.config.SECTIONS {listed}")
         return cls
 
-    return wrap
+    return check
+
+
+def section_names() -> list[str]:
+    return sorted(SECTIONS)
 
 
 def section_class(name: str) -> type:
-    if name not in _SECTIONS:
-        raise ConfigError(f"no config section named {name!r}; known: {sorted(_SECTIONS)}")
-    return _SECTIONS[name]
+    """The dataclass of section ``name``, importing its module on first use."""
+    if name not in SECTIONS:
+        raise ConfigError(f"no config section named {name!r}; known: {section_names()}")
+    module_name, _, class_name = SECTIONS[name].partition(":")
+    try:
+        cls = getattr(importlib.import_module(module_name), class_name)
+    except (ImportError, AttributeError) as exc:
+        raise ConfigError(f"config section {name!r} is {SECTIONS[name]}, which cannot be imported: {exc}") from exc
+    if not dataclasses.is_dataclass(cls):
+        raise ConfigError(f"config section {name!r}: {SECTIONS[name]} is not a dataclass")
+    return cls
 
 
 def read_yaml(path: Path) -> dict[str, Any]:
@@ -60,9 +89,29 @@ def read_yaml(path: Path) -> dict[str, Any]:
     return data
 
 
+def section_path(name: str, config_dir: Path | None = None) -> Path:
+    return Path(config_dir or CONFIG_DIR) / f"{name}.yaml"
+
+
+def read_presets(name: str, config_dir: Path | None = None) -> dict[str, dict[str, Any]]:
+    """The ``presets:`` mapping of ``config/<name>.yaml`` ({} when the section has no file)."""
+    path = section_path(name, config_dir)
+    if not path.is_file():
+        return {}
+    data = read_yaml(path)
+    extra = set(data) - {"presets"}
+    if extra:
+        hint = (" (defaults live in the dataclass now; move a changed value into a preset)"
+                if "defaults" in extra else "")
+        raise ConfigError(f"{path}: unknown top-level key(s) {sorted(extra)}; only 'presets' is read{hint}")
+    presets = data.get("presets") or {}
+    if not isinstance(presets, dict) or not all(isinstance(v, dict) or v is None for v in presets.values()):
+        raise ConfigError(f"{path}: presets must map names to mappings")
+    return {k: dict(v or {}) for k, v in presets.items()}
+
+
 def presets_of(name: str, config_dir: Path | None = None) -> list[str]:
-    data = read_yaml((config_dir or CONFIG_DIR) / f"{name}.yaml")
-    return sorted((data.get("presets") or {}).keys())
+    return sorted(read_presets(name, config_dir))
 
 
 def load_section(
@@ -71,18 +120,53 @@ def load_section(
     overrides: Mapping[str, Any] | None = None,
     config_dir: Path | None = None,
 ):
-    """Load ``config/<name>.yaml``: defaults, then the named preset, then ``overrides``."""
+    """Section ``name``: dataclass defaults, then preset ``preset`` of ``config/<name>.yaml``, then
+    ``overrides`` (keys may be dotted paths into nested fields)."""
     cls = section_class(name)
-    path = (config_dir or CONFIG_DIR) / f"{name}.yaml"
-    data = read_yaml(path)
-    values: dict[str, Any] = dict(data.get("defaults") or {})
-    presets = data.get("presets") or {}
-    if preset is not None:
+    path = section_path(name, config_dir)
+    presets = read_presets(name, config_dir)
+    values = defaults_of(cls)
+    if preset:
         if preset not in presets:
             raise ConfigError(f"{path}: no preset {preset!r}; available: {sorted(presets)}")
-        values.update(presets[preset] or {})
-    values.update(overrides or {})
+        values = merge(values, expand_dotted(presets[preset]))
+    values = merge(values, expand_dotted(overrides or {}))
     return from_dict(cls, values, where=str(path))
+
+
+def defaults_of(cls: type) -> dict[str, Any]:
+    """The dataclass's defaults as a nested mapping (nested dataclasses as mappings)."""
+    try:
+        return dataclasses.asdict(cls())
+    except TypeError as exc:
+        raise ConfigError(f"{cls.__name__}: every field of a config section needs a default ({exc})") from exc
+
+
+def expand_dotted(values: Mapping[str, Any]) -> dict[str, Any]:
+    """``{"a.b": 1}`` -> ``{"a": {"b": 1}}``; plain keys unchanged."""
+    out: dict[str, Any] = {}
+    for key, value in values.items():
+        head, dot, rest = str(key).partition(".")
+        if dot:
+            inner = out.setdefault(head, {})
+            if not isinstance(inner, dict):
+                raise ConfigError(f"override {key!r}: {head!r} is set as a whole and by field at once")
+            inner.update(expand_dotted({rest: value}))
+        else:
+            out[head] = value
+    return out
+
+
+def merge(base: Mapping[str, Any], update: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` with ``update`` layered on; a mapping over a mapping (a nested dataclass) merges key by key.
+    Unknown keys are kept, so :func:`from_dict` names them."""
+    out = dict(base)
+    for key, value in update.items():
+        if isinstance(out.get(key), dict) and isinstance(value, Mapping):
+            out[key] = merge(out[key], value)
+        else:
+            out[key] = value
+    return out
 
 
 def from_dict(cls: type[T], values: Mapping[str, Any], where: str = "config") -> T:
@@ -182,3 +266,9 @@ def parse_override(text: str) -> tuple[str, Any]:
 
 def to_dict(cfg: Any) -> dict[str, Any]:
     return dataclasses.asdict(cfg)
+
+
+def loaded_unless_given(name: str, cfg: T | None) -> T:
+    """``cfg`` itself, or section ``name`` loaded from its YAML when ``cfg`` is None -- never the bare dataclass,
+    so an edited preset file reaches callers that pass nothing."""
+    return cfg if cfg is not None else load_section(name)

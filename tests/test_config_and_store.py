@@ -6,12 +6,18 @@ import json
 import numpy as np
 import pytest
 
+from robohorizon_nodes import config
 from robohorizon_nodes.config import ConfigError, load_section, parse_override, register_section
 from robohorizon_nodes.data.episode import EpisodeBuilder
 from robohorizon_nodes.data.episode_store import EpisodeStore, EpisodeStoreError
 
 
-@register_section("_test_section")
+@dataclasses.dataclass
+class _Pose:
+    fov_deg: float = 60.0
+    eye_m: tuple[float, float, float] = (0.0, 0.0, 1.0)
+
+
 @dataclasses.dataclass
 class _Section:
     width: int = 8
@@ -19,6 +25,7 @@ class _Section:
     name: str = "x"
     sizes: tuple[int, ...] = (1, 2)
     flag: bool = False
+    camera: _Pose = dataclasses.field(default_factory=_Pose)
 
     def validate(self):
         if self.width <= 0:
@@ -26,28 +33,49 @@ class _Section:
 
 
 @pytest.fixture
-def config_dir(tmp_path):
+def config_dir(tmp_path, monkeypatch):
+    monkeypatch.setitem(config.SECTIONS, "_test_section", f"{__name__}:_Section")
     (tmp_path / "_test_section.yaml").write_text(
-        "defaults:\n  width: 16\n  sizes: [3, 4]\npresets:\n  cpu:\n    width: 4\n  paper:\n    rate_hz: 30\n")
+        "presets:\n  cpu:\n    width: 4\n    camera: {fov_deg: 45}\n  paper:\n    rate_hz: 30\n")
     return tmp_path
 
 
 def test_defaults_then_preset_then_overrides(config_dir):
-    assert load_section("_test_section", config_dir=config_dir).width == 16
-    cfg = load_section("_test_section", preset="cpu", overrides={"flag": "true"}, config_dir=config_dir)
-    assert (cfg.width, cfg.sizes, cfg.flag, cfg.rate_hz) == (4, (3, 4), True, 10.0)
+    assert load_section("_test_section", config_dir=config_dir) == _Section()
+    cfg = load_section("_test_section", preset="cpu", overrides={"flag": "true", "camera.eye_m": [1, 2, 3]},
+                       config_dir=config_dir)
+    assert (cfg.width, cfg.sizes, cfg.flag, cfg.rate_hz) == (4, (1, 2), True, 10.0)
+    assert cfg.camera == _Pose(fov_deg=45.0, eye_m=(1.0, 2.0, 3.0))  # nested fields merge key by key
 
 
 @pytest.mark.parametrize("kwargs,needle", [
     (dict(overrides={"widht": 3}), "unknown key(s) ['widht']"),
     (dict(overrides={"width": "wide"}), "width: expected an integer, got 'wide'"),
     (dict(overrides={"width": -1}), "width must be positive"),
+    (dict(overrides={"camera.fov": 1.0}), "unknown key(s) ['fov']"),
     (dict(preset="gpu"), "no preset 'gpu'; available: ['cpu', 'paper']"),
 ])
 def test_bad_config_fails_naming_file_and_key(config_dir, kwargs, needle):
     with pytest.raises(ConfigError) as exc:
         load_section("_test_section", config_dir=config_dir, **kwargs)
     assert needle in str(exc.value) and "_test_section.yaml" in str(exc.value)
+
+
+def test_a_defaults_block_in_yaml_is_refused_not_ignored(config_dir):
+    (config_dir / "_test_section.yaml").write_text("defaults:\n  width: 16\npresets:\n  cpu: {}\n")
+    with pytest.raises(ConfigError, match="defaults live in the dataclass"):
+        load_section("_test_section", config_dir=config_dir)
+
+
+def test_register_section_checks_the_registry_row(monkeypatch):
+    monkeypatch.setitem(config.SECTIONS, "_test_section", f"{__name__}:_Section")
+    assert register_section("_test_section")(_Section) is _Section
+    with pytest.raises(TypeError, match="SECTIONS lists"):
+        register_section("_test_section")(_Pose)
+    with pytest.raises(TypeError, match="has no row"):
+        register_section("_no_such_section")(_Section)
+    with pytest.raises(TypeError, match="must be a dataclass"):
+        register_section("_test_section")(int)
 
 
 def test_command_line_override_parses_yaml_values():

@@ -52,8 +52,6 @@ def run(args: argparse.Namespace) -> int:
             overrides["steps"] = args.steps
         if args.threads is not None:
             overrides["threads"] = args.threads
-        import robohorizon_nodes.sense.config  # noqa: F401,PLC0415  (registers the section)
-
         if args.preset not in presets_of("sense"):
             raise ConfigError(f"no sense preset {args.preset!r}; available: {presets_of('sense')}")
         cfg = load_section("sense", preset=args.preset, overrides=overrides)

@@ -19,7 +19,6 @@ from robohorizon_msgs.srv import SegmentKeyframes
 from robohorizon_nodes.config import load_section
 from robohorizon_nodes.ros import qos
 from robohorizon_nodes.ros.node_main import run_node
-from robohorizon_nodes.sense import config as _sense_config  # noqa: F401  (registers "sense")
 from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
 
 

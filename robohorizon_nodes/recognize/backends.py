@@ -18,6 +18,7 @@ from urllib.parse import urlparse
 
 from robohorizon_nodes.recognize.cache import ResponseCache
 from robohorizon_nodes.recognize.compiler import compile_plan, compile_reward_program
+from robohorizon_nodes.config import loaded_unless_given
 from robohorizon_nodes.recognize.config import RecognizeConfig
 
 PURPOSES = ("plan", "reward")
@@ -43,7 +44,7 @@ class PlanCompilerBackend:
     deterministic = True
 
     def __init__(self, spec: Any, cfg: RecognizeConfig | None = None):
-        self.spec, self.cfg = spec, cfg or RecognizeConfig()
+        self.spec, self.cfg = spec, loaded_unless_given("recognize", cfg)
 
     def complete(self, purpose: str, messages: Sequence[dict]) -> str:
         if purpose == "plan":

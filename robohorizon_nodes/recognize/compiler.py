@@ -16,6 +16,7 @@ from __future__ import annotations
 from typing import Any
 
 from robohorizon_nodes.recognize import contract
+from robohorizon_nodes.config import loaded_unless_given
 from robohorizon_nodes.recognize.config import RecognizeConfig
 from robohorizon_nodes.recognize.prompts import task_title
 
@@ -46,7 +47,7 @@ def _stepwise_terms(stage: Any, entities: set[str]) -> list[str]:
 
 def compile_reward_program(spec: Any, cfg: RecognizeConfig | None = None) -> str:
     """Source of ``reward(state) -> (reward, completed_stages)`` for ``spec`` (see the module docstring)."""
-    cfg = cfg or RecognizeConfig()
+    cfg = loaded_unless_given("recognize", cfg)
     names = set(spec.state_names)
     entities = set(contract.position_entities(spec.state_names))
     n = len(spec.stages)

@@ -19,9 +19,10 @@ BACKENDS = ("offline", "openai")
 @register_section("recognize")
 @dataclasses.dataclass
 class RecognizeConfig:
-    backend: str = "offline"              # "offline" (plan compiler, no network) | "openai" (any compatible server)
+    # "offline" (the plan compiler: deterministic, no key, no network) | "openai" (any compatible server)
+    backend: str = "offline"
     base_url: str = ""                    # OpenAI-compatible endpoint, e.g. http://127.0.0.1:8000/v1; "" = api.openai.com
-    model: str = "gpt-4o"                 # chat model name sent to the endpoint
+    model: str = "gpt-4o"                 # chat model name sent to the endpoint; the paper found only GPT-4o reliable
     api_key_env: str = "OPENAI_API_KEY"   # env var holding the key (local servers accept any non-empty key)
     max_attempts: int = 3                 # programs asked for per task before giving up (Eureka-style retries)
     cache_dir: str = "~/.cache/robohorizon/recognize"   # responses keyed by (backend, model, prompt hash)
@@ -32,12 +33,18 @@ class RecognizeConfig:
     request_timeout_s: float = 600.0      # one chat completion (local CPU models are slow)
     max_tokens: int = 1500
     max_loop_bound: int = 100             # largest literal range() bound a program may loop over
-    stage_bonus: float = 5.0              # plan compiler: staged reward per completed stage
-    reach_scale_m: float = 0.25           # plan compiler: distance at which the approach reward falls to 1/e
+    # plan compiler: staged reward per completed stage (the paper's example pays 4-5 per finished stage, ~1-2
+    # for shaping)
+    stage_bonus: float = 5.0
+    # plan compiler: distance at which the approach reward falls to 1/e; workspace distances are 0.1-0.5 m, and
+    # 0.1 left transport stages flat (seen in --check plots)
+    reach_scale_m: float = 0.25
     joint_scale: float = 0.5              # plan compiler: joint error (rad or m) at which its reward falls to 1/e
     min_return_rise: float = 1.0          # gate: the return at a demo's end must exceed its start by this much
-    max_stage_dip_steps: int = 5          # gate: consecutive steps completed stages may drop and recover (a falling object)
-    min_stage_agreement: float = 0.8      # gate: share of demo steps where stages match the episode's stage column
+    # gate: consecutive steps completed stages may drop and recover (a falling object: in put_rubbish_in_bin the
+    # released rubbish falls for 3 steps, measured over 5 demos)
+    max_stage_dip_steps: int = 5
+    min_stage_agreement: float = 0.8      # gate: share of demo steps (80%) where stages match the episode's stage column
     gate_demos: int = 2                   # expert demos recorded to gate a program when none are given
     demo_resolution_px: int = 16          # those demos' camera size: the gate reads only the task state
 

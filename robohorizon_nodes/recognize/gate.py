@@ -32,6 +32,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from robohorizon_nodes.recognize import contract
+from robohorizon_nodes.config import loaded_unless_given
 from robohorizon_nodes.recognize.config import RecognizeConfig
 from robohorizon_nodes.recognize.sandbox import run_reward_program
 
@@ -324,7 +325,7 @@ class RewardProgramGate:
         self.state_names = tuple(state_names)
         self.num_stages = int(num_stages)
         self.demos = [as_trace(d) for d in demos]
-        self.cfg = cfg or RecognizeConfig()
+        self.cfg = loaded_unless_given("recognize", cfg)
         for demo in self.demos:
             missing = set(self.state_names) - set(demo.state_names)
             if missing:

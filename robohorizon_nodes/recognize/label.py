@@ -12,7 +12,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from robohorizon_nodes.config import load_section
+from robohorizon_nodes.config import load_section, loaded_unless_given
 from robohorizon_nodes.recognize.backends import PlanCompilerBackend
 from robohorizon_nodes.recognize.config import RecognizeConfig
 from robohorizon_nodes.recognize.contract import RewardProgram
@@ -25,7 +25,7 @@ class RewardProgramError(RuntimeError):
 
 
 def _cfg(cfg: RecognizeConfig | None) -> RecognizeConfig:
-    return cfg if cfg is not None else load_section("recognize")
+    return loaded_unless_given("recognize", cfg)
 
 
 def label_episodes(episodes: Sequence[Any], program: RewardProgram | str,

@@ -19,6 +19,7 @@ from typing import Any, Sequence
 
 from robohorizon_nodes.recognize import prompts
 from robohorizon_nodes.recognize.backends import BackendError, RewardBackend, make_backend
+from robohorizon_nodes.config import loaded_unless_given
 from robohorizon_nodes.recognize.config import RecognizeConfig
 from robohorizon_nodes.recognize.contract import NoCodeBlockError, RewardProgram, extract_program_source
 from robohorizon_nodes.recognize.gate import RewardProgramGate
@@ -74,7 +75,7 @@ class RewardGeneration:
 
 class RewardService:
     def __init__(self, cfg: RecognizeConfig | None = None, backend: RewardBackend | None = None):
-        self.cfg = cfg or RecognizeConfig()
+        self.cfg = loaded_unless_given("recognize", cfg)
         self._backend = backend
 
     def backend_for(self, spec: Any) -> RewardBackend:

@@ -14,21 +14,24 @@ SEGMENTS = ("key_horizon", "fixed_clip")
 @dataclasses.dataclass
 class SenseConfig:
     # --- keyframe discovery (ARM / PerAct heuristic) ---
-    keyframe_vel_threshold: float = 0.1
-    keyframe_stop_buffer: int = 4
-    keyframe_velocity_columns: int = 0  # 0 = all joint_vel columns
-    include_initial_horizon: bool = True
+    keyframe_vel_threshold: float = 0.1  # rad/s; "stopped" = every joint velocity within this of zero
+    keyframe_stop_buffer: int = 4  # steps after a stop during which no new stop fires
+    keyframe_velocity_columns: int = 0  # 0 = all joint_vel columns; 7 = arm joints only
+    include_initial_horizon: bool = True  # frame 0 .. first keyframe is a key-horizon too
 
-    # --- KMV-MAE architecture ---
+    # --- KMV-MAE architecture (MV-MAE of MV-MWM with view&tube masking over key-horizons) ---
     resolution: int = 64
-    stem_channels: tuple[int, ...] = (16, 32, 64, 128)  # four 4x4 stride-2 convs, then 1x1 conv to `width`
+    # four 4x4 stride-2 convs, then a 1x1 conv to `width` (widths: our choice, doubling up to the model width; not
+    # stated in the paper)
+    stem_channels: tuple[int, ...] = (16, 32, 64, 128)
     width: int = 128
     encoder_depth: int = 4
     decoder_width: int = 128
     decoder_depth: int = 2
     heads: int = 4
     mlp_ratio: float = 4.0
-    frames: int = 4  # frames per sample (T): a key-horizon resampled to T frames, or a fixed clip of T frames
+    # frames per sample (T): a key-horizon resampled to T frames (see key_horizon_batch.py), or a fixed clip of T
+    frames: int = 4
     pixel_mean: tuple[float, float, float] = (0.485, 0.456, 0.406)
     pixel_std: tuple[float, float, float] = (0.229, 0.224, 0.225)
 
@@ -53,7 +56,9 @@ class SenseConfig:
     grad_clip: float = 1.0
     steps: int = 2000
     seed: int = 0
-    threads: int = 0  # 0 = torch's default (every core); 1 is faster on a machine shared with other jobs
+    # 0 = every core (torch's default). Measured on the 2-core machine: idle, 2 threads 5.75 train steps/s vs 3.34
+    # on 1; next to other jobs (load 2-4) 1 thread was 3x faster than 2 -- pass --threads 1 on a shared machine
+    threads: int = 0
     holdout_episodes: int = 2  # per task, never trained on; used for the PNG and reward correlation
     log_every: int = 25
     image_every: int = 250

@@ -38,8 +38,8 @@ class WristCameraPose:
 class SimConfig:
     resolution: int = 64                  # square RGB views, pixels
     physics_hz: int = 240                 # PyBullet fixed time step = 1 / physics_hz
-    substeps: int = 8                     # physics steps per control step (control rate = physics_hz / substeps)
-    max_delta_m: float = 0.02             # per-axis end-effector displacement limit per control step
+    substeps: int = 8                     # physics steps per control step: 240 / 8 = 30 Hz control
+    max_delta_m: float = 0.02             # per-axis end-effector displacement limit per control step (MV-MWM / ARM-style)
     max_yaw_delta_rad: float = 0.1        # yaw rotation limit per control step
     table_top_z_m: float = 0.625
     robot_base_m: tuple[float, float, float] = (-0.55, 0.0, 0.625)
