@@ -268,6 +268,12 @@ def to_dict(cfg: Any) -> dict[str, Any]:
     return dataclasses.asdict(cfg)
 
 
+def with_overrides(cfg: T, overrides: Mapping[str, Any], where: str = "override") -> T:
+    """A copy of config ``cfg`` with ``overrides`` (dotted keys allowed) layered on, validated again."""
+    values = merge(dataclasses.asdict(cfg), expand_dotted(overrides))
+    return from_dict(type(cfg), values, where=where)
+
+
 def loaded_unless_given(name: str, cfg: T | None) -> T:
     """``cfg`` itself, or section ``name`` loaded from its YAML when ``cfg`` is None -- never the bare dataclass,
     so an edited preset file reaches callers that pass nothing."""

@@ -19,7 +19,6 @@ SERVICE = "/robohorizon/keyframe_node/segment"
 
 @pytest.fixture(scope="module")
 def demo_store(tmp_path_factory):
-    import robohorizon_nodes.sim.config  # noqa: F401
     from robohorizon_nodes.sim.env import rollout_expert
     from robohorizon_nodes.sim.scene import Scene
 
@@ -64,3 +63,27 @@ def test_malformed_requests_are_refused_with_a_reason(ros, client, tmp_path):
     assert not res.ok and "joint_dim" in res.message
     res = ros.call(client, SegmentKeyframes.Request(store_dir=str(tmp_path / "nowhere"), episode_index=0))
     assert not res.ok and "not an episode store" in res.message
+
+
+@pytest.mark.parametrize("bad_value", [float("nan"), float("inf"), -float("inf")])
+def test_non_finite_joint_velocity_is_refused_with_a_reason(ros, client, bad_value):
+    vel = np.full((30, 7), 0.5, np.float32)
+    vel[17, 3] = bad_value
+    req = SegmentKeyframes.Request(episode_index=-1, joint_dim=7, joint_vel=vel.ravel().tolist(),
+                                   gripper_open=[1.0] * 30)
+    res = ros.call(client, req)
+    assert not res.ok
+    assert "non-finite" in res.message and "frame 17" in res.message and "joint 3" in res.message
+    assert len(res.keyframes) == 0
+
+
+@pytest.mark.parametrize("bad_value", [0.5, 2.0, -1.0])
+def test_gripper_value_other_than_0_or_1_is_refused_with_a_reason(ros, client, bad_value):
+    grip = np.ones(30, np.float32)
+    grip[12:] = 0.0
+    grip[20] = bad_value
+    req = SegmentKeyframes.Request(episode_index=-1, joint_dim=7, joint_vel=[0.5] * 210, gripper_open=grip.tolist())
+    res = ros.call(client, req)
+    assert not res.ok
+    assert "gripper_open must be 0 (closed) or 1 (open)" in res.message and "frame 20" in res.message
+    assert len(res.keyframes) == 0

@@ -19,7 +19,6 @@ SHORT, LONG = "phone_on_base", "put_item_in_drawer"
 @pytest.fixture(scope="module")
 def demos():
     """Two expert demos of a short task (2 stages) and one of a long task (4 stages), 64 px."""
-    import robohorizon_nodes.sim.config  # noqa: F401
     from robohorizon_nodes.sim.env import rollout_expert
     from robohorizon_nodes.sim.scene import Scene
     from robohorizon_nodes.sim.tasks.put_item_in_drawer import PutItemInDrawer  # by class: registry may lag

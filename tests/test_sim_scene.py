@@ -7,7 +7,6 @@ import pytest
 
 from robohorizon_nodes.config import load_section
 from robohorizon_nodes.data.episode import VIEW_NAMES
-from robohorizon_nodes.sim.config import SimConfig  # noqa: F401  (registers the "sim" section)
 from robohorizon_nodes.sim.scene import Scene, clip_action
 
 

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from robohorizon_nodes.cli.config_args import add_config_arguments, config_from_args
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     which = parser.add_mutually_exclusive_group(required=True)
@@ -24,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, metavar="PNG", help="output image path (.png)")
     parser.add_argument("--seed", type=int, default=0, help="demo seed (the next seed is used if it fails)")
     parser.add_argument("--resolution", type=int, default=None, help="view size in pixels (default: preset's)")
-    parser.add_argument("--preset", default="cpu", help="config/sim.yaml preset (default cpu)")
+    add_config_arguments(parser, "sim", default_preset="cpu")
     parser.add_argument("--scale", type=int, default=2, help="pixel upscaling of each view (default 2)")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
@@ -47,7 +49,6 @@ def run(args: argparse.Namespace) -> int:
     import cv2
     from tqdm import tqdm
 
-    from robohorizon_nodes.config import load_section
     from robohorizon_nodes.sim.env import rollout_expert
     from robohorizon_nodes.sim.scene import Scene
     from robohorizon_nodes.sim.tasks import TASKS
@@ -62,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
         print("robohorizon contact-sheet: --out must end in .png", file=sys.stderr)
         return 2
     overrides = {} if args.resolution is None else {"resolution": args.resolution}
-    cfg = load_section("sim", preset=args.preset, overrides=overrides)  # ConfigError -> exit 2 in cli.main
+    cfg = config_from_args(args, "sim", overrides)  # ConfigError -> exit 2 in cli.main
 
     label_h, label_w = 22, 260
     rows = []

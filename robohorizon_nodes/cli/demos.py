@@ -14,6 +14,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from robohorizon_nodes.cli.config_args import add_config_arguments, config_from_args
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--task", required=True, metavar="T", help="task name (see `robohorizon tasks`)")
@@ -22,7 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="first initial-state seed (default 0)")
     parser.add_argument("--resolution", type=int, default=None, metavar="R",
                         help="square image size in pixels (default: the preset's; 64, 96 and 128 are tested)")
-    parser.add_argument("--preset", default="cpu", help="config/sim.yaml preset (default cpu; paper = 96 px)")
+    add_config_arguments(parser, "sim", default_preset="cpu", preset_help="paper = 96 px")
     parser.add_argument("--max-failures", type=int, default=None, metavar="K",
                         help="give up after K failed seeds (default: max(10, N))")
     parser.add_argument("--no-mcap", action="store_true", help="skip writing DIR/demos.mcap")
@@ -32,7 +34,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from robohorizon_nodes.config import load_section
     from robohorizon_nodes.data.episode_store import EpisodeStore
     from robohorizon_nodes.sim.env import rollout_expert
     from robohorizon_nodes.sim.robot import JOINT_NAMES
@@ -50,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"robohorizon demos: {out} already holds episodes; choose a new --out", file=sys.stderr)
         return 2
     overrides = {} if args.resolution is None else {"resolution": args.resolution}
-    cfg = load_section("sim", preset=args.preset, overrides=overrides)  # ConfigError -> exit 2 in cli.main
+    cfg = config_from_args(args, "sim", overrides)  # ConfigError -> exit 2 in cli.main
     max_failures = args.max_failures if args.max_failures is not None else max(10, args.num)
 
     store = EpisodeStore(out)

@@ -20,7 +20,8 @@ import json
 import sys
 from pathlib import Path
 
-from robohorizon_nodes.config import ConfigError, load_section, parse_override, presets_of
+from robohorizon_nodes.cli.config_args import add_config_arguments, config_from_args
+from robohorizon_nodes.config import ConfigError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -28,14 +29,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="task name to train on (repeat for several tasks)")
     parser.add_argument("--demos", action="append", required=True, metavar="DIR",
                         help="episode store directory with expert demos (repeatable)")
-    parser.add_argument("--preset", default="cpu",
-                        help="config/sense.yaml preset: cpu, paper, or an ablation (mvmae, mwm, fixed_clip)")
+    add_config_arguments(parser, "sense", default_preset="cpu",
+                         preset_help="cpu, paper, or an ablation (mvmae, mwm, fixed_clip)")
     parser.add_argument("--out", required=True, metavar="RUN_DIR", help="run directory (created if missing)")
     parser.add_argument("--steps", type=int, default=None, help="total training steps (default: the preset's)")
     parser.add_argument("--resume", action="store_true",
                         help="continue from RUN_DIR/checkpoint.pt (model, optimiser, step, RNG states)")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a sense config value, e.g. --set batch_size=8 (repeatable)")
     parser.add_argument("--threads", type=int, default=None,
                         help="torch CPU threads (default: config `threads`, 0 = every core; "
                              "1 is faster when other jobs share the CPU)")
@@ -47,14 +46,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        overrides = dict(parse_override(s) for s in args.set)
+        overrides = {}
         if args.steps is not None:
             overrides["steps"] = args.steps
         if args.threads is not None:
             overrides["threads"] = args.threads
-        if args.preset not in presets_of("sense"):
-            raise ConfigError(f"no sense preset {args.preset!r}; available: {presets_of('sense')}")
-        cfg = load_section("sense", preset=args.preset, overrides=overrides)
+        cfg = config_from_args(args, "sense", overrides)
     except ConfigError as exc:
         print(f"robohorizon pretrain: {exc}", file=sys.stderr)
         return 2

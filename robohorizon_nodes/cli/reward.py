@@ -19,6 +19,8 @@ import json
 import sys
 from pathlib import Path
 
+from robohorizon_nodes.cli.config_args import add_config_arguments, config_from_args
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--task", required=True, metavar="T", help="task name (see `robohorizon tasks`)")
@@ -33,9 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "value for a local server, none needed on 127.0.0.1)")
     parser.add_argument("--max-attempts", type=int, default=None, metavar="K",
                         help="programs to ask for before giving up, the gate's reason fed back each time")
-    parser.add_argument("--preset", default=None, help="config/recognize.yaml preset (cpu, paper, local_llm)")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="override any recognize config value, e.g. --set cpu_seconds=10 (repeatable)")
+    add_config_arguments(parser, "recognize", default_preset=None, preset_help="cpu, paper, local_llm")
     parser.add_argument("--demos", default=None, metavar="DIR",
                         help="episode store with expert demos of the task (default: record --num-demos fresh ones)")
     parser.add_argument("--num-demos", type=int, default=None, metavar="N",
@@ -126,7 +126,7 @@ def plot_check(episodes, labels, num_stages: int, title: str, out: Path) -> None
 
 
 def run(args: argparse.Namespace) -> int:
-    from robohorizon_nodes.config import ConfigError, load_section, parse_override
+    from robohorizon_nodes.config import ConfigError
     from robohorizon_nodes.recognize.label import RewardProgramError, label_episodes
     from robohorizon_nodes.recognize.service import RewardService, save_generation
     from robohorizon_nodes.sim.tasks import TASKS, make_task
@@ -135,12 +135,11 @@ def run(args: argparse.Namespace) -> int:
         return _fail(f"unknown task {args.task!r}; known: {', '.join(TASKS)}")
     overrides = {}
     try:
-        overrides.update(dict(parse_override(s) for s in args.set))
         for key, value in (("backend", args.backend), ("base_url", args.base_url), ("model", args.model),
                            ("api_key_env", args.api_key_env), ("max_attempts", args.max_attempts)):
             if value is not None:
                 overrides[key] = value
-        cfg = load_section("recognize", preset=args.preset, overrides=overrides)
+        cfg = config_from_args(args, "recognize", overrides)
     except ConfigError as exc:
         return _fail(str(exc))
     if args.num_demos is not None and args.num_demos < 1:

@@ -3,7 +3,10 @@
 Service ``~/segment`` (SegmentKeyframes, default /robohorizon/keyframe_node/segment): names a stored episode
 (``store_dir`` + ``episode_index``) or carries ``joint_vel`` (T x joint_dim, row-major) and ``gripper_open`` (T)
 inline (``episode_index = -1``); answers the keyframes and the inclusive frame span of every key-horizon.
-Parameters: ``preset`` (config/sense.yaml), ``vel_threshold`` and ``stop_buffer`` (negative = the preset's).
+Parameters: the ``sense`` config section (``preset`` and every SenseConfig field, ros/params.py), of which the
+segmenter reads ``keyframe_vel_threshold``, ``keyframe_stop_buffer``, ``keyframe_velocity_columns`` and
+``include_initial_horizon``. Inline requests with a non-finite joint velocity or a gripper value other than
+0/1 are answered ``ok=false`` with the reason.
 The algorithm is ``robohorizon_nodes.sense.keyframes.KeyHorizonSegmenter``; this file only converts.
 """
 
@@ -16,25 +19,16 @@ import numpy as np
 from rclpy.node import Node
 
 from robohorizon_msgs.srv import SegmentKeyframes
-from robohorizon_nodes.config import load_section
 from robohorizon_nodes.ros import qos
 from robohorizon_nodes.ros.node_main import run_node
-from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
+from robohorizon_nodes.ros.params import declare_section
+from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter, check_trajectory
 
 
 class KeyframeNode(Node):
     def __init__(self, **kwargs):
         super().__init__("keyframe_node", namespace=kwargs.pop("namespace", qos.DEFAULT_NAMESPACE), **kwargs)
-        self.declare_parameter("preset", "cpu")
-        self.declare_parameter("vel_threshold", -1.0)
-        self.declare_parameter("stop_buffer", -1)
-        preset = self.get_parameter("preset").value
-        overrides = {}
-        if self.get_parameter("vel_threshold").value >= 0:
-            overrides["keyframe_vel_threshold"] = float(self.get_parameter("vel_threshold").value)
-        if self.get_parameter("stop_buffer").value >= 0:
-            overrides["keyframe_stop_buffer"] = int(self.get_parameter("stop_buffer").value)
-        self.segmenter = KeyHorizonSegmenter.from_config(load_section("sense", preset=preset, overrides=overrides))
+        self.segmenter = KeyHorizonSegmenter.from_config(declare_section(self, "sense"))
         self.create_service(SegmentKeyframes, "~/segment", self.on_segment)
         self.get_logger().info(f"keyframe_node ready: vel_threshold={self.segmenter.vel_threshold} "
                                f"stop_buffer={self.segmenter.stop_buffer}")
@@ -44,6 +38,7 @@ class KeyframeNode(Node):
             from robohorizon_nodes.data.episode_store import EpisodeStore  # noqa: PLC0415
 
             ep = EpisodeStore(req.store_dir, create=False).load(int(req.episode_index))
+            check_trajectory(ep.joint_vel, ep.gripper_open)
             return ep.joint_vel, ep.gripper_open
         gripper = np.asarray(req.gripper_open, np.float32)
         vel = np.asarray(req.joint_vel, np.float32)
@@ -52,7 +47,9 @@ class KeyframeNode(Node):
         if req.joint_dim == 0 or vel.size != len(gripper) * req.joint_dim:
             raise ValueError(f"joint_vel has {vel.size} values; expected T x joint_dim = "
                              f"{len(gripper)} x {req.joint_dim}")
-        return vel.reshape(len(gripper), req.joint_dim), gripper
+        vel = vel.reshape(len(gripper), req.joint_dim)
+        check_trajectory(vel, gripper)
+        return vel, gripper
 
     def on_segment(self, req: SegmentKeyframes.Request, res: SegmentKeyframes.Response) -> SegmentKeyframes.Response:
         try:

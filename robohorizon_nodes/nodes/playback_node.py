@@ -1,7 +1,8 @@
 """playback_node: replays a recorded MCAP through the driver contract (same topics/services as sim_node).
 
-Parameters: ``recording`` (MCAP path, required), ``max_delta_m`` / ``max_yaw_delta_rad`` (the limits it
-enforces on actions, default the simulator's). Reset(task, seed) serves recorded episode ``seed % n`` of that
+Parameters: ``recording`` (MCAP path, required), and the ``sim`` config section (``preset`` and every
+SimConfig field, ros/params.py) of which ``max_delta_m`` / ``max_yaw_delta_rad`` are the limits it enforces
+on actions. Reset(task, seed) serves recorded episode ``seed % n`` of that
 task; each accepted action is answered with the next recorded observation; the last one is ``done``.
 """
 
@@ -13,23 +14,19 @@ import time
 import numpy as np
 
 from robohorizon_msgs.msg import MultiViewObservation
-from robohorizon_nodes.config import load_section
-from robohorizon_nodes.driver.lockstep import LockstepGate
 from robohorizon_nodes.driver.playback import RecordedEpisodes
 from robohorizon_nodes.ros import convert
 from robohorizon_nodes.ros.lockstep_driver_node import LockstepDriverNode
 from robohorizon_nodes.ros.node_main import run_node
+from robohorizon_nodes.ros.params import declare_node_parameters
 
 _OBS_KEYS = ("images", "joint_names", "joint_pos", "joint_vel", "gripper_opening_m", "gripper_open", "camera_k")
 
 
 class PlaybackNode(LockstepDriverNode):
     def __init__(self, **kwargs):
-        super().__init__("playback_node", LockstepGate(0.0, 0.0), **kwargs)
-        sim_cfg = load_section("sim", preset="cpu")
-        path = self.declare_parameter("recording", "").value
-        self.gate.max_delta_m = self.declare_parameter("max_delta_m", sim_cfg.max_delta_m).value
-        self.gate.max_yaw_delta_rad = self.declare_parameter("max_yaw_delta_rad", sim_cfg.max_yaw_delta_rad).value
+        super().__init__("playback_node", **kwargs)  # declares the sim config section: the action limits
+        path = declare_node_parameters(self, {"recording": ""})["recording"]
         if not path:
             raise ValueError("playback_node needs -p recording:=<file.mcap>")
         self.recorded = RecordedEpisodes.from_mcap(path)

@@ -17,6 +17,7 @@ from rclpy.node import Node
 from robohorizon_nodes.data.mcap_recorder import McapRecorder
 from robohorizon_nodes.ros import qos
 from robohorizon_nodes.ros.node_main import run_node
+from robohorizon_nodes.ros.params import declare_node_parameters
 
 DEFAULT_TOPICS = [qos.OBSERVATION_TOPIC, qos.ACTION_TOPIC, qos.REWARD_TOPIC]
 
@@ -24,11 +25,9 @@ DEFAULT_TOPICS = [qos.OBSERVATION_TOPIC, qos.ACTION_TOPIC, qos.REWARD_TOPIC]
 class RecorderNode(Node):
     def __init__(self, **kwargs):
         super().__init__("recorder_node", namespace=kwargs.pop("namespace", qos.DEFAULT_NAMESPACE), **kwargs)
-        self.declare_parameter("topics", DEFAULT_TOPICS)
-        self.declare_parameter("output", "")
-        topics = list(self.get_parameter("topics").value)
-        output = self.get_parameter("output").value or time.strftime("runs/recordings/%Y%m%dT%H%M%SZ.mcap",
-                                                                      time.gmtime())
+        p = declare_node_parameters(self, {"topics": DEFAULT_TOPICS, "output": ""})
+        topics = list(p["topics"])
+        output = p["output"] or time.strftime("runs/recordings/%Y%m%dT%H%M%SZ.mcap", time.gmtime())
         self.wanted = {self.resolve_topic_name(t): t for t in topics}
         self.recorder = McapRecorder(Path(output))
         self._subs = {}

@@ -4,8 +4,10 @@ Service ``~/generate`` (GenerateReward): task -> plan + program + gate report (r
 gated on expert demos (``demo_store`` or freshly recorded); with ``activate`` the accepted program becomes the
 one that rates observations. Plans, programs and reports are saved under ``run_dir/<task>/``.
 Subscribes ``observation`` (MultiViewObservation); publishes ``reward`` (StepReward, same step id) for every
-observation of the active program's task. Parameters: ``preset`` (config/recognize.yaml), ``run_dir``,
-``demo_store``, ``num_demos`` (0 = config's gate_demos), ``task`` + ``generate_on_start``.
+observation of the active program's task. Parameters: ``run_dir``, ``demo_store``, ``task`` +
+``generate_on_start``, and the ``recognize`` config section (``preset``, default none, and every
+RecognizeConfig field, ros/params.py; e.g. ``-p gate_demos:=3``, ``-p stage_bonus:=4.0``). A request's
+backend/model/base_url/max_attempts, when given, override those parameters for that request.
 """
 
 from __future__ import annotations
@@ -17,28 +19,22 @@ from rclpy.node import Node
 
 from robohorizon_msgs.msg import MultiViewObservation, StepReward
 from robohorizon_msgs.srv import GenerateReward
-from robohorizon_nodes.config import ConfigError, load_section
+from robohorizon_nodes.config import ConfigError, with_overrides
 from robohorizon_nodes.recognize.sandbox import RewardProgramSession, SandboxError
 from robohorizon_nodes.recognize.service import RewardService, save_generation
 from robohorizon_nodes.ros import qos
 from robohorizon_nodes.ros.node_main import run_node
+from robohorizon_nodes.ros.params import declare_node_parameters, declare_section
 
 
 class RewardNode(Node):
     def __init__(self, **kwargs):
         super().__init__("reward_node", namespace=kwargs.pop("namespace", qos.DEFAULT_NAMESPACE), **kwargs)
-        self.declare_parameter("preset", "")
-        self.declare_parameter("run_dir", "runs/reward")
-        self.declare_parameter("demo_store", "")
-        self.declare_parameter("num_demos", 0)
-        self.declare_parameter("task", "")
-        self.declare_parameter("generate_on_start", False)
-        p = {n: self.get_parameter(n).value for n in
-             ("preset", "run_dir", "demo_store", "num_demos", "task", "generate_on_start")}
-        self.preset = p["preset"] or None
+        self.cfg = declare_section(self, "recognize", default_preset="")
+        p = declare_node_parameters(self, {"run_dir": "runs/reward", "demo_store": "", "task": "",
+                                           "generate_on_start": False})
         self.run_dir = Path(p["run_dir"])
-        self.demo_store, self.num_demos = p["demo_store"], int(p["num_demos"])
-        self.cfg = load_section("recognize", preset=self.preset)
+        self.demo_store = p["demo_store"]
         self.session: RewardProgramSession | None = None
         self.active: dict = {}
 
@@ -73,12 +69,12 @@ class RewardNode(Node):
                                        ("base_url", request.base_url),
                                        ("max_attempts", int(request.max_attempts))) if v}
         try:
-            cfg = load_section("recognize", preset=self.preset, overrides=overrides)
+            cfg = with_overrides(self.cfg, overrides, where="GenerateReward request")
         except ConfigError as exc:
             response.ok, response.message = False, str(exc)
             return response
         spec = make_task(request.task).spec
-        result = RewardService(cfg).generate(spec, self._demos(spec.name, self.num_demos or cfg.gate_demos))
+        result = RewardService(cfg).generate(spec, self._demos(spec.name, cfg.gate_demos))
         saved = save_generation(result, self.run_dir)
         report = result.report
         response.ok = result.ok

@@ -3,7 +3,8 @@
 Topics (relative to the node namespace, default /robohorizon): publishes ``observation``
 (MultiViewObservation) after every reset and accepted action; subscribes ``action`` (Action).
 Service ``reset`` (Reset). Parameters: ``task``, ``seed`` (seeds the generator used when a reset asks for
-seed -1), ``preset``, ``resolution`` (0 = the preset's), ``reset_on_start``.
+seed -1), ``reset_on_start``, and the ``sim`` config section: ``preset`` and every SimConfig field
+(``-p resolution:=96``, ``-p front_camera.fov_deg:=50``; see ros/params.py).
 """
 
 from __future__ import annotations
@@ -14,28 +15,24 @@ import time
 import numpy as np
 
 from robohorizon_msgs.msg import MultiViewObservation
-from robohorizon_nodes.config import load_section
-from robohorizon_nodes.driver.lockstep import LockstepGate
 from robohorizon_nodes.ros import convert
 from robohorizon_nodes.ros.lockstep_driver_node import LockstepDriverNode
 from robohorizon_nodes.ros.node_main import run_node
+from robohorizon_nodes.ros.params import declare_node_parameters
 
-PARAMETERS = {"task": "phone_on_base", "seed": 0, "preset": "cpu", "resolution": 0, "reset_on_start": False}
+PARAMETERS = {"task": "phone_on_base", "seed": 0, "reset_on_start": False}
 
 
 class SimNode(LockstepDriverNode):
     def __init__(self, **kwargs):
-        # The gate's limits come from the sim config, which is known only once the parameters are declared.
-        super().__init__("sim_node", LockstepGate(0.0, 0.0), **kwargs)
-        p = {name: self.declare_parameter(name, default).value for name, default in PARAMETERS.items()}
+        super().__init__("sim_node", **kwargs)  # declares the sim config section: self.sim_cfg
+        p = declare_node_parameters(self, PARAMETERS)
 
         from robohorizon_nodes.sim.scene import Scene  # pybullet only when the node really starts
         from robohorizon_nodes.sim.tasks import TASKS
 
         self._tasks = TASKS
-        self.cfg = load_section("sim", preset=p["preset"],
-                                overrides={"resolution": p["resolution"]} if p["resolution"] else {})
-        self.gate.max_delta_m, self.gate.max_yaw_delta_rad = self.cfg.max_delta_m, self.cfg.max_yaw_delta_rad
+        self.cfg = self.sim_cfg
         self.scene = Scene(self.cfg)
         self.task = p["task"]
         self.validate_reset(self.task)

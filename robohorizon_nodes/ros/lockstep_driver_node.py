@@ -1,6 +1,8 @@
 """The ROS side every lock-step driver shares (msgs/DRIVER_CONTRACT.md): topics, the reset service, and the
 accept/reject decision on each incoming action. A driver subclasses it and implements ``reset_episode`` and
-``apply_action``; ``sim_node`` and ``playback_node`` are two such drivers.
+``apply_action``; ``sim_node`` and ``playback_node`` are two such drivers. Every driver declares the ``sim``
+config section as ROS parameters (``preset`` and every SimConfig field, ``ros/params.py``): its action limits
+``max_delta_m`` / ``max_yaw_delta_rad`` are the contract's, whatever hardware is behind it.
 """
 
 from __future__ import annotations
@@ -12,12 +14,14 @@ from robohorizon_msgs.msg import Action, MultiViewObservation
 from robohorizon_msgs.srv import Reset
 from robohorizon_nodes.driver.lockstep import LockstepGate
 from robohorizon_nodes.ros import qos
+from robohorizon_nodes.ros.params import declare_section
 
 
 class LockstepDriverNode(Node):
-    def __init__(self, name: str, gate: LockstepGate, **kwargs):
+    def __init__(self, name: str, **kwargs):
         super().__init__(name, namespace=kwargs.pop("namespace", qos.DEFAULT_NAMESPACE), **kwargs)
-        self.gate = gate
+        self.sim_cfg = declare_section(self, "sim")
+        self.gate = LockstepGate(self.sim_cfg.max_delta_m, self.sim_cfg.max_yaw_delta_rad)
         self.last_msg: MultiViewObservation | None = None
         self.obs_pub = self.create_publisher(MultiViewObservation, qos.OBSERVATION_TOPIC, qos.LOCKSTEP)
 

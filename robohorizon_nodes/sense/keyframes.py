@@ -70,6 +70,22 @@ def discover_keyframes(joint_vel: np.ndarray, gripper_open: np.ndarray, vel_thre
     return keyframes
 
 
+def check_trajectory(joint_vel: np.ndarray, gripper_open: np.ndarray) -> None:
+    """Raise ValueError naming the first bad frame: a non-finite joint velocity (a NaN compares as "not small"
+    and would silently hide every stop) or a gripper value other than 0/1 (the state is a binary command)."""
+    joint_vel, gripper_open = np.asarray(joint_vel), np.asarray(gripper_open)  # (T, J), (T,)
+    bad = ~np.isfinite(joint_vel)
+    if bad.any():
+        t, j = (int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(f"joint_vel holds {int(bad.sum())} non-finite value(s); first at frame {t}, "
+                         f"joint {j}: {joint_vel[t, j]}")
+    off = (gripper_open != 0) & (gripper_open != 1)
+    if off.any():
+        t = int(np.flatnonzero(off)[0])
+        raise ValueError(f"gripper_open must be 0 (closed) or 1 (open); {int(off.sum())} frame(s) are not, "
+                         f"first frame {t}: {gripper_open[t]}")
+
+
 class KeyHorizonSegmenter:
     """Splits an episode (or its raw arrays) into keyframes and key-horizons.
 
