@@ -38,6 +38,7 @@ SECTIONS: dict[str, str] = {
     "sense": "robohorizon_nodes.sense.config:SenseConfig",
     "agent": "robohorizon_nodes.act.config:AgentConfig",
     "replay": "robohorizon_nodes.data.replay_config:ReplayConfig",
+    "train": "robohorizon_nodes.train.config:TrainConfig",
 }
 
 

@@ -199,7 +199,6 @@ def test_sim_max_delta_m_as_a_ros_parameter_changes_what_sim_node_accepts(ros):
 def test_sense_keyframe_threshold_as_a_ros_parameter_changes_what_keyframe_node_answers(ros):
     from robohorizon_msgs.srv import SegmentKeyframes
     from robohorizon_nodes.nodes.keyframe_node import KeyframeNode
-    from robohorizon_nodes.ros import qos
 
     peer = ros.add(Node("peer", namespace=graph_names.DEFAULT_NAMESPACE, context=ros.context))
     vel = np.full((30, 7), 0.5, np.float32)
@@ -223,7 +222,6 @@ def test_recognize_stage_bonus_as_a_ros_parameter_changes_the_reward_service_pro
     from robohorizon_msgs.srv import GenerateReward
     from robohorizon_nodes.data.episode_store import EpisodeStore
     from robohorizon_nodes.nodes.reward_node import RewardNode
-    from robohorizon_nodes.ros import qos
     from tests.recognize_demos import expert_demos
 
     store = EpisodeStore(tmp_path / "demos")
