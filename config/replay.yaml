@@ -1,0 +1,20 @@
+# Replay (robohorizon_nodes/data/replay_config.py: ReplayConfig holds every default and where it comes from).
+presets:
+  # An hour-long run on 2 cores: ~20 KB of fp16 features + 12 KB of front frame per step (4 crop copies + clean,
+  # 16 tokens x 128), so 100,000 steps = 3.2 GB on disk, memory-mapped; only the front view is kept since the
+  # cpu preset's MAE stays frozen. Batch 16 x 50 (the learner benchmark's batch), 1:3 demo:online as MV-MWM.
+  cpu:
+    capacity_steps: 100000
+    batch_size: 16
+    seq_len: 50
+    stored_views: [front]
+    augmented_copies: 4
+  # MV-MWM's sizes: 2e6 steps, 48 x 50 (12 demo + 36 online); all four views kept so the MAE can keep training
+  # online as in MV-MWM.
+  paper:
+    resolution: 96                 # sense/sim paper presets (96 px)
+    capacity_steps: 2000000
+    batch_size: 48
+    seq_len: 50
+    stored_views: [front, left_shoulder, right_shoulder, wrist]
+    augmented_copies: 4

@@ -1,0 +1,270 @@
+"""The replay: demos and online episodes in two pools, with cached encoder features, sampled as fixed-length
+sequences in DreamerV2's alignment (CONTRACT.md, "Replay batch").
+
+What happens when an episode enters (:meth:`Replay.insert`), all before anything touches the disk:
+1. validation: shapes, dtypes, finite values, resolution, view names (``ValueError`` naming the field);
+2. key-horizon labels: keyframes by the Sense heuristic (``KeyHorizonSegmenter``) -> ``horizon_id`` and
+   ``steps_to_horizon_end`` per step (:func:`horizon_labels`);
+3. the front view plus ``augmented_copies`` shifted/jittered copies (:mod:`robohorizon_nodes.data.augment`,
+   seeded by ``augment_seed`` and the episode's key) go through the frozen encoder once -> (C, T, N, D) float16;
+4. chunk files + manifest written durably (:mod:`robohorizon_nodes.data.replay_storage`); the call returns after.
+
+Sampling (MV-MWM's replay, MVMWM_DEFAULTS.md): ``round(batch_size * demo_fraction)`` sequences from the demo pool
+(rows first, ``is_demo`` True: the BC loss's expert sequences) and the rest from the online pool, which also holds
+the demos (``demos_in_online_pool``, as MV-MWM inserts them into its online replay; their steps there have
+``is_demo`` False, as MV-MWM's BC uses only the demo batch). A sequence starts in a uniformly drawn episode at a
+uniform step (``prioritize_ends``: clamped to ``length - seq_len``, DreamerV2) and, where that episode ends,
+continues at step 0 of another uniformly drawn episode of the same pool, ``is_first`` marking the boundary -- no
+padding (MV-MWM pads demos by repeating the last step; crossing boundaries needs no fake steps). One feature copy
+(clean or augmented, uniformly) per sequence; ``clean=True`` takes the clean copy only.
+
+Alignment: ``batch["action"][:, t] = to_policy(episode.action[t - 1])``, zeros where ``is_first``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from typing import Any, Callable, Hashable
+
+import numpy as np
+
+from robohorizon_nodes.data.augment import shifted_jittered_copies
+from robohorizon_nodes.data.episode import Episode
+from robohorizon_nodes.data.replay_config import ReplayConfig
+from robohorizon_nodes.data.replay_storage import ReplayStorage
+from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
+
+Encoder = Callable[[np.ndarray], np.ndarray]  # (n, H, W, 3) uint8 -> (n, N, D) float32
+
+_FINITE_FIELDS = ("joint_pos", "joint_vel", "gripper_open", "gripper_opening_m", "action", "state", "reward")
+_ACTION_DIM = 4
+
+
+def _to_policy(action_sim: np.ndarray, max_delta_m: float) -> np.ndarray:
+    """Sim units -> policy units [-1, 1]^4 (CONTRACT.md). Local until act/action_space.py lands: lead swaps it."""
+    a = np.asarray(action_sim, np.float32)
+    xyz = np.clip(a[..., :3] / max_delta_m, -1.0, 1.0)
+    return np.concatenate([xyz, a[..., 3:4] * 2.0 - 1.0], axis=-1).astype(np.float32)
+
+
+def horizon_labels(keyframes: list[int], length: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per-step key-horizon labels of one episode (CONTRACT.md).
+
+    horizon_id[t] = number of keyframes <= t (a keyframe opens the next horizon; frame 0 .. first keyframe - 1 is
+    horizon 0); steps_to_horizon_end[t] = (first keyframe strictly after t) - t, or length - t after the last one.
+    Both (length,) int32; steps_to_horizon_end >= 1.
+    """
+    kf = np.asarray(sorted(keyframes), np.int64)
+    t = np.arange(length)
+    idx = np.searchsorted(kf, t, side="right")
+    next_kf = np.append(kf, length)[idx]
+    return idx.astype(np.int32), (next_kf - t).astype(np.int32)
+
+
+def _canonical_key(key: Hashable | None, episode: Episode) -> str:
+    if key is None:  # no key: the content identifies the episode, so re-inserting the same data is a no-op
+        return "sha256:" + _content_sha256(episode)
+    return key if isinstance(key, str) else json.dumps(list(key) if isinstance(key, tuple) else key)
+
+
+def _content_sha256(episode: Episode) -> str:
+    h = hashlib.sha256(f"{episode.task}|{episode.seed}|{list(episode.view_names)}".encode())
+    for name, arr in episode.arrays().items():
+        h.update(name.encode())
+        h.update(np.ascontiguousarray(arr).tobytes())
+    return h.hexdigest()
+
+
+class Replay:
+    """Disk-backed replay at ``root`` (created if missing; reopened with the same contents otherwise).
+
+    encoder: ``(n, H, W, 3) uint8 -> (n, N, D) float32`` (CONTRACT.md); may be None for a read-only replay.
+    segmenter: keyframes with the Sense config's thresholds (``KeyHorizonSegmenter.from_config(sense_cfg)``).
+    max_delta_m: the sim's action limit (SimConfig), for policy-unit actions.
+    """
+
+    def __init__(self, root: str | os.PathLike, cfg: ReplayConfig, encoder: Encoder | None,
+                 segmenter: KeyHorizonSegmenter, max_delta_m: float, seed: int = 0):
+        cfg.validate()
+        self.cfg, self.encoder, self.segmenter = cfg, encoder, segmenter
+        self.max_delta_m = float(max_delta_m)
+        self._rng = np.random.default_rng(seed)
+        layout = {"resolution": cfg.resolution, "stored_views": list(cfg.stored_views),
+                  "augmented_copies": cfg.augmented_copies, "shift_pad_px": cfg.shift_pad_px,
+                  "brightness_delta": cfg.brightness_delta, "contrast_range": cfg.contrast_range,
+                  "augment_seed": cfg.augment_seed}
+        self.storage = ReplayStorage(root, layout, verify=cfg.verify_on_open)
+        self._loaded: dict[int, dict[str, Any]] = {}
+        for entry in self.storage.entries:
+            self._load(entry)
+
+    # ---- contents ------------------------------------------------------------------------------------------
+    def __len__(self) -> int:
+        return len(self.storage.entries)
+
+    def __contains__(self, key) -> bool:
+        return isinstance(key, str) and self.storage.find(key) is not None
+
+    def num_steps(self, pool: str | None = None) -> int:
+        """Stored steps; ``pool`` "demo" or "online" counts only the episodes inserted as such."""
+        return sum(e["length"] for e in self.storage.entries if pool is None or e["pool"] == pool)
+
+    @property
+    def episodes(self) -> list[dict]:
+        """Manifest records, oldest first (key, pool, task, seed, length, keyframes, files...)."""
+        return list(self.storage.entries)
+
+    @property
+    def feat_shape(self) -> tuple[int, int] | None:
+        return self.storage.feat_shape
+
+    def checksums(self) -> dict[str, str]:
+        return self.storage.checksums()
+
+    def verify(self) -> list[str]:
+        return self.storage.verify()
+
+    # ---- insert --------------------------------------------------------------------------------------------
+    def insert(self, episode: Episode, demo: bool, key: Hashable | None = None) -> str:
+        """Store ``episode`` durably (fsynced) and return its key; a key already stored is a no-op.
+
+        key: str or tuple (e.g. (actor_id, episode_id)); None = the episode's content hash. The same key with
+        different content raises ValueError. A malformed episode raises ValueError naming the field; nothing stored.
+        """
+        self._validate(episode)
+        key = _canonical_key(key, episode)
+        content = _content_sha256(episode)
+        existing = self.storage.find(key)
+        if existing is not None:
+            if existing["content_sha256"] != content:
+                raise ValueError(f"key {key!r}: already stored with different content")
+            return key
+        keyframes, _ = self.segmenter.segment_episode(episode)
+        horizon_id, steps_to_end = horizon_labels(keyframes, len(episode))
+        feat = self._encode(episode, key)
+        views = [episode.view_names.index(v) for v in self.cfg.stored_views]
+        steps = {"action": episode.action, "reward": episode.reward, "success": episode.success,
+                 "horizon_id": horizon_id, "steps_to_horizon_end": steps_to_end,
+                 "joint_vel": episode.joint_vel, "gripper_open": episode.gripper_open}
+        record = {"key": key, "pool": "demo" if demo else "online", "task": episode.task, "seed": int(episode.seed),
+                  "length": len(episode), "keyframes": [int(k) for k in keyframes], "content_sha256": content}
+        entry = self.storage.append(record, feat, episode.images[:, views], steps,
+                                    evict_ids=self._eviction(len(episode)))
+        for gone in set(self._loaded) - {e["id"] for e in self.storage.entries}:
+            del self._loaded[gone]
+        self._load(entry)
+        return key
+
+    def _validate(self, episode: Episode) -> None:
+        episode.validate()
+        if len(episode) < 1:
+            raise ValueError("Episode.images: the episode has no steps")
+        if episode.images.shape[2:4] != (self.cfg.resolution, self.cfg.resolution):
+            raise ValueError(f"Episode.images: resolution {episode.images.shape[2:4]}, replay stores "
+                             f"{self.cfg.resolution} x {self.cfg.resolution}")
+        missing = [v for v in self.cfg.stored_views if v not in episode.view_names]
+        if missing:
+            raise ValueError(f"Episode.view_names: {list(episode.view_names)} lacks {missing}")
+        if episode.action.shape[1] != _ACTION_DIM:
+            raise ValueError(f"Episode.action: expected {_ACTION_DIM} columns, got {episode.action.shape[1]}")
+        for name in _FINITE_FIELDS:
+            if not np.all(np.isfinite(getattr(episode, name))):
+                raise ValueError(f"Episode.{name}: holds NaN or inf")
+
+    def _encode(self, episode: Episode, key: str) -> np.ndarray:
+        """(C, T, N, D) float16: copy 0 the clean front view, copies 1.. augmented; each image encoded once."""
+        if self.encoder is None:
+            raise ValueError("encoder: this replay was opened without one and cannot insert")
+        cfg = self.cfg
+        front = episode.images[:, episode.view_names.index("front")]
+        rng = np.random.default_rng([cfg.augment_seed, int(hashlib.sha256(key.encode()).hexdigest()[:15], 16)])
+        aug = shifted_jittered_copies(front, cfg.augmented_copies, cfg.shift_pad_px, cfg.brightness_delta,
+                                      cfg.contrast_range, rng)
+        images = np.concatenate([front[None], aug]).reshape(-1, *front.shape[1:])
+        parts = []
+        for i in range(0, len(images), cfg.encode_batch):
+            out = np.asarray(self.encoder(images[i:i + cfg.encode_batch]))
+            if out.ndim != 3 or out.shape[0] != len(images[i:i + cfg.encode_batch]):
+                raise ValueError(f"encoder output: expected (n, tokens, D) for n images, got {out.shape}")
+            parts.append(out)
+        feat = np.concatenate(parts).astype(np.float16)
+        if not np.all(np.isfinite(feat)):
+            raise ValueError("encoder output: NaN or inf (or beyond float16's range)")
+        return feat.reshape(1 + cfg.augmented_copies, len(episode), *feat.shape[1:])
+
+    def _eviction(self, new_length: int) -> list[int]:
+        """Oldest online episodes to drop so the replay fits ``capacity_steps`` with the new one; demos stay."""
+        excess = self.num_steps() + new_length - self.cfg.capacity_steps
+        evict = []
+        for e in self.storage.entries:
+            if excess <= 0:
+                break
+            if e["pool"] == "online":
+                evict.append(e["id"])
+                excess -= e["length"]
+        return evict
+
+    def _load(self, entry: dict) -> None:
+        steps = self.storage.load_steps(entry)
+        action_in = np.zeros_like(steps["action"])
+        action_in[1:] = _to_policy(steps["action"][:-1], self.max_delta_m)
+        self._loaded[entry["id"]] = {
+            "feat": self.storage.load_feat(entry), "action": action_in,
+            "reward": steps["reward"].astype(np.float32), "success": steps["success"].astype(bool),
+            "horizon_id": steps["horizon_id"], "steps_to_horizon_end": steps["steps_to_horizon_end"],
+            "length": entry["length"], "demo": entry["pool"] == "demo"}
+
+    # ---- sample --------------------------------------------------------------------------------------------
+    def sample(self, batch_size: int | None = None, seq_len: int | None = None, clean: bool = False,
+               demo_only: bool = False, rng: np.random.Generator | None = None) -> dict[str, np.ndarray]:
+        """A batch of B sequences x T steps as CONTRACT.md's table; demo-pool rows first.
+
+        demo_only: every sequence from the demo pool (MV-MWM's demo-only pretraining). clean: the clean feature
+        copy only (evaluation, tests). Raises RuntimeError when the pools needed hold no episode.
+        """
+        b = batch_size or self.cfg.batch_size
+        t_len = seq_len or self.cfg.seq_len
+        rng = rng or self._rng
+        demo_ids = [i for i, x in self._loaded.items() if x["demo"]]
+        online_ids = [i for i, x in self._loaded.items() if not x["demo"] or self.cfg.demos_in_online_pool]
+        if demo_only or not online_ids:
+            n_demo = b
+        else:
+            n_demo = int(round(b * self.cfg.demo_fraction)) if demo_ids else 0
+        if (n_demo and not demo_ids) or (n_demo < b and not online_ids):
+            raise RuntimeError(f"replay holds {len(demo_ids)} demo and {len(online_ids)} online episodes: "
+                               f"cannot sample {n_demo} demo + {b - n_demo} online sequences")
+        n_tok, dim = self.feat_shape
+        out = {"feat": np.empty((b, t_len, n_tok, dim), np.float32),
+               "action": np.empty((b, t_len, _ACTION_DIM), np.float32),
+               "reward": np.empty((b, t_len), np.float32), "is_first": np.zeros((b, t_len), bool),
+               "is_demo": np.zeros((b, t_len), bool), "success": np.empty((b, t_len), bool),
+               "horizon_id": np.empty((b, t_len), np.int32), "steps_to_horizon_end": np.empty((b, t_len), np.int32)}
+        copies = 1 + self.cfg.augmented_copies
+        for row in range(b):
+            pool = demo_ids if row < n_demo else online_ids
+            out["is_demo"][row] = row < n_demo
+            copy = 0 if clean else int(rng.integers(copies))
+            for eid, start, t0, n in self._segments(pool, t_len, rng):
+                ep = self._loaded[eid]
+                out["feat"][row, t0:t0 + n] = ep["feat"][copy, start:start + n]
+                for name in ("action", "reward", "success", "horizon_id", "steps_to_horizon_end"):
+                    out[name][row, t0:t0 + n] = ep[name][start:start + n]
+                out["is_first"][row, t0] = start == 0
+        return out
+
+    def _segments(self, pool: list[int], t_len: int, rng: np.random.Generator):
+        """(episode id, start step, offset in the sequence, steps) pieces filling one sequence of ``t_len``."""
+        t0, eid = 0, pool[int(rng.integers(len(pool)))]
+        length = self._loaded[eid]["length"]
+        start = int(rng.integers(length))
+        if self.cfg.prioritize_ends:
+            start = min(start, max(length - t_len, 0))
+        while t0 < t_len:
+            n = min(length - start, t_len - t0)
+            yield eid, start, t0, n
+            t0 += n
+            eid = pool[int(rng.integers(len(pool)))]
+            length, start = self._loaded[eid]["length"], 0

@@ -1,0 +1,50 @@
+"""Typed config of the replay (``config/replay.yaml``): capacity, sequence length, demo ratio, augmentation."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from robohorizon_nodes.config import register_section
+from robohorizon_nodes.data.episode import VIEW_NAMES
+
+
+@register_section("replay")
+@dataclasses.dataclass
+class ReplayConfig:
+    # --- size ---
+    capacity_steps: int = 2_000_000  # MV-MWM (MVMWM_DEFAULTS.md: replay capacity 2e6 steps); demos never evicted
+    # --- sampling ---
+    seq_len: int = 50  # MV-MWM: batch of sequences x 50 steps
+    batch_size: int = 48  # MV-MWM: 48 sequences = 36 online + 12 demo
+    demo_fraction: float = 0.25  # MV-MWM: 12 of 48 sequences from the demo replay (1:3 demo:online)
+    demos_in_online_pool: bool = True  # MV-MWM inserts the demos into the online replay too
+    prioritize_ends: bool = True  # MV-MWM (DreamerV2's prioritize_ends): start = min(uniform, len - seq_len)
+    # --- stored data ---
+    resolution: int = 64  # sense cpu preset (64 px); an episode at another resolution is refused
+    stored_views: tuple[str, ...] = VIEW_NAMES  # uint8 frames kept on disk; the front view is always kept
+    # --- augmentation of the front view, features cached per copy (FINDINGS.md: crop copies 5-25% -> 40-65% BC) ---
+    augmented_copies: int = 4  # our choice: the FINDINGS.md probe's 4 crop copies (+ the clean frame = 5)
+    shift_pad_px: int = 4  # DrQ: replicate-pad 4 px, random crop back to the resolution
+    brightness_delta: float = 0.1  # our choice: +-10% of full scale (MV-MWM jitters brightness; its value not read)
+    contrast_range: float = 0.1  # our choice: contrast factor in [0.9, 1.1] (MV-MWM jitters contrast)
+    augment_seed: int = 0  # copies are a function of (augment_seed, episode key): reproducible across restarts
+    encode_batch: int = 256  # images per encoder call at insert time (our choice: bounds peak RAM)
+    # --- durability ---
+    verify_on_open: bool = True  # recompute every file's sha256 on open (our choice: a corrupt chunk fails loudly)
+
+    def validate(self) -> None:
+        if self.capacity_steps < 1:
+            raise ValueError(f"capacity_steps must be >= 1, got {self.capacity_steps}")
+        if self.seq_len < 1 or self.batch_size < 1:
+            raise ValueError(f"seq_len and batch_size must be >= 1, got {self.seq_len}, {self.batch_size}")
+        if not 0.0 <= self.demo_fraction <= 1.0:
+            raise ValueError(f"demo_fraction must be in [0, 1], got {self.demo_fraction}")
+        if self.resolution < 8:
+            raise ValueError(f"resolution must be >= 8, got {self.resolution}")
+        unknown = set(self.stored_views) - set(VIEW_NAMES)
+        if unknown or "front" not in self.stored_views:
+            raise ValueError(f"stored_views must include 'front' and name only {VIEW_NAMES}, got {self.stored_views}")
+        if self.augmented_copies < 0 or self.shift_pad_px < 0 or self.encode_batch < 1:
+            raise ValueError("augmented_copies and shift_pad_px must be >= 0, encode_batch >= 1")
+        if self.brightness_delta < 0 or not 0 <= self.contrast_range < 1:
+            raise ValueError("brightness_delta must be >= 0 and contrast_range in [0, 1)")

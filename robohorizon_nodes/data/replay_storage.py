@@ -1,0 +1,186 @@
+"""The replay's on-disk format: append-only chunk files plus one manifest replaced by atomic rename.
+
+Layout (format version 1)::
+
+    ROOT/manifest.json              the truth: layout (what the stored features depend on), feature shape,
+                                    next entry id, and one record per stored episode (id, key, pool, task, seed,
+                                    length, keyframes, content_sha256, and name + sha256 + bytes of its files)
+    ROOT/chunks/00000007.feat.npy   (C, T, N, D) float16 encoder features, copy 0 = clean frame, 1.. = augmented
+    ROOT/chunks/00000007.frames.npy (T, V, H, W, 3) uint8 stored views (``layout["stored_views"]`` order)
+    ROOT/chunks/00000007.steps.npz  per-step arrays (T,): action (T, 4) sim units, reward, success, horizon_id,
+                                    steps_to_horizon_end, joint_vel/gripper_open (the keyframe inputs)
+
+Every file of an entry is written to a temporary name, fsynced and renamed into place, the folder fsynced, and only
+then is the manifest replaced (temp + fsync + ``os.replace`` + folder fsync). So a crash at any point leaves the
+previous manifest or the new one, never a half-written listed chunk; a chunk file no manifest lists (a torn insert,
+or an evicted entry whose files were not yet removed) is deleted on the next open. One process owns a root.
+Readable with numpy alone: ``np.load("ROOT/chunks/00000007.feat.npy", mmap_mode="r")``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FORMAT_VERSION = 1
+MANIFEST = "manifest.json"
+FILE_KINDS = ("feat", "frames", "steps")
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _write_durable(path: Path, data: bytes) -> None:
+    """Temp file + fsync + rename + folder fsync: after return ``path`` holds ``data`` across a power cut."""
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    _fsync_dir(path.parent)
+
+
+def _npy_bytes(array: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    np.lib.format.write_array(buf, np.ascontiguousarray(array), allow_pickle=False)
+    return buf.getvalue()
+
+
+def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+class ReplayStorageError(RuntimeError):
+    """The files on disk disagree with the manifest (corruption), or the root holds another layout."""
+
+
+class ReplayStorage:
+    """Entries (one per stored episode) under ``root``; ``entries`` is in insertion order (oldest first)."""
+
+    def __init__(self, root: str | os.PathLike, layout: dict[str, Any], verify: bool = True):
+        self.root = Path(root)
+        self.chunk_dir = self.root / "chunks"
+        self.chunk_dir.mkdir(parents=True, exist_ok=True)
+        layout = json.loads(json.dumps(layout))  # tuples -> lists, as the manifest will hold it
+        path = self.root / MANIFEST
+        if path.is_file():
+            self.manifest = json.loads(path.read_text())
+            if self.manifest.get("format_version") != FORMAT_VERSION:
+                raise ReplayStorageError(f"{path}: format_version {self.manifest.get('format_version')}, "
+                                         f"expected {FORMAT_VERSION}")
+            differ = sorted(k for k in set(layout) | set(self.manifest["layout"])
+                            if layout.get(k) != self.manifest["layout"].get(k))
+            if differ:
+                raise ValueError(f"{self.root}: stored with another replay layout; differing: "
+                                 + ", ".join(f"{k}={self.manifest['layout'].get(k)!r} (asked {layout.get(k)!r})"
+                                             for k in differ))
+        else:
+            self.manifest = {"format_version": FORMAT_VERSION, "layout": layout, "feat_shape": None,
+                             "next_id": 0, "entries": []}
+            self._replace_manifest(self.manifest)
+        self._by_key = {e["key"]: e for e in self.manifest["entries"]}
+        self._remove_unlisted_files()
+        if verify:
+            bad = self.verify()
+            if bad:
+                raise ReplayStorageError(f"{self.root}: files whose sha256 differs from the manifest: {bad}")
+
+    # ---- reading -------------------------------------------------------------------------------------------
+    @property
+    def entries(self) -> list[dict]:
+        return self.manifest["entries"]
+
+    @property
+    def feat_shape(self) -> tuple[int, int] | None:
+        shape = self.manifest["feat_shape"]
+        return None if shape is None else tuple(shape)
+
+    def find(self, key: str) -> dict | None:
+        return self._by_key.get(key)
+
+    def path(self, entry: dict, kind: str) -> Path:
+        return self.chunk_dir / entry["files"][kind]["name"]
+
+    def load_feat(self, entry: dict) -> np.ndarray:
+        """(C, T, N, D) float16, memory-mapped read-only (the page cache holds what sampling touches)."""
+        return np.load(self.path(entry, "feat"), mmap_mode="r")
+
+    def load_frames(self, entry: dict) -> np.ndarray:
+        """(T, V, H, W, 3) uint8, memory-mapped read-only."""
+        return np.load(self.path(entry, "frames"), mmap_mode="r")
+
+    def load_steps(self, entry: dict) -> dict[str, np.ndarray]:
+        with np.load(self.path(entry, "steps"), allow_pickle=False) as data:
+            return {name: data[name] for name in data.files}
+
+    def verify(self) -> list[str]:
+        """Names of listed files whose bytes no longer hash to the manifest's sha256 (or that are missing)."""
+        bad = []
+        for entry in self.entries:
+            for kind, rec in entry["files"].items():
+                path = self.chunk_dir / rec["name"]
+                if not path.is_file() or hashlib.sha256(path.read_bytes()).hexdigest() != rec["sha256"]:
+                    bad.append(rec["name"])
+        return bad
+
+    def checksums(self) -> dict[str, str]:
+        """{entry key: sha256 over its files' sha256s}: equal before and after a reopen."""
+        return {e["key"]: hashlib.sha256("".join(e["files"][k]["sha256"] for k in FILE_KINDS).encode()).hexdigest()
+                for e in self.entries}
+
+    # ---- writing -------------------------------------------------------------------------------------------
+    def append(self, record: dict, feat: np.ndarray, frames: np.ndarray, steps: dict[str, np.ndarray],
+               evict_ids: list[int] = ()) -> dict:
+        """Store one entry durably and drop ``evict_ids`` from the manifest; return the entry's record.
+
+        Order: chunk files (durable) -> manifest replaced (durable; the insert is now acknowledged) -> files of the
+        evicted entries removed (a crash before that leaves unlisted files, removed on the next open).
+        """
+        entry = self.write_files(record, feat, frames, steps)
+        evicted = [e for e in self.entries if e["id"] in set(evict_ids)]
+        manifest = dict(self.manifest, next_id=entry["id"] + 1, feat_shape=list(feat.shape[2:]),
+                        entries=[e for e in self.entries if e["id"] not in set(evict_ids)] + [entry])
+        self._replace_manifest(manifest)
+        self.manifest = manifest
+        self._by_key = {e["key"]: e for e in manifest["entries"]}
+        for e in evicted:
+            for kind in FILE_KINDS:
+                self.path(e, kind).unlink(missing_ok=True)
+        return entry
+
+    def write_files(self, record: dict, feat: np.ndarray, frames: np.ndarray,
+                    steps: dict[str, np.ndarray]) -> dict:
+        """Step 1 of :meth:`append`: the chunk files, durable but not yet listed. Returns the entry record."""
+        if self.feat_shape is not None and tuple(feat.shape[2:]) != self.feat_shape:
+            raise ValueError(f"encoder output: features {tuple(feat.shape[2:])} per frame, replay holds "
+                             f"{self.feat_shape}")
+        entry_id = self.manifest["next_id"]
+        files = {}
+        for kind, data in (("feat", _npy_bytes(feat)), ("frames", _npy_bytes(frames)), ("steps", _npz_bytes(steps))):
+            name = f"{entry_id:08d}.{kind}.{'npz' if kind == 'steps' else 'npy'}"
+            _write_durable(self.chunk_dir / name, data)
+            files[kind] = {"name": name, "sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
+        return dict(record, id=entry_id, files=files)
+
+    def _replace_manifest(self, manifest: dict) -> None:
+        _write_durable(self.root / MANIFEST, json.dumps(manifest, separators=(",", ":")).encode())
+
+    def _remove_unlisted_files(self) -> None:
+        listed = {rec["name"] for e in self.entries for rec in e["files"].values()}
+        for path in self.chunk_dir.iterdir():
+            if path.name not in listed:
+                path.unlink()
