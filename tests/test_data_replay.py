@@ -96,7 +96,8 @@ def test_sampled_horizon_fields_follow_the_episodes_keyframes(tmp_path):
     batch = replay.sample(batch_size=6, clean=True)
     t = np.rint(batch["feat"][:, :, 0, 0]).astype(int)
     np.testing.assert_array_equal(batch["horizon_id"], np.searchsorted([4, 8, 11], t, side="right"))
-    np.testing.assert_array_equal(batch["steps_to_horizon_end"], np.select([t < 4, t < 8, t < 11], [4 - t, 8 - t, 11 - t], 12 - t))
+    expected_steps = np.select([t < 4, t < 8, t < 11], [4 - t, 8 - t, 11 - t], 12 - t)
+    np.testing.assert_array_equal(batch["steps_to_horizon_end"], expected_steps)
 
 
 # ---- pools -----------------------------------------------------------------------------------------------------
@@ -153,7 +154,8 @@ def test_augmented_copies_differ_from_the_clean_frame_and_are_reproducible(tmp_p
     clean = r1.sample(batch_size=8, clean=True)["feat"]
     assert np.isin(clean[:, :, 0, 0], feat[0, :, 0, 0].astype(np.float32)).all()
     augmented = r1.sample(batch_size=32)["feat"][:, :, 0, 0]  # one copy per sequence, clean or augmented
-    copy_of_row = [{c for c in range(3) if np.isin(row, feat[c, :, 0, 0].astype(np.float32)).all()} for row in augmented]
+    copy_of_row = [{c for c in range(3) if np.isin(row, feat[c, :, 0, 0].astype(np.float32)).all()}
+                   for row in augmented]
     assert all(len(c) == 1 for c in copy_of_row) and set().union(*copy_of_row) == {0, 1, 2}
 
 
@@ -189,6 +191,7 @@ def test_insert_is_idempotent_by_key(tmp_path):
     key = replay.insert(ep, demo=False, key=("actor0", 3, 0))
     files = sorted(p.name for p in (tmp_path / "chunks").iterdir())
     assert replay.insert(ep, demo=False, key=("actor0", 3, 0)) == key
+    assert ("actor0", 3, 0) in replay and key in replay and ("actor0", 3, 1) not in replay
     assert replay.insert(ep, demo=False) != key  # no key: keyed by content
     assert replay.insert(ep, demo=False) in replay and len(replay) == 2
     assert sorted(p.name for p in (tmp_path / "chunks").iterdir())[:3] == files

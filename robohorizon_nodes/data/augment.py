@@ -30,8 +30,11 @@ def shifted_jittered_copies(frames: np.ndarray, copies: int, pad_px: int, bright
     for c in range(copies):
         for i in range(t):
             dy, dx = offsets[c, i]
-            crop = padded[i, dy:dy + h, dx:dx + w].astype(np.float32)
-            mean = crop.mean()
-            crop = (crop - mean) * contrast[c, i] + mean + brightness[c, i]
-            out[c, i] = np.clip(np.rint(crop), 0, 255).astype(np.uint8)
+            out[c, i] = padded[i, dy:dy + h, dx:dx + w]
+    crops = out.astype(np.float32)
+    mean = crops.mean(axis=(2, 3, 4), keepdims=True)
+    crops = (crops - mean) * contrast[:, :, None, None, None] + mean + brightness[:, :, None, None, None]
+    np.rint(crops, out=crops)
+    np.clip(crops, 0, 255, out=crops)
+    out[:] = crops
     return out

@@ -63,9 +63,9 @@ def horizon_labels(keyframes: list[int], length: int) -> tuple[np.ndarray, np.nd
     return idx.astype(np.int32), (next_kf - t).astype(np.int32)
 
 
-def _canonical_key(key: Hashable | None, episode: Episode) -> str:
+def _canonical_key(key: Hashable | None, content_sha256: str) -> str:
     if key is None:  # no key: the content identifies the episode, so re-inserting the same data is a no-op
-        return "sha256:" + _content_sha256(episode)
+        return "sha256:" + content_sha256
     return key if isinstance(key, str) else json.dumps(list(key) if isinstance(key, tuple) else key)
 
 
@@ -104,8 +104,9 @@ class Replay:
     def __len__(self) -> int:
         return len(self.storage.entries)
 
-    def __contains__(self, key) -> bool:
-        return isinstance(key, str) and self.storage.find(key) is not None
+    def __contains__(self, key: Hashable) -> bool:
+        """``key`` as given to :meth:`insert` (str or tuple) or as it returned."""
+        return key is not None and self.storage.find(_canonical_key(key, "")) is not None
 
     def num_steps(self, pool: str | None = None) -> int:
         """Stored steps; ``pool`` "demo" or "online" counts only the episodes inserted as such."""
@@ -134,8 +135,8 @@ class Replay:
         different content raises ValueError. A malformed episode raises ValueError naming the field; nothing stored.
         """
         self._validate(episode)
-        key = _canonical_key(key, episode)
         content = _content_sha256(episode)
+        key = _canonical_key(key, content)
         existing = self.storage.find(key)
         if existing is not None:
             if existing["content_sha256"] != content:

@@ -14,6 +14,15 @@ Every file of an entry is written to a temporary name, fsynced and renamed into 
 then is the manifest replaced (temp + fsync + ``os.replace`` + folder fsync). So a crash at any point leaves the
 previous manifest or the new one, never a half-written listed chunk; a chunk file no manifest lists (a torn insert,
 or an evicted entry whose files were not yet removed) is deleted on the next open. One process owns a root.
+Manifest cost: it is rewritten whole on every insert (~650 bytes per entry: 2e6 steps of 200-step episodes =
+10,000 entries = ~6.5 MB a write), fine at one insert per episode.
+
+Planned for the replay_node (issue 11), not built here: chunks of an unfinished episode, keyed
+(actor_id, episode_id, chunk_index), are acknowledged once ``ROOT/staging/<sha256 of key>.npz`` is durable and a
+manifest ``"staged"`` list names it; the last chunk assembles the episode and one manifest replace adds the entry
+and drops its staged records (same key -> no-op, so retries after a lost ack duplicate nothing); the staged files
+are then removed, and on open unlisted staging files go the way unlisted chunk files do.
+
 Readable with numpy alone: ``np.load("ROOT/chunks/00000007.feat.npy", mmap_mode="r")``.
 """
 
