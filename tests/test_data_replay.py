@@ -136,6 +136,22 @@ def test_features_are_computed_once_per_frame_and_copy(tmp_path):
     assert enc2.images_seen == 0
 
 
+def test_features_the_actor_already_has_are_not_encoded_again(tmp_path):
+    enc = CountingEncoder()
+    replay = open_replay(tmp_path / "given", encoder=enc)
+    ep = make_episode(9, 0, noisy=True)
+    replay.insert(ep, demo=False, key="k", front_feat=CountingEncoder()(ep.images[:, 0]))
+    assert enc.images_seen == 2 * 9  # the two augmented copies only
+    encoded_here = open_replay(tmp_path / "encoded")
+    encoded_here.insert(ep, demo=False, key="k")
+    assert encoded_here.checksums() == replay.checksums()
+    with pytest.raises(ValueError, match="front_feat"):
+        replay.insert(ep, demo=False, key="k2", front_feat=np.zeros((8, 4, 8), np.float32))
+    with pytest.raises(ValueError, match="front_feat"):
+        replay.insert(ep, demo=False, key="k3", front_feat=np.zeros((9, 4, 7), np.float32))
+    assert len(replay) == 1
+
+
 def test_augmented_copies_differ_from_the_clean_frame_and_are_reproducible(tmp_path):
     frames = np.random.default_rng(0).integers(0, 256, (6, RES, RES, 3)).astype(np.uint8)
     a = shifted_jittered_copies(frames, 3, 4, 0.1, 0.1, np.random.default_rng(5))

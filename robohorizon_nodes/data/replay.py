@@ -128,11 +128,14 @@ class Replay:
         return self.storage.verify()
 
     # ---- insert --------------------------------------------------------------------------------------------
-    def insert(self, episode: Episode, demo: bool, key: Hashable | None = None) -> str:
+    def insert(self, episode: Episode, demo: bool, key: Hashable | None = None,
+               front_feat: np.ndarray | None = None) -> str:
         """Store ``episode`` durably (fsynced) and return its key; a key already stored is a no-op.
 
         key: str or tuple (e.g. (actor_id, episode_id)); None = the episode's content hash. The same key with
         different content raises ValueError. A malformed episode raises ValueError naming the field; nothing stored.
+        front_feat: (T, N, D) the encoder's features of the clean front frames if the caller already has them
+        (the actor encodes every frame to act), so only the augmented copies are encoded here.
         """
         self._validate(episode)
         content = _content_sha256(episode)
@@ -144,7 +147,7 @@ class Replay:
             return key
         keyframes, _ = self.segmenter.segment_episode(episode)
         horizon_id, steps_to_end = horizon_labels(keyframes, len(episode))
-        feat = self._encode(episode, key)
+        feat = self._encode(episode, key, front_feat)
         views = [episode.view_names.index(v) for v in self.cfg.stored_views]
         steps = {"action": episode.action, "reward": episode.reward, "success": episode.success,
                  "horizon_id": horizon_id, "steps_to_horizon_end": steps_to_end,
@@ -174,25 +177,29 @@ class Replay:
             if not np.all(np.isfinite(getattr(episode, name))):
                 raise ValueError(f"Episode.{name}: holds NaN or inf")
 
-    def _encode(self, episode: Episode, key: str) -> np.ndarray:
+    def _encode(self, episode: Episode, key: str, front_feat: np.ndarray | None) -> np.ndarray:
         """(C, T, N, D) float16: copy 0 the clean front view, copies 1.. augmented; each image encoded once."""
-        if self.encoder is None:
+        if self.encoder is None and (front_feat is None or self.cfg.augmented_copies):
             raise ValueError("encoder: this replay was opened without one and cannot insert")
         cfg = self.cfg
         front = episode.images[:, episode.view_names.index("front")]
         rng = np.random.default_rng([cfg.augment_seed, int(hashlib.sha256(key.encode()).hexdigest()[:15], 16)])
         aug = shifted_jittered_copies(front, cfg.augmented_copies, cfg.shift_pad_px, cfg.brightness_delta,
                                       cfg.contrast_range, rng)
-        images = np.concatenate([front[None], aug]).reshape(-1, *front.shape[1:])
-        parts = []
+        images = (aug if front_feat is not None else np.concatenate([front[None], aug])).reshape(-1, *front.shape[1:])
+        parts = [] if front_feat is None else [np.asarray(front_feat, np.float32)]
+        if front_feat is not None and (parts[0].ndim != 3 or len(parts[0]) != len(episode)):
+            raise ValueError(f"front_feat: expected (T={len(episode)}, tokens, D), got {parts[0].shape}")
         for i in range(0, len(images), cfg.encode_batch):
             out = np.asarray(self.encoder(images[i:i + cfg.encode_batch]))
             if out.ndim != 3 or out.shape[0] != len(images[i:i + cfg.encode_batch]):
                 raise ValueError(f"encoder output: expected (n, tokens, D) for n images, got {out.shape}")
             parts.append(out)
+        if any(p.shape[1:] != parts[0].shape[1:] for p in parts):
+            raise ValueError(f"front_feat: {parts[0].shape[1:]} per frame, the encoder gives {parts[-1].shape[1:]}")
         feat = np.concatenate(parts).astype(np.float16)
         if not np.all(np.isfinite(feat)):
-            raise ValueError("encoder output: NaN or inf (or beyond float16's range)")
+            raise ValueError("encoder output or front_feat: NaN or inf (or beyond float16 range)")
         return feat.reshape(1 + cfg.augmented_copies, len(episode), *feat.shape[1:])
 
     def _eviction(self, new_length: int) -> list[int]:
