@@ -27,7 +27,8 @@ from robohorizon_nodes.ros.params import declare_section, field_parameters, to_p
 from tests.ros_harness import ROOT, unique_domain_id
 
 # Values the validators accept, for fields whose generic "changed" value would not be valid.
-CHOICES = {"backend": "openai", "masking": "view_random", "segments": "fixed_clip", "reward_source": "episode"}
+CHOICES = {"backend": "openai", "masking": "view_random", "segments": "fixed_clip", "reward_source": "episode",
+           "stored_views": ("front",)}
 
 
 def _module_missing(name: str) -> bool:
