@@ -17,6 +17,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/GenerateReward.srv"
   "srv/SegmentKeyframes.srv"
   "srv/SampleBatch.srv"
+  "srv/InsertChunk.srv"
+  "srv/GetWeights.srv"
   DEPENDENCIES std_msgs sensor_msgs geometry_msgs
 )
 

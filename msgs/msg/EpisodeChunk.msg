@@ -7,6 +7,10 @@ uint64 episode_id
 uint32 chunk_index                # 0, 1, ... within the episode
 bool last_chunk                   # true on the episode's final chunk
 string task
+int64 seed                        # the episode's initial-state seed
+string description               # the task description the episode was recorded under
+string meta_json                 # Episode.meta as JSON (provenance, reward-label source, ...)
+bool demo                         # true: an expert demonstration (the replay's demo pool)
 uint32 num_steps                  # T
 uint32 resolution                 # H = W, pixels
 string[] view_names               # V names, order of the images' second axis
