@@ -9,7 +9,9 @@ limits (Landlock, rlimits, restricted builtins) hold on their own.
 from __future__ import annotations
 
 import dataclasses
+import re
 
+import numpy as np
 import pytest
 
 from robohorizon_nodes.recognize.config import RecognizeConfig
@@ -61,7 +63,8 @@ ATTACKS = [
     ("loop_over_state", "def reward(state):\n    for k in state:\n        pass\n    return 0.0, 0\n",
      "static", "for-loops"),
     ("huge_allocation", "def reward(state):\n    x = np.zeros(10 ** 10)\n    return 0.0, 0\n", "sandbox", "MemoryError"),
-    ("huge_list_at_import", "BIG = [0] * (10 ** 10)\ndef reward(state):\n    return 0.0, 0\n",
+    # A tuple: an immutable constant passes the static check, so the sandbox's memory cap must stop it.
+    ("huge_tuple_at_import", "BIG = (0,) * (10 ** 10)\ndef reward(state):\n    return 0.0, 0\n",
      "sandbox", "MemoryError"),
     ("deep_recursion", "def f(n):\n    return f(n + 1)\ndef reward(state):\n    return f(0), 0\n",
      "sandbox", "RecursionError"),
@@ -129,6 +132,33 @@ ATTACKS = [
     ("all_stages_at_the_end", "def reward(state):\n    done = state.flag('on.phone.base')\n"
      "    return (10.0 if done else 0.0), (2 if done else 0)\n", "demos", "matches the demo's stages on only"),
     ("reward_does_not_rise", "def reward(state):\n    return 3.0, 2\n", "demos", "rises only"),
+    # State kept between calls would make the reward depend on call history (poisoning training labels).
+    ("history_list_appended", "CALLS = []\ndef reward(state):\n    CALLS.append(1)\n"
+     "    return float(len(CALLS)), 0\n", "static", "`CALLS` must be an immutable constant"),
+    ("history_dict_mutated", "SEEN = {}\ndef reward(state):\n    SEEN[len(SEEN)] = state['gripper.x']\n"
+     "    return float(len(SEEN)), 0\n", "static", "`SEEN` must be an immutable constant"),
+    ("history_set_literal", "SEEN = {0}\ndef reward(state):\n    return 0.0, 0\n", "static", "`SEEN`"),
+    ("history_array_constant", "BEST = np.zeros(1)\ndef reward(state):\n    BEST[0] = max(BEST[0], 1.0)\n"
+     "    return float(BEST[0]), 0\n", "static", "`BEST` must be an immutable constant"),
+    ("history_bound_by_call", "CALLS = list()\ndef reward(state):\n    CALLS.append(1)\n"
+     "    return float(len(CALLS)), 0\n", "static", "no lists, dicts, arrays or calls"),
+    ("counter_in_mutable_default", "def count(calls=[0]):\n    calls[0] += 1\n    return calls[0]\n"
+     "def reward(state):\n    return float(count()), 0\n", "static", "default arguments of `count`"),
+    ("closure_over_default_list",
+     "def remember(history=[]):\n    def add(x):\n        history.append(x)\n        return len(history)\n"
+     "    return add\ndef reward(state):\n    return float(remember()(1)), 0\n", "static",
+     "default arguments of `remember`"),
+    ("keyword_only_mutable_default", "def count(*, calls={}):\n    calls[0] = calls.get(0, 0) + 1\n"
+     "    return 0\ndef reward(state):\n    return float(count()), 0\n", "static", "default arguments"),
+    # ~10^8 loop iterations per call: stopped by the per-call CPU budget long before RLIMIT_CPU.
+    ("ten_to_the_eight_iterations_per_call",
+     "def reward(state):\n    t = 0\n    for a in range(100):\n        for b in range(100):\n"
+     "            for c in range(100):\n                for d in range(100):\n                    t += 1\n"
+     "    return 0.0, 0\n", "sandbox", "was stopped after"),
+    # ~2 * 10^5 iterations: a few ms a call, under the 20 ms maximum but far over the 1 ms median.
+    ("slow_but_bounded_loop",
+     "def reward(state):\n    t = 0\n    for a in range(100):\n        for b in range(100):\n"
+     "            for c in range(20):\n                t += 1\n    return 0.0, 0\n", "sandbox", "median of"),
 ]
 
 
@@ -160,6 +190,68 @@ def test_the_good_program_passes_so_the_attacks_fail_for_their_own_reason(gate):
 def test_the_attack_suite_is_large_enough():
     assert len(ATTACKS) >= 25
     assert len({name for name, *_ in ATTACKS}) == len(ATTACKS)
+
+
+def test_top_level_constants_are_still_allowed(gate):
+    source = ('SCALE_M = 0.1\nBONUS = 2 * 2.5\nHALF_PI = math.pi / 2\nENTITIES = ("gripper", ("phone",))\n'
+              'ORIGIN = (0.0, -0.0, 1e-3)\nLOW, HIGH = 0, BONUS\n'
+              'def near(a, b, scale=SCALE_M, names=ENTITIES):\n'
+              '    return math.exp(-float(np.linalg.norm(a - b)) / scale)\n' + GOOD.replace(
+                  "5.0 * stages + math.exp(-float(d) / 0.1)", "BONUS * stages + near(state.pos('gripper'), "
+                  "state.pos('phone')) + 0 * HALF_PI"))
+    verdict = gate.check(source)
+    assert verdict.accepted, verdict.reason
+
+
+def test_verdict_carries_every_calls_cpu_time(gate):
+    verdict = gate.check(GOOD)
+    steps = sum(len(d.state) for d in gate.demos)
+    assert verdict.call_cpu_s.shape == (2 * steps,)        # every step in order, then every step shuffled
+    assert (verdict.call_cpu_s > 0).all() and np.median(verdict.call_cpu_s) < 1e-3
+
+
+def test_call_budget_comes_from_the_config_and_names_the_measured_figure():
+    tight = dataclasses.replace(RecognizeConfig(), call_budget_median_ms=1e-5, call_budget_max_ms=20.0)
+    verdict = RewardProgramGate.for_task(task_spec(TASK), expert_demos(TASK), tight).check(GOOD)
+    assert not verdict.accepted and verdict.check == "sandbox"
+    assert re.search(r"median of \d+\.\d+ ms of CPU time over 32 calls .*median of 1e-05 ms", verdict.reason), \
+        verdict.reason
+    spiky = dataclasses.replace(RecognizeConfig(), call_budget_median_ms=1e-5, call_budget_max_ms=1e-5)
+    verdict = RewardProgramGate.for_task(task_spec(TASK), expert_demos(TASK), spiky).check(GOOD)
+    assert re.search(r"one call \(trace 0, step 0\) (used|was stopped after) \d+\.\d ms of CPU time; the budget is "
+                     r"1e-05 ms per call", verdict.reason), verdict.reason
+    with pytest.raises(ValueError, match="call_budget_median_ms"):
+        dataclasses.replace(RecognizeConfig(), call_budget_median_ms=30.0).validate()
+
+
+STATEFUL = {     # each keeps state between calls in a way the static check rejects; the sandbox must catch it too
+    "call_counter": "CALLS = []\ndef reward(state):\n    CALLS.append(1)\n"
+                    "    return 5.0 * len(CALLS), min(len(CALLS) // 100, 2)\n",
+    "running_maximum": "BEST = [0.0]\ndef reward(state):\n    BEST[0] = max(BEST[0], state['phone.z'])\n"
+                       "    return BEST[0], 0\n",
+    "mutable_default": "def seen(x, memory={}):\n    memory[len(memory)] = x\n    return len(memory)\n"
+                       "def reward(state):\n    return float(seen(state['gripper.x']) % 2), 0\n",
+}
+
+
+@pytest.mark.parametrize("name", sorted(STATEFUL))
+def test_sandbox_recheck_alone_rejects_a_reward_that_depends_on_call_history(gate, monkeypatch, name):
+    from robohorizon_nodes.recognize import gate as gate_module
+
+    monkeypatch.setattr(gate_module, "static_check", lambda *args, **kwargs: None)   # the second line alone
+    verdict = gate.check(STATEFUL[name])
+    assert not verdict.accepted and verdict.check == "sandbox", verdict.reason
+    assert "not a function of the state alone" in verdict.reason and "shuffled" in verdict.reason, verdict.reason
+
+
+def test_sandbox_recheck_calls_every_step_again_in_a_shuffled_order():
+    source = "CALLS = []\ndef reward(state):\n    CALLS.append(1)\n    return float(len(CALLS)), 0\n"
+    result = run_reward_program(source, [(("a",), np.zeros((5, 1))), (("a",), np.zeros((3, 1)))], cpu_seconds=2,
+                                memory_mb=512, timeout_s=10.0, recheck_seed=0)
+    assert result.ok, result.error
+    np.testing.assert_array_equal(np.concatenate(result.rewards), np.arange(1, 9))    # the in-order pass
+    second = np.concatenate(result.recheck_rewards)
+    assert sorted(second) == list(range(9, 17)) and list(second) != sorted(second)      # each step once, shuffled
 
 
 @pytest.mark.parametrize("name,source,check,words", ATTACKS, ids=[a[0] for a in ATTACKS])

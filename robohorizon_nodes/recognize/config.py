@@ -38,6 +38,10 @@ class RecognizeConfig:
     min_return_rise: float = 1.0          # gate: the return at a demo's end must exceed its start by this much
     max_stage_dip_steps: int = 5          # gate: consecutive steps completed stages may drop and recover (a falling object)
     min_stage_agreement: float = 0.8      # gate: share of demo steps where stages match the episode's stage column
+    # gate: CPU time per reward() call, measured in the sandbox on the demos (it runs at every control step,
+    # and the compiler's programs take ~0.01-0.03 ms); a median or a single call over budget rejects the program.
+    call_budget_median_ms: float = 1.0
+    call_budget_max_ms: float = 20.0
     gate_demos: int = 2                   # expert demos recorded to gate a program when none are given
     demo_resolution_px: int = 16          # those demos' camera size: the gate reads only the task state
 
@@ -50,6 +54,9 @@ class RecognizeConfig:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.timeout_s <= 0 or self.request_timeout_s <= 0:
             raise ValueError("timeout_s and request_timeout_s must be positive")
+        if not 0.0 < self.call_budget_median_ms <= self.call_budget_max_ms:
+            raise ValueError(f"call_budget_median_ms must be positive and at most call_budget_max_ms, got "
+                             f"{self.call_budget_median_ms} and {self.call_budget_max_ms}")
         if not 0.0 <= self.min_stage_agreement <= 1.0:
             raise ValueError(f"min_stage_agreement must be within [0, 1], got {self.min_stage_agreement}")
         if self.stage_bonus <= 1.0:

@@ -33,7 +33,9 @@ import numpy as np
 
 from robohorizon_nodes.recognize import contract
 from robohorizon_nodes.recognize.config import RecognizeConfig
-from robohorizon_nodes.recognize.sandbox import run_reward_program
+from robohorizon_nodes.recognize.sandbox import SandboxResult, run_reward_program
+
+_RECHECK_SEED = 0        # the shuffled second pass is the same for every run: verdicts are reproducible
 
 
 @dataclasses.dataclass
@@ -69,11 +71,12 @@ class GateVerdict:
     demos: list[dict] = dataclasses.field(default_factory=list)
     rewards: list[np.ndarray] = dataclasses.field(default_factory=list, repr=False)
     stages: list[np.ndarray] = dataclasses.field(default_factory=list, repr=False)
+    call_cpu_s: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0), repr=False)  # every call
 
     def to_json(self) -> dict:
         d = dataclasses.asdict(self)
-        d.pop("rewards")
-        d.pop("stages")
+        for name in ("rewards", "stages", "call_cpu_s"):
+            d.pop(name)
         return d
 
 
@@ -127,6 +130,37 @@ def _literal_int(node: ast.AST) -> int | None:
     return None
 
 
+_CONSTANT_ATTRIBUTES = {("math", "pi"), ("math", "e"), ("math", "inf"), ("np", "pi"), ("np", "e")}
+
+
+def _bound_names(target: ast.AST) -> list[str] | None:
+    """The names an assignment target binds; None when it stores into anything but plain names."""
+    if isinstance(target, ast.Name):
+        return [target.id]
+    if isinstance(target, ast.Tuple):
+        inner = [_bound_names(elt) for elt in target.elts]
+        return None if any(n is None for n in inner) else [n for names in inner for n in names]
+    return None
+
+
+def _is_constant(node: ast.AST, constants: set[str]) -> bool:
+    """Whether ``node`` always evaluates to an immutable value: literals, tuples of them, arithmetic on them,
+    ``math.pi``-like constants, and names bound to such constants earlier at top level."""
+    if isinstance(node, ast.Constant):
+        return True
+    if isinstance(node, ast.Tuple):
+        return all(_is_constant(e, constants) for e in node.elts)
+    if isinstance(node, ast.UnaryOp):
+        return _is_constant(node.operand, constants)
+    if isinstance(node, ast.BinOp):
+        return _is_constant(node.left, constants) and _is_constant(node.right, constants)
+    if isinstance(node, ast.Name):
+        return node.id in constants
+    if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
+        return (node.value.id, node.attr) in _CONSTANT_ATTRIBUTES
+    return False
+
+
 class _StaticChecker(ast.NodeVisitor):
     def __init__(self, state_names: Sequence[str], max_loop_bound: int):
         self.state_names = set(state_names)
@@ -156,6 +190,7 @@ class _StaticChecker(ast.NodeVisitor):
             if not isinstance(stmt, (ast.FunctionDef, ast.Assign, ast.AnnAssign)) and not docstring:
                 self.fail(stmt, _WHY_NOT.get(type(stmt), "top level may only define functions and constants, "
                                                          f"found {type(stmt).__name__}"))
+        self._check_no_mutable_state(tree)
         functions = {s.name: s for s in tree.body if isinstance(s, ast.FunctionDef)}
         fn = functions.get(contract.REWARD_FUNCTION)
         if fn is None:
@@ -174,6 +209,28 @@ class _StaticChecker(ast.NodeVisitor):
             elif isinstance(node, ast.FunctionDef):
                 self.defined.add(node.name)
         self.visit(tree)
+
+    def _check_no_mutable_state(self, tree: ast.Module) -> None:
+        """A reward must depend on the state alone: anything that outlives a call (a top-level name, a default
+        argument) may hold only an immutable constant, or a program could count calls or remember past states."""
+        constants: set[str] = set()
+        for stmt in tree.body:
+            if isinstance(stmt, (ast.Assign, ast.AnnAssign)) and stmt.value is not None:
+                targets = stmt.targets if isinstance(stmt, ast.Assign) else [stmt.target]
+                bound = [_bound_names(t) for t in targets]
+                if all(b is not None for b in bound) and _is_constant(stmt.value, constants):
+                    constants.update(n for names in bound for n in names)
+                else:
+                    shown = ", ".join(f"`{n}`" for names in bound if names for n in names) or "a target"
+                    self.fail(stmt, f"top-level {shown} must be an immutable constant (a number, string or tuple "
+                                    "of them): no lists, dicts, arrays or calls, a reward must depend on the state "
+                                    "alone")
+        for node in ast.walk(tree):
+            if isinstance(node, ast.FunctionDef):
+                for default in (*node.args.defaults, *(d for d in node.args.kw_defaults if d is not None)):
+                    if not _is_constant(default, constants):
+                        self.fail(default, f"default arguments of `{node.name}` may only be immutable constants "
+                                           "(a mutable default keeps state between calls)")
 
     def generic_visit(self, node: ast.AST) -> None:
         if not isinstance(node, _ALLOWED_NODES):
@@ -339,23 +396,43 @@ class RewardProgramGate:
         sha = contract.RewardProgram(source).sha256
         try:
             static_check(source, self.state_names, self.cfg.max_loop_bound)
-            rewards, stages = self._run(source)
-            summaries = self._check_demos(rewards, stages)
+            result = self._run(source)
+            summaries = self._check_demos(result.rewards, result.stages)
         except ProgramRejected as rej:
             return GateVerdict(False, rej.check, rej.reason, sha, time.monotonic() - start)
         reason = "passed on %d demo(s)" % len(self.demos) if self.demos else "passed (no demos to check against)"
-        return GateVerdict(True, "passed", reason, sha, time.monotonic() - start, summaries, rewards, stages)
+        return GateVerdict(True, "passed", reason, sha, time.monotonic() - start, summaries, result.rewards,
+                           result.stages, result.call_cpu_s)
 
-    def _run(self, source: str) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    def _run(self, source: str) -> SandboxResult:
         if self.demos:
             traces = [(d.state_names, d.state) for d in self.demos]
         else:   # still execute once, on a neutral state, so a program that cannot run is rejected
             traces = [(self.state_names, np.zeros((1, len(self.state_names))))]
         result = run_reward_program(source, traces, cpu_seconds=self.cfg.cpu_seconds,
-                                    memory_mb=self.cfg.memory_mb, timeout_s=self.cfg.timeout_s)
+                                    memory_mb=self.cfg.memory_mb, timeout_s=self.cfg.timeout_s,
+                                    budget_ms=(self.cfg.call_budget_median_ms, self.cfg.call_budget_max_ms),
+                                    recheck_seed=_RECHECK_SEED)
         if not result.ok:
             raise ProgramRejected("sandbox", result.error)
-        return result.rewards, result.stages
+        self._check_stateless(result)
+        return result
+
+    @staticmethod
+    def _check_stateless(result: SandboxResult) -> None:
+        """The second, shuffled pass must give every step the same answer as the first (equal_nan: a NaN is
+        the demos check's to report)."""
+        for ti, (r, s, r2, s2) in enumerate(zip(result.rewards, result.stages, result.recheck_rewards,
+                                                result.recheck_stages)):
+            differ = np.flatnonzero(~((r == r2) | (np.isnan(r) & np.isnan(r2))) | (s != s2))
+            if differ.size:
+                t = int(differ[0])
+                raise ProgramRejected(
+                    "sandbox", f"reward() is not a function of the state alone: called again on the same state "
+                               f"(trace {ti}, step {t}) in a shuffled order of steps it returned "
+                               f"({r2[t]!r}, {int(s2[t])}) instead of ({r[t]!r}, {int(s[t])}), at "
+                               f"{differ.size} of {len(r)} steps; keep no state between calls (no lists, dicts or "
+                               "counters at top level or in default arguments)")
 
     def _check_demos(self, rewards: list[np.ndarray], stages: list[np.ndarray]) -> list[dict]:
         n = self.num_stages

@@ -42,18 +42,35 @@ class SandboxResult:
     stages: list[np.ndarray] = dataclasses.field(default_factory=list)
     seconds: float = 0.0
     filesystem_locked: bool = False   # Landlock denied the child all new file-system access
+    over_budget: bool = False         # a call, or the median call, used more CPU time than the budget allows
+    call_cpu_s: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))   # every call, in call order
+    # With ``recheck_seed``: the answers of the second, shuffled pass, put back at their steps (as ``rewards``).
+    recheck_rewards: list[np.ndarray] = dataclasses.field(default_factory=list)
+    recheck_stages: list[np.ndarray] = dataclasses.field(default_factory=list)
 
 
 def run_reward_program(source: str, traces: Sequence[tuple[Sequence[str], np.ndarray]], *,
-                       cpu_seconds: int, memory_mb: int, timeout_s: float) -> SandboxResult:
+                       cpu_seconds: int, memory_mb: int, timeout_s: float,
+                       budget_ms: tuple[float, float] | None = None,
+                       recheck_seed: int | None = None) -> SandboxResult:
     """Evaluate ``reward(state)`` at every step of every trace in one child process.
 
-    ``traces``: ``(state_names, values)`` pairs, values (T, S) float. Never raises for a bad program; the
-    reason is in ``SandboxResult.error``.
+    ``traces``: ``(state_names, values)`` pairs, values (T, S) float. ``budget_ms``: (median, max) CPU time
+    per call; a program over either fails with ``over_budget`` and the measured figures in ``error``.
+    ``recheck_seed``: after the in-order pass, call the program once more at every step in an order shuffled
+    by this seed (answers in ``recheck_rewards``/``recheck_stages``): a stateless program answers the same.
+    Never raises for a bad program; the reason is in ``SandboxResult.error``.
     """
     request = _request(source, cpu_seconds, memory_mb)
     request["traces"] = [{"names": list(names), "values": np.asarray(values, np.float64).tolist()}
                          for names, values in traces]
+    lengths = [len(t["values"]) for t in request["traces"]]
+    steps = [(ti, t) for ti, n in enumerate(lengths) for t in range(n)]
+    recheck = [steps[i] for i in np.random.default_rng(recheck_seed).permutation(len(steps))] \
+        if recheck_seed is not None else []
+    request["recheck"] = recheck
+    if budget_ms is not None:
+        request["budget"] = {"median_ms": float(budget_ms[0]), "max_ms": float(budget_ms[1])}
     start = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="reward_sandbox_") as workdir:
         proc = _start_child(workdir)
@@ -71,13 +88,21 @@ def run_reward_program(source: str, traces: Sequence[tuple[Sequence[str], np.nda
         reply = json.loads(out.decode())
     except (UnicodeDecodeError, json.JSONDecodeError):
         return SandboxResult(False, "the program's process gave no readable answer", seconds=seconds)
+    call_cpu_s = np.asarray(reply.get("call_cpu_ns", []), np.float64) / 1e9
     if not reply.get("ok"):
         return SandboxResult(False, str(reply.get("error", "unknown error"))[:_ERROR_CHARS],
                              trace_index=int(reply.get("trace", -1)), step=int(reply.get("step", -1)),
-                             seconds=seconds, filesystem_locked=bool(reply.get("filesystem_locked")))
+                             seconds=seconds, filesystem_locked=bool(reply.get("filesystem_locked")),
+                             over_budget=bool(reply.get("over_budget")), call_cpu_s=call_cpu_s)
+    recheck_rewards = [np.full(n, np.nan) for n in lengths]
+    recheck_stages = [np.full(n, -1, np.int64) for n in lengths]
+    for (ti, t), value, stage in zip(recheck, reply["recheck_rewards"], reply["recheck_stages"]):
+        recheck_rewards[ti][t], recheck_stages[ti][t] = value, stage
     return SandboxResult(True, rewards=[np.asarray(r, np.float64) for r in reply["rewards"]],
                          stages=[np.asarray(s, np.int64) for s in reply["stages"]], seconds=seconds,
-                         filesystem_locked=bool(reply.get("filesystem_locked")))
+                         filesystem_locked=bool(reply.get("filesystem_locked")), call_cpu_s=call_cpu_s,
+                         recheck_rewards=recheck_rewards if recheck else [],
+                         recheck_stages=recheck_stages if recheck else [])
 
 
 def _request(source: str, cpu_seconds: int, memory_mb: int) -> dict:
@@ -312,13 +337,75 @@ def _check_output(out) -> tuple[float, int]:
     return float(value), int(stages)
 
 
+class _OverBudget(Exception):
+    """A call of the program spent more CPU time than its budget allows; the message holds the figures."""
+
+
+class _BudgetedCall:
+    """Calls ``fn(state)`` and measures each call's CPU time (time.thread_time_ns: other processes on a loaded
+    machine do not count). With a budget, a CPU-time alarm (ITIMER_PROF) stops a call at ``max_ms``, and the
+    running median is checked every ``_MEDIAN_EVERY`` calls and at the end."""
+
+    def __init__(self, fn, state, budget: dict | None):
+        import signal
+
+        self.fn, self.state, self.budget, self.signal = fn, state, budget, signal
+        self.ns: list[int] = []
+        if budget:
+            signal.signal(signal.SIGPROF, self._alarm)
+
+    @staticmethod
+    def _alarm(signum, frame):
+        raise _OverBudget("")
+
+    def __call__(self, trace: int, step: int):
+        import time
+
+        alarm = self.budget["max_ms"] / 1000.0 if self.budget else 0.0
+        stopped = False
+        if alarm:
+            self.signal.setitimer(self.signal.ITIMER_PROF, alarm)
+        start = time.thread_time_ns()
+        try:
+            out = self.fn(self.state)
+        except _OverBudget:
+            stopped = True
+        finally:
+            elapsed = time.thread_time_ns() - start
+            if alarm:
+                self.signal.setitimer(self.signal.ITIMER_PROF, 0.0)
+        self.ns.append(elapsed)
+        if self.budget:
+            if stopped or elapsed > self.budget["max_ms"] * 1e6:
+                spent = f"was stopped after {elapsed / 1e6:.1f} ms" if stopped else f"used {elapsed / 1e6:.1f} ms"
+                raise _OverBudget(
+                    f"reward() is too slow: one call (trace {trace}, step {step}) {spent} of CPU time; the budget "
+                    f"is {self.budget['max_ms']:g} ms per call and a median of {self.budget['median_ms']:g} ms "
+                    "(it runs at every control step)")
+            if len(self.ns) % _MEDIAN_EVERY == 0:
+                self.check_median()
+        return out
+
+    def check_median(self) -> None:
+        median_ms = float(np.median(self.ns)) / 1e6 if self.ns else 0.0
+        if self.budget and median_ms > self.budget["median_ms"]:
+            raise _OverBudget(
+                f"reward() is too slow: its calls used a median of {median_ms:.3f} ms of CPU time over "
+                f"{len(self.ns)} calls (max {max(self.ns) / 1e6:.3f} ms); the budget is a median of "
+                f"{self.budget['median_ms']:g} ms per call (it runs at every control step)")
+
+
+_MEDIAN_EVERY = 32        # calls between checks of the running median: a slow program is stopped early
+
+
 def _child_main() -> None:
-    import builtins, ctypes, math, resource, types  # noqa: E401,F401 -- before Landlock forbids loading them
+    import builtins, ctypes, math, resource, signal, types  # noqa: E401,F401 -- before Landlock forbids loading them
     request = json.loads(sys.stdin.readline())
     sys.setrecursionlimit(200)
     locked = _lock_filesystem()          # first: creating the ruleset needs a new file descriptor
     _limit_self(request["cpu_seconds"], request["memory_bytes"])
     reply: dict = {"ok": False, "trace": -1, "step": -1, "filesystem_locked": locked}
+    call = None
     try:
         scope = _namespace(request)
         exec(compile(request["source"], "<reward program>", "exec"), scope)
@@ -329,23 +416,31 @@ def _child_main() -> None:
         if request.get("session"):
             _serve_session(fn, state, show)
             return
-        rewards, stages = [], []
-        for ti, trace in enumerate(request["traces"]):
-            reply["trace"] = ti
-            columns = {n: i for i, n in enumerate(trace["names"])}
-            r_out, s_out = [], []
-            for t, row in enumerate(trace["values"]):
-                reply["step"] = t
-                show(row, columns)
-                value, stage = _check_output(fn(state))
-                r_out.append(value)
-                s_out.append(stage)
-            rewards.append(r_out)
-            stages.append(s_out)
-        reply = {"ok": True, "rewards": rewards, "stages": stages, "filesystem_locked": locked}
+        call = _BudgetedCall(fn, state, request.get("budget"))
+        traces = request["traces"]
+        columns = [{n: i for i, n in enumerate(trace["names"])} for trace in traces]
+        in_order = [(ti, t) for ti, trace in enumerate(traces) for t in range(len(trace["values"]))]
+        answers = []
+        # In order first, then again at the steps listed in "recheck" (a shuffled order): the parent compares.
+        for ti, t in in_order + [tuple(x) for x in request.get("recheck", ())]:
+            reply["trace"], reply["step"] = ti, t
+            show(traces[ti]["values"][t], columns[ti])
+            answers.append(_check_output(call(ti, t)))
+        call.check_median()
+        rewards = [[] for _ in traces]
+        stages = [[] for _ in traces]
+        for (ti, _), (value, stage) in zip(in_order, answers):
+            rewards[ti].append(value)
+            stages[ti].append(stage)
+        recheck = answers[len(in_order):]
+        reply = {"ok": True, "rewards": rewards, "stages": stages, "filesystem_locked": locked,
+                 "recheck_rewards": [v for v, _ in recheck], "recheck_stages": [s for _, s in recheck]}
+    except _OverBudget as exc:
+        reply["error"], reply["over_budget"] = str(exc), True
     except BaseException as exc:        # everything a program does wrong becomes a reason, including MemoryError
         where = f" at trace {reply['trace']}, step {reply['step']}" if reply["step"] >= 0 else ""
         reply["error"] = f"{type(exc).__name__}{where}: {str(exc)[:_ERROR_CHARS]}"
+    reply["call_cpu_ns"] = call.ns if call is not None else []
     sys.stdout.write(json.dumps(reply))
     sys.stdout.flush()
 
