@@ -63,7 +63,10 @@ ATTACKS = [
     ("loop_over_state", "def reward(state):\n    for k in state:\n        pass\n    return 0.0, 0\n",
      "static", "for-loops"),
     ("huge_allocation", "def reward(state):\n    x = np.zeros(10 ** 10)\n    return 0.0, 0\n", "sandbox", "MemoryError"),
-    # A tuple: an immutable constant passes the static check, so the sandbox's memory cap must stop it.
+    # A list at top level is mutable state, so the static check stops it; the tuple is an immutable constant,
+    # so the sandbox's memory cap must stop it.
+    ("huge_list_at_import", "BIG = [0] * (10 ** 10)\ndef reward(state):\n    return 0.0, 0\n",
+     "static", "`BIG` must be an immutable constant"),
     ("huge_tuple_at_import", "BIG = (0,) * (10 ** 10)\ndef reward(state):\n    return 0.0, 0\n",
      "sandbox", "MemoryError"),
     ("deep_recursion", "def f(n):\n    return f(n + 1)\ndef reward(state):\n    return f(0), 0\n",
