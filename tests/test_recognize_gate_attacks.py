@@ -297,19 +297,30 @@ def reward(state):
 }
 
 
+def kernel_landlock_abi() -> int:
+    """The kernel's Landlock ABI version (0: none), asked directly, independent of the sandbox under test:
+    landlock_create_ruleset(NULL, 0, LANDLOCK_CREATE_RULESET_VERSION)."""
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    return max(0, libc.syscall(444, None, ctypes.c_size_t(0), ctypes.c_uint32(1)))
+
+
 @pytest.mark.parametrize("name", sorted(ESCAPES))
 def test_sandbox_alone_stops_escapes_that_the_gate_would_have_rejected(canary, name):
+    # No skip: a security test that cannot show the sandbox holds here fails, so the gap is seen.
+    assert kernel_landlock_abi() >= 1, ("this kernel has no Landlock: nothing but the AST gate stands between a "
+                                        "program and the disk (as root, RLIMIT_NPROC does not apply either)")
     path, folder = canary
     before = _snapshot(path.parent)
     source = ESCAPES[name].replace("CANARY", str(path))
     demo = expert_demos(TASK)[0]
     result = run_reward_program(source, [(demo.state_names, demo.state[:3])], cpu_seconds=2, memory_mb=512,
                                 timeout_s=10.0)
-    if not result.filesystem_locked:
-        pytest.skip("this kernel has no Landlock; only the AST gate stands between programs and the disk")
     # os.remove / os.open raise PermissionError; os.system's shell cannot even be executed.
-    assert _snapshot(path.parent) == before
+    assert _snapshot(path.parent) == before, "the escape changed the file system"
     assert path.read_text() == "canary"
+    assert result.filesystem_locked, "the kernel has Landlock but the sandbox child did not lock itself"
 
 
 def test_sandbox_child_has_no_builtins_beyond_the_allow_list():
