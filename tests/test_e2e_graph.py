@@ -5,9 +5,11 @@ import numpy as np
 import pytest
 
 from robohorizon_nodes.data.mcap_io import read_messages
+from robohorizon_nodes.recognize.contract import RewardProgram
+from robohorizon_nodes.recognize.sandbox import run_reward_program
 from robohorizon_nodes.ros import convert
 from tests.ros_harness import RosHarness
-from tests.test_sim_node import Actor
+from tests.test_sim_node import COMMANDS, Actor, assert_gripper_follows
 
 pytestmark = pytest.mark.e2e
 
@@ -27,9 +29,10 @@ def test_sim_and_recorder_processes_record_a_lockstep_episode(node_processes, tm
                        and actor.pub.get_subscription_count() >= 2, timeout_s=30,
                        what="the recorder to subscribe to observation and action")
         assert actor.reset(seed=4).ok
-        for _ in range(5):
-            actor.send([0.01, 0.0, 0.0, 1.0])
+        for command in COMMANDS:
+            actor.send(command)
         ros.spin_for(0.5)
+        seen = list(actor.observations)
         assert sim.alive() and rec.alive(), sim.log_text() + rec.log_text()
     finally:
         ros.close()
@@ -39,6 +42,17 @@ def test_sim_and_recorder_processes_record_a_lockstep_episode(node_processes, tm
     acts = [m for _, _, m in read_messages(out, ["/robohorizon/action"])]
     assert [m.step_id for m in obs] == list(range(6)), rec.log_text()
     assert [m.step_id for m in acts] == list(range(5))
+    # Contents, not only sequences: the recorded actions are the ones sent, the recorded observations the ones the
+    # actor received, and the arm moved by what the actions commanded.
+    for sent, recorded in zip(COMMANDS, acts):
+        np.testing.assert_array_equal(convert.msg_to_action(recorded), sent)
+        assert recorded.yaw_delta_rad == 0.0 and recorded.episode_id == obs[0].episode_id
+    assert [m.step_id for m in seen] == list(range(6))
+    for received, recorded in zip(seen, obs):
+        assert list(recorded.state_names) == list(received.state_names)
+        np.testing.assert_array_equal(recorded.state_values, received.state_values)
+        assert bytes(recorded.front.data) == bytes(received.front.data)
+    assert_gripper_follows(obs[0], obs[1:])
     img = np.frombuffer(bytes(obs[-1].wrist.data), np.uint8).reshape(64, 64, 3)
     assert img.std() > 5
     assert "closed" in rec.log_text() and "/robohorizon/observation: 6" in rec.log_text()
@@ -70,6 +84,17 @@ def test_sim_reward_and_recorder_processes_form_one_graph(node_processes, tmp_pa
         ros.close()
     assert rec.stop() == 0, rec.log_text()
     rewards = [m for _, _, m in read_messages(out, ["/robohorizon/reward"])]
+    obs = [m for _, _, m in read_messages(out, ["/robohorizon/observation"])]
     assert [m.step_id for m in rewards] == list(range(5)), rec.log_text()
-    assert all(np.isfinite(m.reward) and m.stage == 0 and m.num_stages == 2 for m in rewards)
-    assert len({m.program_sha256 for m in rewards}) == 1
+    assert [m.step_id for m in obs] == list(range(5))
+    assert all(m.stage == 0 and m.num_stages == 2 for m in rewards)
+    program = (run_dir / "phone_on_base" / "reward_program.py").read_text()
+    assert {m.program_sha256 for m in rewards} == {RewardProgram(program).sha256}
+    # Each recorded reward is the saved program evaluated on that step's recorded state (float32 on the wire).
+    names = list(obs[0].state_names)
+    result = run_reward_program(program, [(names, np.array([m.state_values for m in obs]))], cpu_seconds=5,
+                                memory_mb=512, timeout_s=20.0)
+    assert result.ok, result.error
+    np.testing.assert_array_equal([m.reward for m in rewards], result.rewards[0].astype(np.float32))
+    np.testing.assert_array_equal([m.stage for m in rewards], result.stages[0])
+    assert len(set(result.rewards[0].round(6))) > 1, "the gripper moved, so the approach reward must change"

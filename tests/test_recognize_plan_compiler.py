@@ -3,6 +3,8 @@ stages exactly as the simulator's ground truth does."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -37,6 +39,44 @@ def test_finishing_a_stage_always_raises_the_reward(task):
         steps = np.flatnonzero(np.diff(stages) > 0) + 1
         assert len(steps) >= 1
         assert (rewards[steps] > rewards[steps - 1]).all()
+
+
+@pytest.mark.parametrize("task", ["phone_on_base", "take_shoes_out_of_box"])
+def test_configured_stage_bonus_is_paid_per_completed_stage(task):
+    demo = expert_demos(task)[0]
+    labels = {}
+    for bonus in (5.0, 8.0):
+        cfg = dataclasses.replace(RecognizeConfig(), stage_bonus=bonus)
+        labels[bonus] = label_episode(demo, compile_reward_program(task_spec(task), cfg), cfg)
+        rewards, stages = labels[bonus]
+        stepwise = rewards - bonus * stages                   # the shaping term of the stage in progress
+        assert (stepwise >= -1e-5).all() and (stepwise <= 1.0 + 1e-5).all(), bonus
+    np.testing.assert_array_equal(labels[5.0][1], labels[8.0][1])
+    np.testing.assert_allclose(labels[8.0][0] - labels[5.0][0], 3.0 * labels[5.0][1], atol=1e-5)
+    assert labels[5.0][1].max() == len(task_spec(task).stages)
+
+
+def test_configured_reach_and_joint_scales_shape_the_stepwise_reward():
+    spec = _lid_spec()
+    col = {n: i for i, n in enumerate(spec.state_names)}
+    values = np.zeros((3, len(spec.state_names)))
+    values[:, col["handle.x"]] = 0.2                         # gripper 0.2 m from the handle, in stage 1
+    values[:, col["lid.q"]] = [0.0, 0.57, 1.07]              # 1.57, 1.0, 0.5 rad from the lid's target
+    traces = [(spec.state_names, values)]
+
+    def stepwise(**fields):
+        from robohorizon_nodes.recognize.sandbox import run_reward_program
+
+        cfg = dataclasses.replace(RecognizeConfig(), **fields)
+        result = run_reward_program(compile_reward_program(spec, cfg), traces, cpu_seconds=2, memory_mb=512,
+                                    timeout_s=10.0)
+        assert result.ok, result.error
+        return result.rewards[0]
+
+    lid_error = np.array([1.57, 1.0, 0.5])
+    for reach, joint in ((0.25, 0.5), (0.1, 0.5), (0.25, 2.0)):
+        expected = (np.exp(-0.2 / reach) + np.exp(-lid_error / joint)) / 2     # stage 1's two terms, averaged
+        np.testing.assert_allclose(stepwise(reach_scale_m=reach, joint_scale=joint), expected, rtol=1e-9)
 
 
 def test_plan_lists_every_stage_in_order():

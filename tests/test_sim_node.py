@@ -39,6 +39,29 @@ class Actor:
         return self.observations[-1]
 
 
+# End-effector commands (dx_m, dy_m, dz_m, gripper) and how closely the gripper follows their running sum: the arm
+# lags a moving command by at most 7.1 mm and is within 2.7 mm one still step later (measured with the cpu preset
+# on phone_on_base, put_rubbish_in_bin and stack_wine, seeds 0-3: the same figures for every one).
+COMMANDS = ((0.01, 0.0, 0.0, 1.0), (0.01, -0.01, 0.0, 1.0), (0.01, -0.01, 0.01, 1.0), (0.0, 0.0, 0.01, 1.0),
+            (0.0, 0.0, 0.0, 1.0))
+MOVING_TOLERANCE_M, SETTLED_TOLERANCE_M = 0.010, 0.005
+
+
+def gripper_xyz(msg: MultiViewObservation) -> np.ndarray:
+    state = convert.msg_to_observation(msg)["state"]
+    return np.array([state[f"gripper.{axis}"] for axis in "xyz"])
+
+
+def assert_gripper_follows(reset_obs: MultiViewObservation, step_obs: list, commands=COMMANDS) -> None:
+    """The gripper's displacement since the reset matches the commands' running sum at every step (3 cm in x,
+    -2 cm in y, 2 cm in z in all for COMMANDS), within the measured lag; the last command is a still one."""
+    commanded = np.cumsum(np.asarray(commands)[:, :3], axis=0)
+    moved = np.array([gripper_xyz(m) for m in step_obs]) - gripper_xyz(reset_obs)
+    error = np.abs(moved - commanded).max(axis=1)
+    assert (error[:-1] <= MOVING_TOLERANCE_M).all(), f"moved {moved.round(4)}, commanded {commanded}"
+    assert error[-1] <= SETTLED_TOLERANCE_M, f"moved {moved.round(4)}, commanded {commanded}"
+
+
 @pytest.fixture
 def sim_and_actor(ros):
     sim = ros.add(SimNode(context=ros.context))
@@ -82,6 +105,18 @@ def test_bad_action_is_rejected_and_the_episode_is_untouched(sim_and_actor, kind
     assert convert.msg_to_observation(rejected)["state"] == before["state"]
     ok = actor.send([0.0, 0.0, 0.01, 1.0])     # the node keeps serving
     assert ok.step_id == 2 and ok.status == ""
+
+
+def test_each_action_moves_the_gripper_by_its_commanded_delta_and_sets_the_gripper(sim_and_actor):
+    sim, actor = sim_and_actor
+    actor.reset(seed=3)
+    reset_obs = actor.observations[-1]
+    assert convert.msg_to_observation(reset_obs)["gripper_open"]
+    assert_gripper_follows(reset_obs, [actor.send(c) for c in COMMANDS])
+    closed = actor.send([0.0, 0.0, 0.0, 0.0])
+    assert not convert.msg_to_observation(closed)["gripper_open"]
+    assert convert.msg_to_observation(closed)["gripper_opening_m"] < \
+        convert.msg_to_observation(actor.observations[-2])["gripper_opening_m"]
 
 
 def test_reset_with_unknown_task_fails_with_reason_and_node_keeps_serving(sim_and_actor):
