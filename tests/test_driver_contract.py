@@ -102,11 +102,13 @@ def test_one_action_gives_exactly_one_next_observation(driver):
 
 def test_actions_out_of_contract_are_rejected_without_advancing(driver):
     _, actor, task = driver
-    actor.reset(task=task, seed=2)
+    reset = actor.reset(task=task, seed=2).observation
     for kwargs in (dict(action=[0.0, 0.0, 0.5, 1.0]), dict(action=[np.nan, 0, 0, 1]),
                    dict(action=[0.0, 0.0, 0.0, 1.0], step_id=5)):
         obs = actor.send(**kwargs)
         assert obs.step_id == 0 and obs.status.startswith("rejected: ")
+        assert list(obs.state_values) == list(reset.state_values)          # the world did not move either
+        assert list(obs.joint_state.position) == list(reset.joint_state.position)
 
 
 def test_unknown_task_reset_fails_cleanly(driver):

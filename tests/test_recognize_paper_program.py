@@ -60,7 +60,8 @@ def gate():
 def test_naive_stage_count_is_rejected_because_a_grasp_ends_when_the_shoe_is_placed(gate):
     verdict = gate.check(PAPER_REWARD.replace("STAGE_COUNT", NAIVE_COUNT))
     assert not verdict.accepted and verdict.check == "demos"
-    assert "drops" in verdict.reason or "expected 5" in verdict.reason, verdict.reason
+    # The count falls when the placed shoe is released (grasped goes 1 -> 0): the episode ends short of 5.
+    assert "completed_stages is 3, expected 5" in verdict.reason or "drops" in verdict.reason, verdict.reason
 
 
 def test_papers_reward_with_plan_order_stage_count_passes_and_rises(gate):

@@ -108,6 +108,8 @@ def test_reward_node_process_generates_on_start_and_rates_observations(node_proc
         obs_pub.publish(_observation(ep, len(ep) - 1, episode_id=3))
         ros.spin_until(lambda: bool(rewards), timeout_s=20, what="a StepReward")
         assert rewards[0].step_id == len(ep) - 1 and rewards[0].stage == 2 and rewards[0].episode_id == 3
+        expected_r, _ = label_episode(ep, (run_dir / TASK / "reward_program.py").read_text())
+        assert rewards[0].reward == pytest.approx(float(expected_r[-1]), rel=1e-6)
         assert proc.alive(), proc.log_text()
     finally:
         ros.close()

@@ -79,10 +79,16 @@ def test_wrist_view_moves_with_the_hand_and_fixed_views_do_not_see_a_moving_came
         first = scene.reset("phone_on_base", 0)
         for _ in range(8):
             last = scene.step([0.02, 0.0, 0.0, 1.0])
+        # Pixels alone cannot tell (the wrist view too is ~93% unchanged after this move, the fixed ones 93-96%),
+        # so also render one physical state for two hand poses: only the wrist camera follows the hand.
+        pos, rot = scene.robot.hand_pose()
+        here, moved = scene.cameras.render(pos, rot), scene.cameras.render(pos + np.array([0.0, 0.05, 0.05]), rot)
     assert np.abs(first.images["wrist"].astype(int) - last.images["wrist"].astype(int)).mean() > 3
     # the arm moved, but the fixed camera did not: most of the front view (the table) is unchanged
     same = np.all(first.images["front"] == last.images["front"], axis=-1).mean()
     assert same > 0.6
+    for view in VIEW_NAMES:
+        assert np.array_equal(here[view], moved[view]) == (view != "wrist"), view
 
 
 def test_end_effector_step_is_clipped_to_max_delta():

@@ -90,11 +90,24 @@ def test_expert_stops_are_found_by_keyframe_discovery(episodes, name):
     assert np.abs(ep.joint_vel[-1, :7]).max() < 0.1
 
 
-def test_grasp_predicate_needs_both_fingers_on_the_object(scene):
+def test_grasp_predicate_needs_both_fingers_on_the_object(scene, monkeypatch):
     scene.reset("phone_on_base", 0, render=False)
     for _ in range(8):  # close the gripper on nothing
         obs = scene.step([0.0, 0.0, 0.0, 0.0], render=False)
     assert obs.task_state["grasped.phone"] == 0.0 and obs.stage == 0
+    # The expert's real grasp: both fingers touch the phone; with either contact taken away it is no grasp.
+    scene.reset("phone_on_base", 0, render=False)
+    task = scene.task
+    for action in task.expert(scene):
+        obs = scene.step(action, render=False)
+        if obs.task_state["grasped.phone"] == 1.0:
+            break
+    phone = task.bodies["phone"]
+    assert obs.task_state["grasped.phone"] == 1.0 and scene.robot.touching(phone) == (True, True)
+    assert task.grasped(scene, "phone")
+    for one_finger in ((True, False), (False, True)):
+        monkeypatch.setattr(scene.robot, "touching", lambda body, contacts=one_finger: contacts)
+        assert not task.grasped(scene, "phone"), one_finger
 
 
 def test_task_state_follows_the_interface_naming(episodes):
