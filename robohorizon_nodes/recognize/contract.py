@@ -23,7 +23,9 @@ Names written as string literals are checked against the interface before anythi
 The program gets ``np`` (a restricted NumPy namespace: :data:`NUMPY_NAMES`, ``np.linalg.norm``), ``math`` and
 the builtins in :data:`BUILTIN_NAMES`; nothing else. No imports, no names or attributes starting with ``_``,
 no I/O, no ``while`` loops, ``for`` only over ``range()`` with literal bounds or literal sequences.
-Top-level statements may only define functions (``reward`` and helpers) and constants.
+Top-level statements may only define functions (``reward`` and helpers) and immutable constants (numbers,
+strings, tuples of them): a reward depends on the state alone, never on earlier calls. Each call must be cheap
+(the gate's per-call CPU budget; it runs at every control step).
 """
 
 from __future__ import annotations

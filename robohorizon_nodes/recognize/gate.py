@@ -9,9 +9,12 @@ Checks, in order, each rejection carrying a reason an LLM can act on (the servic
    attributes starting with ``_``, no exec/eval/open/getattr/... , ``np``/``math`` attributes from the
    allow-list only, and every task-state name written as a string literal must be in the task's interface
    (a computed name, e.g. a helper's parameter, is checked by the accessor when it runs: the sandbox holds
-   only documented names).
+   only documented names). Top-level names and default arguments hold only immutable constants: nothing may
+   keep state between calls.
 3. ``sandbox`` — run at every step of every demo in one resource-limited child process
-   (:mod:`robohorizon_nodes.recognize.sandbox`): no exception, ``(float, int)`` returned.
+   (:mod:`robohorizon_nodes.recognize.sandbox`): no exception, ``(float, int)`` returned; every step called
+   again in a shuffled order answers the same (no state between calls); CPU time per call within
+   ``call_budget_median_ms`` (median) and ``call_budget_max_ms`` (any one call), measured figures in the reason.
 4. ``demos``   — on the expert demos: finite everywhere, ``0 <= completed_stages <= N``, completed stages
    switch on in plan order (non-decreasing, except dips of at most ``max_stage_dip_steps`` consecutive steps
    that recover — a stateless program cannot tell "released and falling into the bin" from "not yet grasped"),

@@ -8,7 +8,8 @@ program may see. The child imports numpy, then, before compiling the program, ca
 ``RLIMIT_CPU``, ``RLIMIT_AS``, ``RLIMIT_FSIZE = 0`` (no file can be written), ``RLIMIT_NOFILE`` (no new file can
 be opened), ``RLIMIT_NPROC = 0`` (no fork, for non-root users) and, where the kernel has Linux Landlock, a
 ruleset that denies every new file-system access and TCP bind/connect; then it runs the program with
-restricted builtins. It answers one
+restricted builtins, measuring each call's CPU time (optionally against a budget, a CPU-time alarm stopping a
+call at the maximum) and, if asked, calling it again at every step in a shuffled order. It answers one
 JSON object on stdout. The gate's AST allow-list is the first line of defence; this is the second.
 
 Run as a script this module imports nothing from the package, so a program cannot reach it.
