@@ -1,6 +1,8 @@
 """The ROS side every lock-step driver shares (msgs/DRIVER_CONTRACT.md): topics, the reset service, and the
 accept/reject decision on each incoming action. A driver subclasses it and implements ``reset_episode`` and
-``apply_action``; ``sim_node`` and ``playback_node`` are two such drivers.
+``apply_action``; ``sim_node`` and ``playback_node`` are two such drivers. Every driver declares the ``sim``
+config section as ROS parameters (``preset`` and every SimConfig field, ``ros/params.py``): its action limits
+``max_delta_m`` / ``max_yaw_delta_rad`` are the contract's, whatever hardware is behind it.
 """
 
 from __future__ import annotations
@@ -10,21 +12,24 @@ from rclpy.node import Node
 
 from robohorizon_msgs.msg import Action, MultiViewObservation
 from robohorizon_msgs.srv import Reset
+from robohorizon_nodes import graph_names
 from robohorizon_nodes.driver.lockstep import LockstepGate
 from robohorizon_nodes.ros import qos
+from robohorizon_nodes.ros.params import declare_section
 
 
 class LockstepDriverNode(Node):
-    def __init__(self, name: str, gate: LockstepGate, **kwargs):
-        super().__init__(name, namespace=kwargs.pop("namespace", qos.DEFAULT_NAMESPACE), **kwargs)
-        self.gate = gate
+    def __init__(self, name: str, **kwargs):
+        super().__init__(name, namespace=kwargs.pop("namespace", graph_names.DEFAULT_NAMESPACE), **kwargs)
+        self.sim_cfg = declare_section(self, "sim")
+        self.gate = LockstepGate(self.sim_cfg.max_delta_m, self.sim_cfg.max_yaw_delta_rad)
         self.last_msg: MultiViewObservation | None = None
-        self.obs_pub = self.create_publisher(MultiViewObservation, qos.OBSERVATION_TOPIC, qos.LOCKSTEP)
+        self.obs_pub = self.create_publisher(MultiViewObservation, graph_names.OBSERVATION_TOPIC, qos.LOCKSTEP)
 
     def start_serving(self) -> None:
         """Subscribe to actions and offer ``reset``; call at the end of the subclass's ``__init__``."""
-        self.create_subscription(Action, qos.ACTION_TOPIC, self.on_action, qos.LOCKSTEP)
-        self.create_service(Reset, "reset", self.on_reset)
+        self.create_subscription(Action, graph_names.ACTION_TOPIC, self.on_action, qos.LOCKSTEP)
+        self.create_service(Reset, graph_names.RESET_SERVICE, self.on_reset)
 
     # ---- for subclasses -------------------------------------------------------------------------------------
     def reset_episode(self, task: str, seed: int) -> tuple[MultiViewObservation, str]:
