@@ -158,7 +158,8 @@ ATTACKS = [
      "def reward(state):\n    t = 0\n    for a in range(100):\n        for b in range(100):\n"
      "            for c in range(100):\n                for d in range(100):\n                    t += 1\n"
      "    return 0.0, 0\n", "sandbox", "was stopped after"),
-    # ~2 * 10^5 iterations: a few ms a call, under the 20 ms maximum but far over the 1 ms median.
+    # ~2 * 10^5 iterations: 4.7 ms a call (max 5.1 ms, measured at load 6.8), under the 20 ms maximum, over the
+    # 1 ms median.
     ("slow_but_bounded_loop",
      "def reward(state):\n    t = 0\n    for a in range(100):\n        for b in range(100):\n"
      "            for c in range(20):\n                t += 1\n    return 0.0, 0\n", "sandbox", "median of"),
@@ -351,7 +352,11 @@ def reward_or_burn(state):
     source = source.replace("def reward(state):", "def reward_inner(state):", 1)
     source = source.replace("return reward(state) if", "return reward_inner(state) if")
     source += "\n\ndef reward(state):\n    return reward_or_burn(state)\n"
+    whole = run_reward_program(source, [(demo.state_names, demo.state)], cpu_seconds=2, memory_mb=512, timeout_s=10.0)
+    assert whole.ok, whole.error
     with RewardProgramSession(source, cpu_seconds=1, memory_mb=512, timeout_s=10.0) as session:
+        for t in (0, len(demo.state) // 2, len(demo.state) - 1):    # the same answers as a whole-trace run
+            assert session.evaluate(demo.state_names, demo.state[t]) == (whole.rewards[0][t], whole.stages[0][t])
         value, stage = session.evaluate(demo.state_names, demo.state[-1])
         assert stage == 2 and value > 5.0
         with pytest.raises(SandboxError, match="unknown task-state name"):

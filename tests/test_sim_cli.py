@@ -44,7 +44,10 @@ def test_demos_are_byte_identical_for_the_same_seed_and_come_with_mcap(tmp_path)
     observations = list(read_observations(tmp_path / "a" / "demos.mcap"))
     assert len(observations) == sum(len(ep) for ep in episodes)
     first = observations[0]
-    assert np.array_equal(first["images_array"], episodes[0].images[0])
+    steps = [(ep, t) for ep in episodes for t in range(len(ep))]
+    for obs, (ep, t) in zip(observations, steps):     # the MCAP holds every step of the store, in order
+        assert np.array_equal(obs["images_array"], ep.images[t]) and obs["step_id"] == t
+        assert obs["state"] == ep.state_dict(t) and np.array_equal(obs["joint_pos"], ep.joint_pos[t])
     assert first["joint_names"][0] == "panda_joint1" and first["task"] == "phone_on_base"
     with Scene() as scene:  # the recorded intrinsics are the scene's
         for view, k in scene.camera_k.items():
