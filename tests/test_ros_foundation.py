@@ -138,9 +138,10 @@ def assert_same_episode(back: Episode, ep: Episode) -> None:
 @settings(max_examples=60, deadline=None)
 @given(episodes())
 def test_episode_chunk_round_trip_keeps_every_episode_field_bit_identical(ep):
-    msg = convert.episode_to_chunk(ep, actor_id="actor3", episode_id=17, chunk_index=2, last_chunk=False)
+    msg = convert.episode_to_chunk(ep, actor_id="actor3", episode_id=17, chunk_index=2, last_chunk=False, demo=True)
     wire = deserialize_message(serialize_message(msg), EpisodeChunk)  # what the replay node receives
-    assert (wire.actor_id, wire.episode_id, wire.chunk_index, wire.last_chunk) == ("actor3", 17, 2, False)
+    assert (wire.actor_id, wire.episode_id, wire.chunk_index, wire.last_chunk, wire.demo) == ("actor3", 17, 2, False, True)
+    assert (wire.seed, wire.description) == (ep.seed, ep.description) and wire.header.frame_id == ""
     assert_same_episode(convert.chunk_to_episode(wire), ep)
 
 

@@ -11,9 +11,8 @@ Observation layout: one ``sensor_msgs/Image`` per view of ``VIEW_NAMES`` (rgb8, 
 header in frame ``world``, optional ``camera_info`` (one per view, plumb_bob, no distortion, P = [K | 0]), the joint
 state as float64, the task state as ``state_names`` / ``state_values``.
 
-EpisodeChunk: arrays flattened row-major (float32, stages int16). The message has no fields for ``seed``,
-``description`` and ``meta`` yet; until it does they travel as one JSON object in ``header.frame_id``
-(:data:`CHUNK_INFO_KEYS`), so a chunk round trip keeps every Episode field.
+EpisodeChunk: arrays flattened row-major (float32, stages int16); ``seed`` and ``description`` in their own fields,
+``meta`` as JSON in ``meta_json``, so a chunk round trip keeps every Episode field.
 """
 
 from __future__ import annotations
@@ -39,9 +38,6 @@ IMAGE_ENCODINGS: dict[str, tuple[np.dtype, int]] = {
     "16UC1": (np.dtype(np.uint16), 0),
     "32FC1": (np.dtype(np.float32), 0),
 }
-
-CHUNK_INFO_KEYS = ("seed", "description", "meta")
-
 
 # ---- primitives -------------------------------------------------------------------------------------------------
 def stamp_fields(ns: int) -> dict:
@@ -234,12 +230,12 @@ def decode_action(msg: Any) -> np.ndarray:
 
 # ---- episode chunks ---------------------------------------------------------------------------------------------
 def episode_chunk_fields(ep: Episode, *, actor_id: str, episode_id: int, chunk_index: int = 0,
-                         last_chunk: bool = True) -> dict:
-    """A whole episode as ``EpisodeChunk`` fields (seed, description, meta as JSON in ``header.frame_id``)."""
-    info = json.dumps({"seed": int(ep.seed), "description": ep.description, "meta": ep.meta}, sort_keys=True)
+                         last_chunk: bool = True, demo: bool = False) -> dict:
+    """An episode (or a slice of one) as ``EpisodeChunk`` fields; ``meta`` travels as JSON in ``meta_json``."""
     return {
-        "header": {"stamp": stamp_fields(0), "frame_id": info},
-        "actor_id": str(actor_id), "episode_id": int(episode_id), "chunk_index": int(chunk_index),
+        "header": {"stamp": stamp_fields(0), "frame_id": ""},
+        "seed": int(ep.seed), "description": ep.description, "meta_json": json.dumps(ep.meta, sort_keys=True),
+        "demo": bool(demo), "actor_id": str(actor_id), "episode_id": int(episode_id), "chunk_index": int(chunk_index),
         "last_chunk": bool(last_chunk), "task": ep.task, "num_steps": len(ep), "resolution": ep.resolution,
         "view_names": list(ep.view_names), "images": np.ascontiguousarray(ep.images).tobytes(),
         "joint_dim": int(ep.joint_pos.shape[1]),
@@ -256,16 +252,18 @@ def episode_chunk_fields(ep: Episode, *, actor_id: str, episode_id: int, chunk_i
 
 
 def decode_episode_chunk(msg: Any) -> Episode:
-    """Inverse of :func:`episode_chunk_fields`; a chunk without the JSON info gets seed -1, no description."""
+    """Inverse of :func:`episode_chunk_fields` (the ``demo`` flag is the chunk's, not the Episode's: read
+    ``msg.demo``)."""
     t, v, r = int(msg.num_steps), len(msg.view_names), int(msg.resolution)
     images = as_array(msg.images, np.uint8)
     if images.size != t * v * r * r * 3:
         raise ValueError(f"images: {images.size} bytes, expected {t}x{v}x{r}x{r}x3")
     try:
-        info = json.loads(msg.header.frame_id) if msg.header.frame_id else {}
+        meta = json.loads(msg.meta_json) if msg.meta_json else {}
     except json.JSONDecodeError:
-        raise ValueError(f"header.frame_id: expected the chunk's JSON info {CHUNK_INFO_KEYS}, "
-                         f"got {msg.header.frame_id[:60]!r}") from None
+        raise ValueError(f"meta_json: expected a JSON object, got {msg.meta_json[:60]!r}") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"meta_json: expected a JSON object, got {type(meta).__name__}")
 
     def column(field: str, cols: int | None, dtype=np.float32) -> np.ndarray:
         a = as_array(getattr(msg, field), dtype)
@@ -275,11 +273,11 @@ def decode_episode_chunk(msg: Any) -> Episode:
         return a.reshape((t, cols) if cols is not None else (t,)).copy()
 
     return Episode(
-        task=msg.task, seed=int(info.get("seed", -1)), images=images.reshape(t, v, r, r, 3).copy(),
+        task=msg.task, seed=int(msg.seed), images=images.reshape(t, v, r, r, 3).copy(),
         joint_pos=column("joint_pos", msg.joint_dim), joint_vel=column("joint_vel", msg.joint_dim),
         gripper_open=column("gripper_open", None), gripper_opening_m=column("gripper_opening_m", None),
         action=column("actions", msg.action_dim), state=column("state_values", len(msg.state_names)),
         reward=column("rewards", None), stage=column("stages", None, np.dtype("<i2")).astype(np.int16),
         success=np.asarray(list(msg.success), dtype=np.bool_), state_names=tuple(msg.state_names),
-        view_names=tuple(msg.view_names), description=info.get("description", ""), meta=info.get("meta", {}),
+        view_names=tuple(msg.view_names), description=msg.description, meta=meta,
     )

@@ -85,11 +85,11 @@ def msg_to_action(msg: Action) -> np.ndarray:
 
 
 def episode_to_chunk(ep: Episode, *, actor_id: str, episode_id: int, chunk_index: int = 0,
-                     last_chunk: bool = True) -> EpisodeChunk:
+                     last_chunk: bool = True, demo: bool = False) -> EpisodeChunk:
     """A whole :class:`Episode` as one :class:`EpisodeChunk` (actor -> replay); :func:`chunk_to_episode` gives back
     an equal Episode, every field (seed, description and meta included) bit for bit."""
     return fill_message(EpisodeChunk(), codec.episode_chunk_fields(
-        ep, actor_id=actor_id, episode_id=episode_id, chunk_index=chunk_index, last_chunk=last_chunk))
+        ep, actor_id=actor_id, episode_id=episode_id, chunk_index=chunk_index, last_chunk=last_chunk, demo=demo))
 
 
 def chunk_to_episode(msg: EpisodeChunk) -> Episode:
