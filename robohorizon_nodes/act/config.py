@@ -1,0 +1,104 @@
+"""Typed config of the Plan and Act stages (``config/agent.yaml``): RSSM, world model, actor-critic, learner.
+
+Every default is MV-MWM's (../shared/design/MVMWM_DEFAULTS.md) unless its comment says otherwise; the
+``paper`` preset is these defaults, ``cpu`` shrinks sizes for 2 cores, ``tiny`` is for tests.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from robohorizon_nodes.config import register_section
+
+ENCODERS = ("flatten", "attention")
+PRECISIONS = ("fp32", "bf16")
+
+
+@register_section("agent")
+@dataclasses.dataclass
+class AgentConfig:
+    # --- RSSM (MV-MWM: deter 1024, hidden 1024, 32 x 32 discrete, ELU, LayerNorm GRU with update bias -1) ---
+    deter: int = 1024
+    hidden: int = 1024
+    stoch: int = 32
+    classes: int = 32
+    gru_update_bias: float = -1.0
+
+    # --- input encoder over the N x D KMV-MAE tokens ---
+    # flatten = tokens flattened + MLP (our choice for cpu: measured faster and fits better, docs/plan.md);
+    # attention = MV-MWM's Dense -> width, learned token embeddings, blocks x heads, LayerNorm, mean over tokens.
+    encoder: str = "flatten"
+    encoder_units: int = 1024  # flatten: MLP width (our choice: = hidden)
+    encoder_layers: int = 2  # flatten: MLP depth (our choice)
+    attention_width: int = 128  # MV-MWM
+    attention_blocks: int = 2  # MV-MWM
+    attention_heads: int = 4  # MV-MWM
+
+    # --- heads: feature decoder, reward, actor, critic (MV-MWM: 4 x 512) ---
+    head_units: int = 512
+    head_layers: int = 4
+    # Feature decoder = MLP to all N x D tokens (our choice: MV-MWM uses a 2-block transformer; an MLP is cheaper
+    # on 2 cores and the target is the frozen features, not pixels).
+    decoder_units: int = 512
+    decoder_layers: int = 4
+
+    # --- world-model loss (paper §3.4; MV-MWM: KL balance 0.8, scale 1, free nats 0.1 per element) ---
+    kl_balance: float = 0.8
+    kl_free_nats: float = 0.1
+    kl_scale: float = 1.0  # the paper's beta
+    feat_loss_scale: float = 1.0  # MSE summed over the N x D dims (MV-MWM), i.e. a unit-variance Gaussian NLL
+    reward_loss_scale: float = 1.0  # MSE on symlog(reward) (MV-MWM)
+
+    # --- actor-critic (paper §3.5; DreamerV2 / MV-MWM) ---
+    horizon_cap: int = 15  # imagination horizon = steps left in the key-horizon, capped here (paper; MV-MWM 15)
+    gamma: float = 0.99
+    lam: float = 0.95
+    entropy_scale: float = 1e-4  # eta
+    actor_min_std: float = 0.1  # truncated normal std = (max - min) * sigmoid + min (MV-MWM: 0.9 sigmoid + 0.1)
+    actor_max_std: float = 1.0
+    slow_target_every: int = 100  # critic target copied every N updates
+    reward_norm_momentum: float = 0.99  # imagined rewards / running mean of |r|
+    bc_scale: float = 1.0  # weight of -ln pi(a_e | s_t) on demo transitions (MV-MWM: 1, no schedule)
+
+    # --- optimisation (MV-MWM: Adam eps 1e-5, clip 100, weight decay 1e-6) ---
+    wm_lr: float = 3e-4
+    actor_lr: float = 1e-4
+    critic_lr: float = 1e-4
+    adam_eps: float = 1e-5
+    grad_clip: float = 100.0
+    weight_decay: float = 1e-6
+
+    # --- batches the learner expects (MV-MWM: 48 sequences x 50 steps, 12 of them demos) ---
+    batch_size: int = 48
+    seq_len: int = 50
+
+    # --- compute ---
+    precision: str = "fp32"  # fp32 | bf16 (CPU autocast; FINDINGS: 1.3-1.9x faster, accuracy not yet checked)
+    torch_compile: bool = False  # opt-in: not implemented yet (validate() refuses true)
+
+    def validate(self) -> None:
+        for name in ("deter", "hidden", "stoch", "classes", "encoder_units", "encoder_layers", "attention_width",
+                     "attention_blocks", "attention_heads", "head_units", "head_layers", "decoder_units",
+                     "decoder_layers", "horizon_cap", "slow_target_every", "batch_size", "seq_len"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.encoder not in ENCODERS:
+            raise ValueError(f"encoder must be one of {ENCODERS}, got {self.encoder!r}")
+        if self.attention_width % self.attention_heads:
+            raise ValueError(f"attention_width {self.attention_width} must divide by attention_heads")
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"precision must be one of {PRECISIONS}, got {self.precision!r}")
+        if self.torch_compile:
+            raise ValueError("torch_compile is not implemented yet; leave it false")
+        for name in ("kl_balance", "gamma", "lam", "reward_norm_momentum"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+        if not 0.0 < self.actor_min_std < self.actor_max_std:
+            raise ValueError(f"need 0 < actor_min_std < actor_max_std, got {self.actor_min_std}, {self.actor_max_std}")
+        for name in ("kl_free_nats", "kl_scale", "feat_loss_scale", "reward_loss_scale", "entropy_scale", "bc_scale",
+                     "weight_decay"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("wm_lr", "actor_lr", "critic_lr", "adam_eps", "grad_clip"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
