@@ -27,6 +27,7 @@ presets:
     head_layers: 2
     decoder_units: 256
     decoder_layers: 2
+    imag_start_stride: 2          # imagination from every 2nd posterior state (400 starts per 16 x 50 batch)
     batch_size: 16
     seq_len: 50
   # Unit tests: seconds per hundred updates.

@@ -50,6 +50,10 @@ class AgentConfig:
     reward_loss_scale: float = 1.0  # MSE on symlog(reward) (MV-MWM)
 
     # --- actor-critic (paper §3.5; DreamerV2 / MV-MWM) ---
+    # Imagine from every n-th posterior state of each sequence (MV-MWM: every one, n = 1). Our choice for cpu: 2,
+    # because imagination is ~80% of an update there (measured: world-model fwd+bwd 1.1-1.6 s of a 6-7 s update
+    # under load) and neighbouring starts are highly correlated.
+    imag_start_stride: int = 1
     horizon_cap: int = 15  # imagination horizon = steps left in the key-horizon, capped here (paper; MV-MWM 15)
     gamma: float = 0.99
     lam: float = 0.95
@@ -79,7 +83,7 @@ class AgentConfig:
     def validate(self) -> None:
         for name in ("deter", "hidden", "stoch", "classes", "encoder_units", "encoder_layers", "attention_width",
                      "attention_blocks", "attention_heads", "head_units", "head_layers", "decoder_units",
-                     "decoder_layers", "horizon_cap", "slow_target_every", "batch_size", "seq_len"):
+                     "decoder_layers", "imag_start_stride", "horizon_cap", "slow_target_every", "batch_size", "seq_len"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.encoder not in ENCODERS:

@@ -132,8 +132,9 @@ class Learner:
         if not self._step(self.wm_opt, wm_loss, self.world_model.parameters()):
             skipped = True
         else:
-            start = {k: v.detach().flatten(0, 1) for k, v in post.items()}  # (T*B, ...) every posterior state
-            starts_left = steps_left.transpose(0, 1).flatten()
+            stride = cfg.imag_start_stride  # (T/stride * B, ...) posterior states as imagination starts
+            start = {k: v.detach()[::stride].flatten(0, 1) for k, v in post.items()}
+            starts_left = steps_left.transpose(0, 1)[::stride].flatten()
             magnitude = self.behavior.reward_magnitude.clone()
             with frozen(self.world_model), self._autocast():
                 actor_loss, critic_loss, ac_metrics = self.behavior.losses(self.world_model, start, starts_left,

@@ -1,0 +1,136 @@
+"""The Learner and Policy (act/): determinism, bit-identical resume, bad batches, skipped updates, export."""
+
+import numpy as np
+import pytest
+import torch
+
+from robohorizon_nodes.act.learner import Learner
+from robohorizon_nodes.act.policy import Policy
+from tests.agent_batches import FEAT_SHAPE, make_batch, tiny_config
+
+torch.set_num_threads(1)
+LOSSES = ("wm_loss", "feat_loss", "reward_loss", "kl", "actor_loss", "critic_loss", "bc_loss")
+
+
+def _losses(learner, batches):
+    out = []
+    for batch in batches:
+        metrics = learner.update(batch)
+        out.append([metrics[k] for k in LOSSES])
+    return out
+
+
+def _params(learner):
+    mods = (learner.world_model, learner.behavior)
+    return [p.detach().clone() for m in mods for p in m.state_dict().values()]
+
+
+def test_same_seed_gives_identical_first_five_losses():
+    batches = [make_batch(seed=i) for i in range(5)]
+    a = _losses(Learner(tiny_config(), FEAT_SHAPE, seed=3), batches)
+    b = _losses(Learner(tiny_config(), FEAT_SHAPE, seed=3), batches)
+    c = _losses(Learner(tiny_config(), FEAT_SHAPE, seed=4), batches)
+    assert a == b
+    assert a != c
+
+
+def test_resume_from_a_checkpoint_gives_identical_next_losses(tmp_path):
+    cfg = tiny_config(slow_target_every=3)  # the target copy falls inside the resumed stretch
+    batches = [make_batch(seed=i) for i in range(6)]
+    learner = Learner(cfg, FEAT_SHAPE, seed=0)
+    _losses(learner, batches[:2])
+    learner.save(tmp_path / "ckpt.pt")
+    expected = _losses(learner, batches[2:])
+    assert not list(tmp_path.glob(".*tmp*"))  # the atomic write left no temp file
+    resumed = Learner.load(tmp_path / "ckpt.pt")
+    assert resumed.updates == 2
+    assert _losses(resumed, batches[2:]) == expected
+    other = Learner(cfg, FEAT_SHAPE, seed=9)  # restore() into an existing learner
+    other.restore(tmp_path / "ckpt.pt")
+    assert _losses(other, batches[2:]) == expected
+
+
+@pytest.mark.parametrize("key,value", [("feat", np.nan), ("feat", np.inf), ("action", np.nan), ("action", -np.inf),
+                                       ("reward", np.nan)])
+def test_a_batch_with_nan_or_inf_raises_naming_the_key_and_changes_nothing(key, value):
+    learner = Learner(tiny_config(), FEAT_SHAPE, seed=0)
+    learner.update(make_batch(seed=0))
+    before = _params(learner)
+    rng_before = learner.generator.get_state()
+    batch = make_batch(seed=1)
+    batch[key].reshape(-1)[5] = value
+    with pytest.raises(ValueError, match=key):
+        learner.update(batch)
+    assert all(torch.equal(x, y) for x, y in zip(before, _params(learner)))
+    assert torch.equal(rng_before, learner.generator.get_state())
+    assert learner.updates == 1
+
+
+def test_a_batch_of_the_wrong_shape_raises_naming_the_key():
+    batch = make_batch()
+    batch["action"] = batch["action"][..., :3]
+    with pytest.raises(ValueError, match="action"):
+        Learner(tiny_config(), FEAT_SHAPE, seed=0).update(batch)
+
+
+def test_a_non_finite_loss_skips_the_update_and_counts_it(monkeypatch):
+    learner = Learner(tiny_config(), FEAT_SHAPE, seed=0)
+    before = _params(learner)
+    real_loss = learner.world_model.loss
+
+    def nan_loss(*args, **kwargs):
+        loss, metrics, post = real_loss(*args, **kwargs)
+        return loss * float("nan"), metrics, post
+
+    monkeypatch.setattr(learner.world_model, "loss", nan_loss)
+    metrics = learner.update(make_batch())
+    assert metrics["skipped_updates"] == 1 and metrics["updates"] == 0
+    assert all(torch.equal(x, y) for x, y in zip(before, _params(learner)))
+    monkeypatch.undo()
+    assert learner.update(make_batch())["updates"] == 1
+
+
+def test_imagined_horizon_metric_is_the_capped_steps_left():
+    learner = Learner(tiny_config(horizon_cap=2), FEAT_SHAPE, seed=0)
+    batch = make_batch(horizon_len=3)  # steps left cycle 3, 2, 1 -> capped 2, 2, 1
+    expected = np.minimum(batch["steps_to_horizon_end"], 2).mean()
+    assert learner.update(batch)["imag_horizon_mean"] == pytest.approx(expected)
+
+
+def test_exported_policy_loads_checks_its_sha256_and_acts_in_range():
+    learner = Learner(tiny_config(), FEAT_SHAPE, seed=0)
+    learner.update(make_batch())
+    bundle = learner.export_policy()
+    assert bundle["version"] == 1 and learner.export_policy(version=7)["version"] == 7
+    policy = Policy(tiny_config(), FEAT_SHAPE, max_delta_m=0.02)
+    policy.load_weights(bundle)
+    feats = make_batch(batch=1, steps=5)["feat"][0]
+    eval_run = [policy.act(f, explore=False) for f in feats]
+    policy.reset()
+    assert all(np.array_equal(a, b) for a, b in zip(eval_run, [policy.act(f, explore=False) for f in feats]))
+    policy.reset()
+    explore_run = [policy.act(f, explore=True) for f in feats]
+    assert any(not np.array_equal(a, b) for a, b in zip(eval_run, explore_run))
+    for a in eval_run + explore_run:
+        assert a.shape == (4,) and np.all(np.abs(a[:3]) <= 0.02) and a[3] in (0.0, 1.0)
+    bad = dict(bundle, weights=bundle["weights"][:-1] + bytes([bundle["weights"][-1] ^ 1]))
+    with pytest.raises(ValueError, match="sha256"):
+        policy.load_weights(bad)
+
+
+def test_policy_eval_matches_the_learners_actor_mode_on_the_same_states():
+    """The policy's recurrent step is the learner's posterior step (same weights, latent mode, action mode)."""
+    learner = Learner(tiny_config(), FEAT_SHAPE, seed=0)
+    learner.update(make_batch())
+    policy = Policy(tiny_config(), FEAT_SHAPE, max_delta_m=1.0)
+    policy.load_weights(learner.export_policy())
+    feats = make_batch(batch=1, steps=4)["feat"][0]
+    wm, actor = learner.world_model, learner.behavior.actor
+    state, prev = wm.rssm.initial(1), torch.zeros(1, 4)
+    with torch.no_grad():
+        for f in feats:
+            state, _ = wm.rssm.obs_step(state, prev, wm.encoder(torch.as_tensor(f)[None]), sample=False)
+            prev = actor(wm.rssm.features(state)).mode()
+            got = policy.act(f, explore=False)
+            np.testing.assert_allclose(got[:3], prev[0, :3].numpy(), rtol=1e-5, atol=1e-6)
+            assert got[3] == float(prev[0, 3] > 0)
