@@ -134,3 +134,16 @@ def test_policy_eval_matches_the_learners_actor_mode_on_the_same_states():
             got = policy.act(f, explore=False)
             np.testing.assert_allclose(got[:3], prev[0, :3].numpy(), rtol=1e-5, atol=1e-6)
             assert got[3] == float(prev[0, 3] > 0)
+
+
+def test_bf16_autocast_updates_with_finite_losses():
+    learner = Learner(tiny_config(precision="bf16"), FEAT_SHAPE, seed=0)
+    metrics = [learner.update(make_batch(seed=i)) for i in range(3)]
+    assert learner.updates == 3 and learner.skipped_updates == 0
+    assert all(np.isfinite(m[k]) for m in metrics for k in LOSSES)
+
+
+def test_imag_start_stride_keeps_each_starts_own_horizon():
+    learner = Learner(tiny_config(imag_start_stride=2, horizon_cap=5), FEAT_SHAPE, seed=0)
+    batch = make_batch(steps=8, horizon_len=3)  # steps left 3 2 1 3 2 1 3 2; every 2nd: 3 1 2 3
+    assert learner.update(batch)["imag_horizon_mean"] == pytest.approx(np.mean([3, 1, 2, 3]))
