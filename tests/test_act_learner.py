@@ -147,3 +147,23 @@ def test_imag_start_stride_keeps_each_starts_own_horizon():
     learner = Learner(tiny_config(imag_start_stride=2, horizon_cap=5), FEAT_SHAPE, seed=0)
     batch = make_batch(steps=8, horizon_len=3)  # steps left 3 2 1 3 2 1 3 2; every 2nd: 3 1 2 3
     assert learner.update(batch)["imag_horizon_mean"] == pytest.approx(np.mean([3, 1, 2, 3]))
+
+
+@pytest.mark.parametrize("preset", ["paper", "cpu", "tiny"])
+def test_agent_presets_load_and_validate(preset):
+    from robohorizon_nodes.config import ConfigError, load_section
+
+    cfg = load_section("agent", preset=preset)
+    assert cfg.horizon_cap >= 1 and cfg.kl_balance == 0.8
+    with pytest.raises(ConfigError, match="encoder"):
+        load_section("agent", preset=preset, overrides={"encoder": "conv"})
+
+
+def test_slow_critic_target_is_copied_every_n_updates():
+    learner = Learner(tiny_config(slow_target_every=2), FEAT_SHAPE, seed=0)
+    same = lambda: all(torch.equal(a, b) for a, b in zip(learner.behavior.critic.state_dict().values(),  # noqa: E731
+                                                         learner.behavior.target_critic.state_dict().values()))
+    learner.update(make_batch(seed=0))
+    assert not same()
+    learner.update(make_batch(seed=1))
+    assert same()
