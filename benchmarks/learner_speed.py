@@ -35,7 +35,8 @@ def synthetic_batch(batch: int, steps: int, tokens: int, dim: int, seed: int = 0
             "steps_to_horizon_end": (30 - np.arange(steps) % 30)[None].repeat(batch, 0).astype(np.int32)}
 
 
-def measure(deter: int, threads: int, precision: str, updates: int, batch: int, steps: int, encoder: str) -> dict:
+def measure(deter: int, threads: int, precision: str, updates: int, batch: int, steps: int, encoder: str,
+            stride: int | None) -> dict:
     import torch
 
     from robohorizon_nodes.act.learner import Learner
@@ -44,7 +45,8 @@ def measure(deter: int, threads: int, precision: str, updates: int, batch: int, 
     torch.set_num_threads(threads)
     cfg = load_section("agent", preset="cpu", overrides={"deter": deter, "hidden": deter, "precision": precision,
                                                          "batch_size": batch, "seq_len": steps, "horizon_cap": 15,
-                                                         "encoder": encoder})
+                                                         "encoder": encoder,
+                                                         **({} if stride is None else {"imag_start_stride": stride})})
     learner = Learner(cfg, (16, 128), seed=0)
     data = synthetic_batch(batch, steps, 16, 128)
     learner.update(data)  # warm-up: allocator, kernels
@@ -53,6 +55,7 @@ def measure(deter: int, threads: int, precision: str, updates: int, batch: int, 
         metrics = learner.update(data)
     dt = time.perf_counter() - t0
     return {"deter": deter, "threads": threads, "precision": precision, "encoder": encoder, "batch": batch,
+            "imag_start_stride": cfg.imag_start_stride,
             "seq_len": steps, "updates_per_s": round(updates / dt, 3), "s_per_update": round(dt / updates, 3),
             "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
             "wm_loss": round(metrics["wm_loss"], 3), "skipped": metrics["skipped_updates"]}
@@ -67,11 +70,12 @@ def main() -> None:
     ap.add_argument("--updates", type=int, default=5, help="timed updates per cell (after one warm-up)")
     ap.add_argument("--batch", type=int, default=16)
     ap.add_argument("--seq-len", type=int, default=50)
+    ap.add_argument("--stride", type=int, default=None, help="imag_start_stride (default: the cpu preset's)")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
         print(json.dumps(measure(args.deter[0], args.threads[0], args.precision[0], args.updates, args.batch,
-                                 args.seq_len, args.encoder)))
+                                 args.seq_len, args.encoder, args.stride)))
         return
     grid = []
     for deter in args.deter:
@@ -80,13 +84,15 @@ def main() -> None:
                 cmd = [sys.executable, __file__, "--child", "--deter", str(deter), "--threads", str(threads),
                        "--precision", precision, "--encoder", args.encoder, "--updates", str(args.updates),
                        "--batch", str(args.batch), "--seq-len", str(args.seq_len)]
+                cmd += [] if args.stride is None else ["--stride", str(args.stride)]
                 out = subprocess.run(cmd, capture_output=True, text=True, env=os.environ.copy())
                 if out.returncode:
                     raise SystemExit(f"cell deter {deter} threads {threads} {precision} failed:\n{out.stderr}")
                 cell = json.loads(out.stdout.strip().splitlines()[-1])
                 grid.append(cell)
                 print(f"deter {deter:5d}  threads {threads}  {precision}  {cell['updates_per_s']:6.3f} updates/s  "
-                      f"peak RSS {cell['peak_rss_mb']:7.1f} MB  (batch {args.batch} x {args.seq_len}, {args.encoder})",
+                      f"peak RSS {cell['peak_rss_mb']:7.1f} MB  (batch {args.batch} x {args.seq_len}, {args.encoder}, "
+                      f"stride {cell['imag_start_stride']})",
                       flush=True)
     best = [c for c in grid if c["deter"] == 256 and c["threads"] == 2] or [c for c in grid if c["deter"] == 256]
     top = max(best, key=lambda c: c["updates_per_s"]) if best else None
