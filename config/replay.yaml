@@ -9,6 +9,8 @@ presets:
     seq_len: 50
     stored_views: [front]
     augmented_copies: 4
+    samples_per_insert: 1.0        # 16 sequences per update every 16 env steps (MV-MWM's update every 16 steps)
+    error_buffer: 16000.0          # 1,000 updates x 16 sequences of slack (demo-only pretraining)
   # MV-MWM's sizes: 2e6 steps, 48 x 50 (12 demo + 36 online); all four views kept so the MAE can keep training
   # online as in MV-MWM.
   paper:

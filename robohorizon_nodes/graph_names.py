@@ -19,6 +19,9 @@ POLICY_TOPIC = "policy"               # PolicyWeights, learner -> actors (latche
 RESET_SERVICE = "reset"                           # Reset, on the sim / playback driver
 GENERATE_REWARD_SERVICE = "~/generate"            # GenerateReward, on reward_node
 SEGMENT_KEYFRAMES_SERVICE = "~/segment"           # SegmentKeyframes, on keyframe_node
+REPLAY_INSERT_SERVICE = "~/insert"                # InsertChunk, on replay_node (/robohorizon/replay_node/insert)
+REPLAY_SAMPLE_SERVICE = "~/sample"                # SampleBatch, on replay_node (/robohorizon/replay_node/sample)
+REPLAY_STATS_SERVICE = "~/stats"                  # std_srvs/Trigger, on replay_node: counters as JSON
 
 OBSERVATION_TYPE = "robohorizon_msgs/msg/MultiViewObservation"
 ACTION_TYPE = "robohorizon_msgs/msg/Action"

@@ -69,7 +69,7 @@ def _canonical_key(key: Hashable | None, content_sha256: str) -> str:
     return key if isinstance(key, str) else json.dumps(list(key) if isinstance(key, tuple) else key)
 
 
-def _content_sha256(episode: Episode) -> str:
+def episode_sha256(episode: Episode) -> str:
     h = hashlib.sha256(f"{episode.task}|{episode.seed}|{list(episode.view_names)}".encode())
     for name, arr in episode.arrays().items():
         h.update(name.encode())
@@ -129,16 +129,18 @@ class Replay:
 
     # ---- insert --------------------------------------------------------------------------------------------
     def insert(self, episode: Episode, demo: bool, key: Hashable | None = None,
-               front_feat: np.ndarray | None = None) -> str:
+               front_feat: np.ndarray | None = None, chunk_sha256: list[str] | None = None) -> str:
         """Store ``episode`` durably (fsynced) and return its key; a key already stored is a no-op.
 
         key: str or tuple (e.g. (actor_id, episode_id)); None = the episode's content hash. The same key with
         different content raises ValueError. A malformed episode raises ValueError naming the field; nothing stored.
         front_feat: (T, N, D) the encoder's features of the clean front frames if the caller already has them
         (the actor encodes every frame to act), so only the augmented copies are encoded here.
+        chunk_sha256: the episode arrived in chunks (data/replay_chunks.py): their content hashes, kept in the record
+        so a retried chunk of a stored episode is recognised.
         """
-        self._validate(episode)
-        content = _content_sha256(episode)
+        self.check_episode(episode)
+        content = episode_sha256(episode)
         key = _canonical_key(key, content)
         existing = self.storage.find(key)
         if existing is not None:
@@ -154,6 +156,8 @@ class Replay:
                  "joint_vel": episode.joint_vel, "gripper_open": episode.gripper_open}
         record = {"key": key, "pool": "demo" if demo else "online", "task": episode.task, "seed": int(episode.seed),
                   "length": len(episode), "keyframes": [int(k) for k in keyframes], "content_sha256": content}
+        if chunk_sha256 is not None:
+            record["chunk_sha256"] = list(chunk_sha256)
         entry = self.storage.append(record, feat, episode.images[:, views], steps,
                                     evict_ids=self._eviction(len(episode)))
         for gone in set(self._loaded) - {e["id"] for e in self.storage.entries}:
@@ -161,7 +165,8 @@ class Replay:
         self._load(entry)
         return key
 
-    def _validate(self, episode: Episode) -> None:
+    def check_episode(self, episode: Episode) -> None:
+        """Raise ValueError naming the field unless ``episode`` (or a chunk of one) is storable here."""
         episode.validate()
         if len(episode) < 1:
             raise ValueError("Episode.images: the episode has no steps")
@@ -226,9 +231,11 @@ class Replay:
 
     # ---- sample --------------------------------------------------------------------------------------------
     def sample(self, batch_size: int | None = None, seq_len: int | None = None, clean: bool = False,
-               demo_only: bool = False, rng: np.random.Generator | None = None) -> dict[str, np.ndarray]:
+               demo_only: bool = False, rng: np.random.Generator | None = None,
+               feat_dtype: type = np.float32) -> dict[str, np.ndarray]:
         """A batch of B sequences x T steps as CONTRACT.md's table; demo-pool rows first.
 
+        feat_dtype: float32 (CONTRACT.md) or float16, the stored precision (exact; what the service sends).
         demo_only: every sequence from the demo pool (MV-MWM's demo-only pretraining). clean: the clean feature
         copy only (evaluation, tests). Raises RuntimeError when the pools needed hold no episode.
         """
@@ -245,7 +252,7 @@ class Replay:
             raise RuntimeError(f"replay holds {len(demo_ids)} demo and {len(online_ids)} online episodes: "
                                f"cannot sample {n_demo} demo + {b - n_demo} online sequences")
         n_tok, dim = self.feat_shape
-        out = {"feat": np.empty((b, t_len, n_tok, dim), np.float32),
+        out = {"feat": np.empty((b, t_len, n_tok, dim), feat_dtype),
                "action": np.empty((b, t_len, _ACTION_DIM), np.float32),
                "reward": np.empty((b, t_len), np.float32), "is_first": np.zeros((b, t_len), bool),
                "is_demo": np.zeros((b, t_len), bool), "success": np.empty((b, t_len), bool),

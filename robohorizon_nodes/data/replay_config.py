@@ -31,6 +31,17 @@ class ReplayConfig:
     encode_batch: int = 256  # images per encoder call at insert time (our choice: bounds peak RAM)
     # --- durability ---
     verify_on_open: bool = True  # recompute every file's sha256 on open (our choice: a corrupt chunk fails loudly)
+    # --- chunked inserts over the service (replay_node) ---
+    max_message_bytes: int = 64 * 2**20  # our choice: a chunk in (~1,300 four-view 64 px steps) or a batch out
+    #                       larger than 64 MB is refused; 32 MB over DDS took ~180 ms (FINDINGS.md), more stalls the node
+    # --- samples-per-insert rate limiter (data/rate_limiter.py, Reverb's SampleToInsertRatio) ---
+    # inserts count env steps committed to the replay, samples count sequences served
+    samples_per_insert: float = 3.0  # MV-MWM: one update of 48 sequences every 16 env steps = 3 sequences per step
+    min_size_to_sample: int = 50  # our choice: one sequence length of steps (MV-MWM has no random prefill)
+    error_buffer: float = 48_000.0  # our choice: 1,000 updates x 48 sequences of slack, the size of MV-MWM's
+    #                                 demo-only agent pretraining (1,000 updates) before the first online step
+    rate_limit_inserts: bool = False  # our choice: never refuse actors' inserts (a refused actor spools and
+    #                                   stalls); the learner paces itself at its update ratio, the limiter caps it
 
     def validate(self) -> None:
         if self.capacity_steps < 1:
@@ -46,5 +57,13 @@ class ReplayConfig:
             raise ValueError(f"stored_views must include 'front' and name only {VIEW_NAMES}, got {self.stored_views}")
         if self.augmented_copies < 0 or self.shift_pad_px < 0 or self.encode_batch < 1:
             raise ValueError("augmented_copies and shift_pad_px must be >= 0, encode_batch >= 1")
+        if self.max_message_bytes < 1:
+            raise ValueError(f"max_message_bytes must be >= 1, got {self.max_message_bytes}")
+        if not self.samples_per_insert > 0 or self.min_size_to_sample < 1:
+            raise ValueError(f"samples_per_insert must be > 0 and min_size_to_sample >= 1, got "
+                             f"{self.samples_per_insert}, {self.min_size_to_sample}")
+        if self.error_buffer < max(1.0, self.samples_per_insert):
+            raise ValueError(f"error_buffer must be >= max(1, samples_per_insert) (Reverb: a smaller one can "
+                             f"deadlock), got {self.error_buffer}")
         if self.brightness_delta < 0 or not 0 <= self.contrast_range < 1:
             raise ValueError("brightness_delta must be >= 0 and contrast_range in [0, 1)")

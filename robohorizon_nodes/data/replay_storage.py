@@ -17,11 +17,19 @@ or an evicted entry whose files were not yet removed) is deleted on the next ope
 Manifest cost: it is rewritten whole on every insert (~650 bytes per entry: 2e6 steps of 200-step episodes =
 10,000 entries = ~6.5 MB a write), fine at one insert per episode.
 
-Planned for the replay_node (issue 11), not built here: chunks of an unfinished episode, keyed
-(actor_id, episode_id, chunk_index), are acknowledged once ``ROOT/staging/<sha256 of key>.npz`` is durable and a
-manifest ``"staged"`` list names it; the last chunk assembles the episode and one manifest replace adds the entry
-and drops its staged records (same key -> no-op, so retries after a lost ack duplicate nothing); the staged files
-are then removed, and on open unlisted staging files go the way unlisted chunk files do.
+Chunked inserts (the replay_node, issue 11): a chunk of an unfinished episode, keyed (actor_id, episode_id,
+chunk_index), is written to ``ROOT/staging/<sha256 of the key>.npz`` (temp + fsync + rename + folder fsync) and only
+then acknowledged; the file holds the chunk's Episode arrays plus a ``header`` (JSON as uint8: key, episode key,
+chunk_sha256, last_chunk, demo, task, seed, names, description, meta). A staging file exists complete or not at
+all, so it needs no manifest record (no manifest rewrite per chunk). When an episode's chunks are all there, the
+assembled episode's entry goes in with the one manifest replace of :meth:`ReplayStorage.append` (its record lists
+``chunk_sha256``, so a late retry of any of its chunks is recognised); the staged files are removed after that. On
+open, ``*.tmp`` files and staged files whose episode the manifest already lists are removed; the rest survive.
+
+Test-only: ``ROBOHORIZON_TEST_PAUSE_AT=stage`` or ``=manifest`` (optionally ``:N``, skip the first N times) makes
+the process print one line to stderr and sleep forever with a staged chunk's temp file fsynced but not renamed
+(``stage``), or with a new entry's files durable and the new manifest's temp file fsynced but not renamed
+(``manifest``), so a crash test's ``kill -9`` lands exactly there.
 
 Readable with numpy alone: ``np.load("ROOT/chunks/00000007.feat.npy", mmap_mode="r")``.
 """
@@ -32,6 +40,8 @@ import hashlib
 import io
 import json
 import os
+import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +50,22 @@ import numpy as np
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
 FILE_KINDS = ("feat", "frames", "steps")
+STAGING = "staging"
+TEST_PAUSE_ENV = "ROBOHORIZON_TEST_PAUSE_AT"
+_pauses_seen: dict[str, int] = {}
+
+
+def _pause_for_test(point: str) -> None:
+    """Test-only crash point (module docstring): sleep forever at ``point`` if ``ROBOHORIZON_TEST_PAUSE_AT`` names it."""
+    name, _, skip = os.environ.get(TEST_PAUSE_ENV, "").partition(":")
+    if name != point:
+        return
+    _pauses_seen[point] = _pauses_seen.get(point, 0) + 1
+    if _pauses_seen[point] <= int(skip or 0):
+        return
+    print(f"{TEST_PAUSE_ENV}: paused at {point}", file=sys.stderr, flush=True)
+    while True:
+        time.sleep(3600)
 
 
 def _fsync_dir(path: Path) -> None:
@@ -50,13 +76,15 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def _write_durable(path: Path, data: bytes) -> None:
+def _write_durable(path: Path, data: bytes, pause_point: str = "") -> None:
     """Temp file + fsync + rename + folder fsync: after return ``path`` holds ``data`` across a power cut."""
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "wb") as f:
         f.write(data)
         f.flush()
         os.fsync(f.fileno())
+    if pause_point:
+        _pause_for_test(pause_point)
     os.replace(tmp, path)
     _fsync_dir(path.parent)
 
@@ -84,6 +112,8 @@ class ReplayStorage:
         self.root = Path(root)
         self.chunk_dir = self.root / "chunks"
         self.chunk_dir.mkdir(parents=True, exist_ok=True)
+        self.staging_dir = self.root / STAGING
+        self.staging_dir.mkdir(exist_ok=True)
         layout = json.loads(json.dumps(layout))  # tuples -> lists, as the manifest will hold it
         path = self.root / MANIFEST
         if path.is_file():
@@ -103,6 +133,7 @@ class ReplayStorage:
             self._replace_manifest(self.manifest)
         self._by_key = {e["key"]: e for e in self.manifest["entries"]}
         self._remove_unlisted_files()
+        self._remove_finished_staging()
         if verify:
             bad = self.verify()
             if bad:
@@ -163,7 +194,7 @@ class ReplayStorage:
         evicted = [e for e in self.entries if e["id"] in set(evict_ids)]
         manifest = dict(self.manifest, next_id=entry["id"] + 1, feat_shape=list(feat.shape[2:]),
                         entries=[e for e in self.entries if e["id"] not in set(evict_ids)] + [entry])
-        self._replace_manifest(manifest)
+        self._replace_manifest(manifest, pause_point="manifest")
         self.manifest = manifest
         self._by_key = {e["key"]: e for e in manifest["entries"]}
         for e in evicted:
@@ -185,8 +216,45 @@ class ReplayStorage:
             files[kind] = {"name": name, "sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
         return dict(record, id=entry_id, files=files)
 
-    def _replace_manifest(self, manifest: dict) -> None:
-        _write_durable(self.root / MANIFEST, json.dumps(manifest, separators=(",", ":")).encode())
+    def _replace_manifest(self, manifest: dict, pause_point: str = "") -> None:
+        _write_durable(self.root / MANIFEST, json.dumps(manifest, separators=(",", ":")).encode(), pause_point)
+
+    # ---- staged chunks -------------------------------------------------------------------------------------
+    def stage(self, header: dict, arrays: dict[str, np.ndarray]) -> Path:
+        """Write one chunk durably under ``staging/`` (named by ``header["key"]``); return its path."""
+        path = self.staging_path(header["key"])
+        blob = np.frombuffer(json.dumps(header, sort_keys=True).encode(), np.uint8)
+        _write_durable(path, _npz_bytes(dict(arrays, header=blob)), pause_point="stage")
+        return path
+
+    def staging_path(self, key: str) -> Path:
+        return self.staging_dir / f"{hashlib.sha256(key.encode()).hexdigest()}.npz"
+
+    def staged_headers(self) -> list[dict]:
+        """Headers of every staged chunk on disk (reads only the small ``header`` member of each file)."""
+        out = []
+        for path in sorted(self.staging_dir.glob("*.npz")):
+            with np.load(path, allow_pickle=False) as data:
+                out.append(json.loads(data["header"].tobytes()))
+        return out
+
+    def load_staged(self, key: str) -> dict[str, np.ndarray]:
+        with np.load(self.staging_path(key), allow_pickle=False) as data:
+            return {name: data[name] for name in data.files if name != "header"}
+
+    def remove_staged(self, keys: list[str]) -> None:
+        """Drop staged chunks whose episode the manifest now lists (removal order does not matter: any left behind
+        by a crash are removed on the next open)."""
+        for key in keys:
+            self.staging_path(key).unlink(missing_ok=True)
+
+    def _remove_finished_staging(self) -> None:
+        for path in self.staging_dir.iterdir():
+            if path.suffix != ".npz":  # a torn write's temp file: that chunk was never acknowledged
+                path.unlink()
+        for header in self.staged_headers():
+            if header["episode_key"] in self._by_key:
+                self.staging_path(header["key"]).unlink()
 
     def _remove_unlisted_files(self) -> None:
         listed = {rec["name"] for e in self.entries for rec in e["files"].values()}

@@ -1,0 +1,156 @@
+"""Chunked, idempotent inserts into the replay, keyed (actor_id, episode_id, chunk_index) (issue 11, CONTRACT.md).
+
+An actor sends an episode as consecutive chunks (Episode slices, ``last_chunk`` on the final one). Per chunk:
+
+1. checked: the replay's episode checks (shapes, dtypes, NaN/inf, resolution, view names, action width), a known
+   task, at most ``ReplayConfig.max_message_bytes``, and the same episode-level fields (task, seed, demo flag, views,
+   state names, joint width, description) as the episode's other chunks; a bad chunk raises ValueError, nothing
+   is written;
+2. a key already staged or committed with the same content is a **duplicate**: nothing written, acknowledged as
+   such; the same key with other content is refused (ValueError);
+3. staged durably (``replay_storage``: temp + fsync + rename) -- only then does :meth:`ChunkedInserts.insert`
+   return, so the reply that follows acknowledges a chunk that survives a crash;
+4. when the episode's last chunk is staged and every earlier index too, the chunks are concatenated in index order
+   (``meta`` from the last chunk, which the actor writes when the episode is over), encoded and committed with the
+   replay's one manifest replace; then the staged files are removed. A crash between 3 and 4 is finished on the
+   next open (complete staged episodes are committed by the constructor), or by a retried chunk.
+
+Hashes: a chunk's ``chunk_sha256`` covers its arrays, task, seed, names, description, meta, demo and last_chunk.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from typing import Collection
+
+import numpy as np
+
+from robohorizon_nodes.data.episode import Episode
+from robohorizon_nodes.data.replay import Replay, episode_sha256
+
+_EPISODE_FIELDS = ("task", "seed", "demo", "view_names", "state_names", "joint_dim", "description")
+
+
+@dataclasses.dataclass(frozen=True)
+class ChunkResult:
+    """What one insert did: ``status`` "staged" (stored, episode not complete yet), "committed" (stored and its
+    episode is now in the replay) or "duplicate" (this key with this content was already there; nothing written)."""
+
+    status: str
+    message: str
+    committed_steps: int = 0  # steps of the episode this insert completed (0 if none)
+
+    @property
+    def duplicate(self) -> bool:
+        return self.status == "duplicate"
+
+
+def episode_key(actor_id: str, episode_id: int) -> str:
+    return json.dumps([str(actor_id), int(episode_id)])
+
+
+def chunk_sha256(chunk: Episode, demo: bool, last_chunk: bool) -> str:
+    extra = json.dumps([chunk.description, chunk.meta, bool(demo), bool(last_chunk)], sort_keys=True)
+    return hashlib.sha256((episode_sha256(chunk) + extra).encode()).hexdigest()
+
+
+class ChunkedInserts:
+    """Chunk staging and episode assembly over ``replay`` (which owns the root); ``known_tasks`` None = any task."""
+
+    def __init__(self, replay: Replay, known_tasks: Collection[str] | None = None):
+        self.replay, self.storage = replay, replay.storage
+        self.known_tasks = None if known_tasks is None else set(known_tasks)
+        self._staged: dict[str, dict[int, dict]] = {}  # episode key -> chunk index -> staged header
+        for header in self.storage.staged_headers():
+            self._staged.setdefault(header["episode_key"], {})[header["chunk_index"]] = header
+        self.commit_errors: dict[str, str] = {}  # episode key -> why its commit on open failed
+        for ep_key in list(self._staged):
+            if self._complete(ep_key):
+                try:
+                    self._commit(ep_key)
+                except ValueError as exc:
+                    self.commit_errors[ep_key] = str(exc)
+
+    @property
+    def staged_chunks(self) -> int:
+        return sum(len(c) for c in self._staged.values())
+
+    def insert(self, chunk: Episode, *, actor_id: str, episode_id: int, chunk_index: int, last_chunk: bool,
+               demo: bool) -> ChunkResult:
+        """Stage (durably) and, when its episode is complete, commit one chunk; see the module docstring."""
+        self._check(chunk)
+        ep_key = episode_key(actor_id, episode_id)
+        key = json.dumps([str(actor_id), int(episode_id), int(chunk_index)])
+        digest = chunk_sha256(chunk, demo, last_chunk)
+        stored = self.storage.find(ep_key)
+        if stored is not None:
+            hashes = stored.get("chunk_sha256")
+            if hashes is None:
+                raise ValueError(f"episode {ep_key}: stored as a whole episode, not in chunks")
+            if chunk_index >= len(hashes) or hashes[chunk_index] != digest:
+                raise ValueError(f"chunk {key}: episode {ep_key} is complete ({len(hashes)} chunks) and this chunk "
+                                 "differs from the stored one")
+            return ChunkResult("duplicate", f"chunk {key}: already in the replay (episode committed)")
+        staged = self._staged.get(ep_key, {})
+        if chunk_index in staged:
+            if staged[chunk_index]["chunk_sha256"] != digest:
+                raise ValueError(f"chunk {key}: already staged with different content")
+            return self._commit_if_complete(ep_key, ChunkResult("duplicate", f"chunk {key}: already staged"))
+        fields = {"task": chunk.task, "seed": int(chunk.seed), "demo": bool(demo), "view_names": list(chunk.view_names),
+                  "state_names": list(chunk.state_names), "joint_dim": int(chunk.joint_pos.shape[1]),
+                  "description": chunk.description}
+        self._check_consistent(ep_key, key, fields, chunk_index, last_chunk)
+        header = {"key": key, "episode_key": ep_key, "chunk_index": int(chunk_index), "last_chunk": bool(last_chunk),
+                  "chunk_sha256": digest, "length": len(chunk), "meta": chunk.meta, **fields}
+        self.storage.stage(header, chunk.arrays())
+        self._staged.setdefault(ep_key, {})[int(chunk_index)] = header
+        return self._commit_if_complete(ep_key, ChunkResult("staged", f"chunk {key}: staged ({len(chunk)} steps)"))
+
+    # ---- checks --------------------------------------------------------------------------------------------
+    def _check(self, chunk: Episode) -> None:
+        nbytes = sum(a.nbytes for a in chunk.arrays().values())
+        if nbytes > self.replay.cfg.max_message_bytes:
+            raise ValueError(f"chunk: {nbytes} bytes, more than max_message_bytes {self.replay.cfg.max_message_bytes}")
+        if self.known_tasks is not None and chunk.task not in self.known_tasks:
+            raise ValueError(f"task: unknown task {chunk.task!r}; known: {sorted(self.known_tasks)}")
+        self.replay.check_episode(chunk)
+
+    def _check_consistent(self, ep_key: str, key: str, fields: dict, index: int, last: bool) -> None:
+        staged = self._staged.get(ep_key, {})
+        for other in staged.values():
+            differ = [f for f in _EPISODE_FIELDS if other[f] != fields[f]]
+            if differ:
+                raise ValueError(f"chunk {key}: {', '.join(differ)} differ from chunk {other['chunk_index']} of the "
+                                 "same episode")
+        last_index = next((i for i, h in staged.items() if h["last_chunk"]), None)
+        if last_index is not None and index > last_index:
+            raise ValueError(f"chunk {key}: index beyond the episode's last chunk {last_index}")
+        if last and staged and max(staged) > index:
+            raise ValueError(f"chunk {key}: marked last but chunk {max(staged)} is already staged")
+
+    # ---- commit --------------------------------------------------------------------------------------------
+    def _complete(self, ep_key: str) -> bool:
+        staged = self._staged.get(ep_key, {})
+        last = [i for i, h in staged.items() if h["last_chunk"]]
+        return bool(last) and all(i in staged for i in range(last[0] + 1))
+
+    def _commit_if_complete(self, ep_key: str, result: ChunkResult) -> ChunkResult:
+        if not self._complete(ep_key):
+            return result
+        length = self._commit(ep_key)
+        return ChunkResult("duplicate" if result.duplicate else "committed",
+                           f"{result.message}; episode {ep_key} complete: {length} steps committed", length)
+
+    def _commit(self, ep_key: str) -> int:
+        headers = [self._staged[ep_key][i] for i in range(len(self._staged[ep_key]))]
+        parts = [self.storage.load_staged(h["key"]) for h in headers]
+        first, last = headers[0], headers[-1]
+        episode = Episode(task=first["task"], seed=first["seed"], state_names=tuple(first["state_names"]),
+                          view_names=tuple(first["view_names"]), description=first["description"], meta=last["meta"],
+                          **{name: np.concatenate([p[name] for p in parts]) for name in parts[0]})
+        self.replay.insert(episode, demo=first["demo"], key=ep_key, chunk_sha256=[h["chunk_sha256"] for h in headers])
+        self.storage.remove_staged([h["key"] for h in headers])
+        del self._staged[ep_key]
+        return len(episode)

@@ -1,0 +1,147 @@
+"""replay_node: the disk-backed replay as services (issue 11); the logic is in data/replay*.py and data/rate_limiter.py.
+
+``~/insert`` (InsertChunk, /robohorizon/replay_node/insert): one EpisodeChunk, keyed (actor_id, episode_id,
+chunk_index). The reply comes after the chunk is durable (fsync); ``ok`` true = stored or already stored,
+``duplicate`` true = this key with this content was already staged or committed (nothing written), ``ok`` false =
+refused with the reason in ``message`` (malformed: array sizes, NaN/inf, unknown task, resolution, view names,
+action width, over ``max_message_bytes``; or the same key with other content; nothing stored). ``episodes`` /
+``steps`` = complete episodes / their steps in the replay after the call. An episode is sampled once its
+``last_chunk`` and every earlier index are in (data/replay_chunks.py).
+
+``~/sample`` (SampleBatch): ``batch_size`` / ``sequence_length`` 0 = the config's, ``seed`` -1 = the node's generator;
+``ok`` false with the reason when the samples-per-insert limiter refuses (the learner retries later; the call never
+blocks) or the replay cannot serve the batch. ``features`` = (B, L, N, D) float16 little-endian bytes.
+
+``~/stats`` (std_srvs/Trigger): counters as JSON (also logged every ``stats_period_s``).
+
+Parameters: the ``replay`` config section (``preset`` and every ReplayConfig field, ros/params.py), and ``root`` (the
+replay directory, required), ``mae_run`` (a KMV-MAE pretraining run dir whose ``encode_front`` gives the features;
+``random:<seed>`` = a random cpu-preset MAE, TEST ONLY), ``max_delta_m`` (the sim's action limit, for policy-unit
+actions), ``seed``, ``stats_period_s``.
+"""
+
+from __future__ import annotations
+
+import array
+import json
+import sys
+from collections import Counter
+
+import numpy as np
+from rclpy.node import Node
+from std_srvs.srv import Trigger
+
+from robohorizon_msgs.srv import InsertChunk, SampleBatch
+from robohorizon_nodes import graph_names
+from robohorizon_nodes.config import ConfigError
+from robohorizon_nodes.data.codec import float_sequence
+from robohorizon_nodes.data.rate_limiter import SampleToInsertRatio
+from robohorizon_nodes.data.replay import Replay
+from robohorizon_nodes.data.replay_chunks import ChunkedInserts
+from robohorizon_nodes.data.replay_storage import ReplayStorageError
+from robohorizon_nodes.ros.convert import chunk_to_episode
+from robohorizon_nodes.ros.node_main import run_node
+from robohorizon_nodes.ros.params import declare_node_parameters, declare_section
+from robohorizon_nodes.sense.front_encoder import FrontEncoder
+from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
+from robohorizon_nodes.sim.config import SimConfig
+from robohorizon_nodes.sim.tasks import task_names
+
+
+class ReplayNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("replay_node", namespace=kwargs.pop("namespace", graph_names.DEFAULT_NAMESPACE), **kwargs)
+        self.cfg = declare_section(self, "replay")
+        p = declare_node_parameters(self, {"root": "", "mae_run": "", "max_delta_m": SimConfig.max_delta_m,
+                                           "seed": 0, "stats_period_s": 30.0})
+        if not p["root"]:
+            raise ConfigError("replay_node: parameter root (the replay directory) is required")
+        self.encoder = FrontEncoder.from_spec(p["mae_run"])
+        if self.encoder.resolution != self.cfg.resolution:
+            raise ConfigError(f"replay_node: mae_run {p['mae_run']} encodes {self.encoder.resolution} px, "
+                              f"replay resolution is {self.cfg.resolution}")
+        self.replay = Replay(p["root"], self.cfg, self.encoder, KeyHorizonSegmenter.from_config(self.encoder.sense_cfg),
+                             float(p["max_delta_m"]), seed=int(p["seed"]))
+        self.chunks = ChunkedInserts(self.replay, known_tasks=task_names())
+        for ep_key, why in self.chunks.commit_errors.items():
+            self.get_logger().error(f"staged episode {ep_key} could not be committed on open: {why}")
+        self.limiter = SampleToInsertRatio.resumed(self.cfg.samples_per_insert, self.cfg.min_size_to_sample,
+                                                   self.cfg.error_buffer, self.replay.num_steps())
+        self.counts: Counter = Counter()
+        self.create_service(InsertChunk, graph_names.REPLAY_INSERT_SERVICE, self.on_insert)
+        self.create_service(SampleBatch, graph_names.REPLAY_SAMPLE_SERVICE, self.on_sample)
+        self.create_service(Trigger, graph_names.REPLAY_STATS_SERVICE, self.on_stats)
+        if p["stats_period_s"] > 0:
+            self.create_timer(float(p["stats_period_s"]), lambda: self.get_logger().info(json.dumps(self.stats())))
+        self.get_logger().info(f"replay_node ready: root={p['root']} mae_run={p['mae_run']} " + json.dumps(self.stats()))
+
+    def stats(self) -> dict:
+        return {"episodes": len(self.replay), "steps": self.replay.num_steps(), "staged_chunks": self.chunks.staged_chunks,
+                "inserts": self.counts["inserts"], "duplicates": self.counts["duplicates"],
+                "refusals": self.counts["refusals"], "samples": self.counts["samples"],
+                "sample_refusals": self.counts["sample_refusals"], "limiter_diff": round(self.limiter.diff, 1)}
+
+    def on_insert(self, req: InsertChunk.Request, res: InsertChunk.Response) -> InsertChunk.Response:
+        msg = req.chunk
+        try:
+            chunk = chunk_to_episode(msg)
+            limited = self.cfg.rate_limit_inserts and self.limiter.check_insert(len(chunk), self.replay.num_steps())
+            if limited:
+                raise ValueError(limited)
+            result = self.chunks.insert(chunk, actor_id=msg.actor_id, episode_id=msg.episode_id,
+                                        chunk_index=msg.chunk_index, last_chunk=msg.last_chunk, demo=msg.demo)
+        except (ValueError, OSError, ReplayStorageError) as exc:  # malformed, conflicting or unwritable: refused
+            self.counts["refusals"] += 1
+            self.get_logger().warning(f"insert refused ({msg.actor_id}, {msg.episode_id}, {msg.chunk_index}): {exc}")
+            res.ok, res.message = False, str(exc)
+        else:
+            self.counts["duplicates" if result.duplicate else "inserts"] += 1
+            self.limiter.record_insert(result.committed_steps)
+            res.ok, res.duplicate, res.message = True, result.duplicate, result.message
+        res.episodes, res.steps = len(self.replay), self.replay.num_steps()
+        return res
+
+    def on_sample(self, req: SampleBatch.Request, res: SampleBatch.Response) -> SampleBatch.Response:
+        b, t_len = int(req.batch_size or self.cfg.batch_size), int(req.sequence_length or self.cfg.seq_len)
+        res.replay_steps = self.replay.num_steps()
+        shape = self.replay.feat_shape or (0, 0)
+        reason = self.limiter.check_sample(b, res.replay_steps)
+        if reason is None and b * t_len * shape[0] * shape[1] * 2 > self.cfg.max_message_bytes:
+            reason = f"batch of {b} x {t_len} features exceeds max_message_bytes {self.cfg.max_message_bytes}"
+        if reason is None:
+            try:
+                rng = None if req.seed < 0 else np.random.default_rng(req.seed)
+                batch = self.replay.sample(b, t_len, clean=req.clean, demo_only=req.demo_only, rng=rng,
+                                           feat_dtype=np.float16)
+            except (RuntimeError, ValueError) as exc:
+                reason = str(exc)
+        if reason is not None:
+            self.counts["sample_refusals"] += 1
+            res.ok, res.message = False, reason
+            return res
+        self.limiter.record_sample(b)
+        self.counts["samples"] += 1
+        res.ok, res.message = True, f"{b} x {t_len} from {len(self.replay)} episodes"
+        res.batch_size, res.sequence_length = b, t_len
+        res.num_tokens, res.feature_dim, res.feature_dtype = shape[0], shape[1], "float16"
+        res.features = batch["feat"].astype("<f2").tobytes()  # bytes, never a list (FINDINGS.md)
+        res.action_dim = batch["action"].shape[-1]
+        res.actions = float_sequence(batch["action"], "f", "actions")
+        res.rewards = float_sequence(batch["reward"], "f", "rewards")
+        for name in ("is_first", "is_demo", "success"):
+            setattr(res, name, batch[name].ravel().tolist())
+        for name in ("horizon_id", "steps_to_horizon_end"):
+            setattr(res, name, array.array("i", batch[name].astype("<i4").tobytes()))
+        return res
+
+    def on_stats(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        res.success, res.message = True, json.dumps(self.stats())
+        return res
+
+
+def main(argv=None) -> int:
+    return run_node(ReplayNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
