@@ -29,6 +29,9 @@ EXPECTED: dict[str, tuple[list[str], set[str], set[str]]] = {
     "reward_node.sh": (["-p", "run_dir:={tmp}/reward"],
                        {"/robohorizon/observation", "/robohorizon/reward"}, {"/robohorizon/reward_node/generate"}),
     "keyframe_node.sh": ([], set(), {"/robohorizon/keyframe_node/segment"}),
+    "replay_node.sh": (["-p", "root:={tmp}/replay", "-p", "mae_run:=random:0"], set(),
+                       {"/robohorizon/replay_node/insert", "/robohorizon/replay_node/sample",
+                        "/robohorizon/replay_node/stats"}),
     # the recorder subscribes only to topics that exist; its own parameter services show it is up
     "recorder_node.sh": (["-p", "output:={tmp}/rec.mcap"], set(), {"/robohorizon/recorder_node/list_parameters"}),
 }
