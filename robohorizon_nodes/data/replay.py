@@ -129,7 +129,8 @@ class Replay:
 
     # ---- insert --------------------------------------------------------------------------------------------
     def insert(self, episode: Episode, demo: bool, key: Hashable | None = None,
-               front_feat: np.ndarray | None = None, chunk_sha256: list[str] | None = None) -> str:
+               front_feat: np.ndarray | None = None, chunk_sha256: list[str] | None = None,
+               feat: np.ndarray | None = None) -> str:
         """Store ``episode`` durably (fsynced) and return its key; a key already stored is a no-op.
 
         key: str or tuple (e.g. (actor_id, episode_id)); None = the episode's content hash. The same key with
@@ -138,6 +139,7 @@ class Replay:
         (the actor encodes every frame to act), so only the augmented copies are encoded here.
         chunk_sha256: the episode arrived in chunks (data/replay_chunks.py): their content hashes, kept in the record
         so a retried chunk of a stored episode is recognised.
+        feat: (1 + augmented_copies, T, N, D) float16 from :meth:`encode` already (chunks are encoded as they arrive).
         """
         self.check_episode(episode)
         content = episode_sha256(episode)
@@ -149,7 +151,11 @@ class Replay:
             return key
         keyframes, _ = self.segmenter.segment_episode(episode)
         horizon_id, steps_to_end = horizon_labels(keyframes, len(episode))
-        feat = self._encode(episode, key, front_feat)
+        if feat is None:
+            feat = self.encode(episode, key, front_feat)
+        elif feat.shape[:2] != (1 + self.cfg.augmented_copies, len(episode)) or feat.dtype != np.float16:
+            raise ValueError(f"feat: expected float16 ({1 + self.cfg.augmented_copies}, {len(episode)}, N, D), "
+                             f"got {feat.dtype} {feat.shape}")
         views = [episode.view_names.index(v) for v in self.cfg.stored_views]
         steps = {"action": episode.action, "reward": episode.reward, "success": episode.success,
                  "horizon_id": horizon_id, "steps_to_horizon_end": steps_to_end,
@@ -182,8 +188,9 @@ class Replay:
             if not np.all(np.isfinite(getattr(episode, name))):
                 raise ValueError(f"Episode.{name}: holds NaN or inf")
 
-    def _encode(self, episode: Episode, key: str, front_feat: np.ndarray | None) -> np.ndarray:
-        """(C, T, N, D) float16: copy 0 the clean front view, copies 1.. augmented; each image encoded once."""
+    def encode(self, episode: Episode, key: str, front_feat: np.ndarray | None = None) -> np.ndarray:
+        """(C, T, N, D) float16: copy 0 the clean front view, copies 1.. augmented; each image encoded once. The
+        augmentation is a function of (augment_seed, key)."""
         if self.encoder is None and (front_feat is None or self.cfg.augmented_copies):
             raise ValueError("encoder: this replay was opened without one and cannot insert")
         cfg = self.cfg

@@ -8,11 +8,14 @@ An actor sends an episode as consecutive chunks (Episode slices, ``last_chunk`` 
    is written;
 2. a key already staged or committed with the same content is a **duplicate**: nothing written, acknowledged as
    such; the same key with other content is refused (ValueError);
-3. staged durably (``replay_storage``: temp + fsync + rename) -- only then does :meth:`ChunkedInserts.insert`
-   return, so the reply that follows acknowledges a chunk that survives a crash;
-4. when the episode's last chunk is staged and every earlier index too, the chunks are concatenated in index order
-   (``meta`` from the last chunk, which the actor writes when the episode is over), encoded and committed with the
-   replay's one manifest replace; then the staged files are removed. A crash between 3 and 4 is finished on the
+3. encoded (clean front frame + augmented copies, augmentation seeded by the chunk's key: ``Replay.encode``) and
+   staged with its features, durably (``replay_storage``: temp + fsync + rename) -- only then does
+   :meth:`ChunkedInserts.insert` return, so the reply that follows acknowledges a chunk that survives a crash.
+   Encoding per chunk spreads the encoder's cost over the episode's calls (measured: a 200-step episode's
+   1,000 frames encoded at once held the node ~5 s on a loaded 2-core machine; benchmarks/replay_service.py);
+4. when the episode's last chunk is staged and every earlier index too, the chunks (and their features) are
+   concatenated in index order (``meta`` from the last chunk, which the actor writes when the episode is over) and
+   committed with the replay's one manifest replace; then the staged files are removed. A crash between 3 and 4 is finished on the
    next open (complete staged episodes are committed by the constructor), or by a retried chunk.
 
 Hashes: a chunk's ``chunk_sha256`` covers its arrays, task, seed, names, description, meta, demo and last_chunk.
@@ -104,7 +107,8 @@ class ChunkedInserts:
         self._check_consistent(ep_key, key, fields, chunk_index, last_chunk)
         header = {"key": key, "episode_key": ep_key, "chunk_index": int(chunk_index), "last_chunk": bool(last_chunk),
                   "chunk_sha256": digest, "length": len(chunk), "meta": chunk.meta, **fields}
-        self.storage.stage(header, chunk.arrays())
+        feat = self.replay.encode(chunk, key)
+        self.storage.stage(header, dict(chunk.arrays(), feat=feat))
         self._staged.setdefault(ep_key, {})[int(chunk_index)] = header
         return self._commit_if_complete(ep_key, ChunkResult("staged", f"chunk {key}: staged ({len(chunk)} steps)"))
 
@@ -147,10 +151,12 @@ class ChunkedInserts:
         headers = [self._staged[ep_key][i] for i in range(len(self._staged[ep_key]))]
         parts = [self.storage.load_staged(h["key"]) for h in headers]
         first, last = headers[0], headers[-1]
+        feat = np.concatenate([p.pop("feat") for p in parts], axis=1)  # (C, T, N, D) along time
         episode = Episode(task=first["task"], seed=first["seed"], state_names=tuple(first["state_names"]),
                           view_names=tuple(first["view_names"]), description=first["description"], meta=last["meta"],
                           **{name: np.concatenate([p[name] for p in parts]) for name in parts[0]})
-        self.replay.insert(episode, demo=first["demo"], key=ep_key, chunk_sha256=[h["chunk_sha256"] for h in headers])
+        self.replay.insert(episode, demo=first["demo"], key=ep_key, chunk_sha256=[h["chunk_sha256"] for h in headers],
+                           feat=feat)
         self.storage.remove_staged([h["key"] for h in headers])
         del self._staged[ep_key]
         return len(episode)
