@@ -78,7 +78,6 @@ class AgentConfig:
 
     # --- compute ---
     precision: str = "fp32"  # fp32 | bf16 (CPU autocast; FINDINGS: 1.3-1.9x faster, accuracy not yet checked)
-    torch_compile: bool = False  # opt-in: not implemented yet (validate() refuses true)
 
     def validate(self) -> None:
         for name in ("deter", "hidden", "stoch", "classes", "encoder_units", "encoder_layers", "attention_width",
@@ -92,8 +91,6 @@ class AgentConfig:
             raise ValueError(f"attention_width {self.attention_width} must divide by attention_heads")
         if self.precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {PRECISIONS}, got {self.precision!r}")
-        if self.torch_compile:
-            raise ValueError("torch_compile is not implemented yet; leave it false")
         for name in ("kl_balance", "gamma", "lam", "reward_norm_momentum"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")

@@ -13,7 +13,6 @@ import contextlib
 import dataclasses
 import hashlib
 import io
-import os
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +22,7 @@ from robohorizon_nodes.act.action_space import ACTION_DIM
 from robohorizon_nodes.act.behavior import Behavior, bc_loss
 from robohorizon_nodes.act.config import AgentConfig
 from robohorizon_nodes.config import from_dict
+from robohorizon_nodes.data.atomic import atomic_torch_save
 from robohorizon_nodes.plan.world_model import WorldModel
 
 FLOAT_KEYS = ("feat", "action", "reward")
@@ -65,22 +65,6 @@ def frozen(module: torch.nn.Module):
 def _adam(params, lr: float, cfg: AgentConfig) -> torch.optim.Optimizer:
     # AdamW: decoupled weight decay (MV-MWM's 1e-6 is applied outside the Adam moments too).
     return torch.optim.AdamW(params, lr=lr, eps=cfg.adam_eps, weight_decay=cfg.weight_decay)
-
-
-def atomic_torch_save(obj, path: Path) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as f:
-        torch.save(obj, f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    dir_fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(dir_fd)
-    finally:
-        os.close(dir_fd)
 
 
 class Learner:

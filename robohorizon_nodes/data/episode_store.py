@@ -24,6 +24,7 @@ from typing import Any, Iterator, Mapping
 
 import numpy as np
 
+from robohorizon_nodes.data.atomic import atomic_write
 from robohorizon_nodes.data.episode import _ARRAY_FIELDS, REWARD_LABELS_KEY, Episode
 
 FORMAT_VERSION = 1
@@ -31,15 +32,6 @@ FORMAT_VERSION = 1
 
 class EpisodeStoreError(RuntimeError):
     pass
-
-
-def _atomic_write_bytes(path: Path, write) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        write(f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 class EpisodeStore:
@@ -126,7 +118,7 @@ class EpisodeStore:
                 f"episode resolution {episode.resolution} differs from store resolution {info['resolution']}")
         i = len(self._index)
         name = f"episode_{i:06d}.npz"
-        _atomic_write_bytes(self.episode_dir / name, lambda f: np.savez(f, **episode.arrays()))
+        atomic_write(self.episode_dir / name, lambda f: np.savez(f, **episode.arrays()))
         row = {
             "index": i, "file": name, "task": episode.task, "seed": episode.seed, "length": len(episode),
             "success": episode.succeeded, "description": episode.description,
@@ -153,10 +145,10 @@ class EpisodeStore:
             episode, reward=np.asarray(reward, np.float32), stage=np.asarray(stage, np.int16),
             meta={**episode.meta, REWARD_LABELS_KEY: {**provenance, "sim_stage": sim_stage}})  # validates lengths and dtypes
         row = self._index[i]
-        _atomic_write_bytes(self.episode_dir / row["file"], lambda f: np.savez(f, **labelled.arrays()))
+        atomic_write(self.episode_dir / row["file"], lambda f: np.savez(f, **labelled.arrays()))
         self._index[i] = {**row, "meta": labelled.meta}
         payload = "".join(json.dumps(r) + "\n" for r in self._index).encode()
-        _atomic_write_bytes(self.meta_dir / "episodes.jsonl", lambda f: f.write(payload))
+        atomic_write(self.meta_dir / "episodes.jsonl", lambda f: f.write(payload))
 
     def _write_info(self, episode: Episode) -> None:
         fields = {name: {"dtype": str(arr.dtype), "shape_per_step": list(arr.shape[1:])}
@@ -171,4 +163,4 @@ class EpisodeStore:
             "fields": fields,
         }
         payload = json.dumps(info, indent=2).encode()
-        _atomic_write_bytes(self.meta_dir / "info.json", lambda f: f.write(payload))
+        atomic_write(self.meta_dir / "info.json", lambda f: f.write(payload))

@@ -28,6 +28,7 @@ import numpy as np
 import torch
 
 from robohorizon_nodes.config import from_dict
+from robohorizon_nodes.data.atomic import atomic_torch_save
 from robohorizon_nodes.sense.config import SenseConfig
 from robohorizon_nodes.sense.key_horizon_batch import KeyHorizonSampler
 from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
@@ -36,11 +37,6 @@ from robohorizon_nodes.sense.masking import control_setting
 
 CHECKPOINT = "checkpoint.pt"
 
-
-def _atomic_torch_save(obj, path: Path) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
 
 
 
@@ -67,7 +63,7 @@ class KMVMAEPretrainer:
     # -- checkpoints --
     def save(self) -> Path:
         path = self.run_dir / CHECKPOINT
-        _atomic_torch_save({
+        atomic_torch_save({
             "model": self.model.state_dict(), "optimiser": self.optimiser.state_dict(), "step": self.step,
             "config": dataclasses.asdict(self.cfg), "numpy_rng": self.rng.bit_generator.state,
             "mask_rng": self.mask_generator.get_state(), "torch_rng": torch.get_rng_state(),

@@ -1,0 +1,42 @@
+"""Durable file replacement: write to a temporary name, fsync, rename over the target, fsync the folder.
+
+After :func:`atomic_write` returns, ``path`` holds the new content across a crash or power cut, and a reader never
+sees a half-written file (at worst the old one). Every checkpoint, store index and manifest goes through here.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import BinaryIO, Callable
+
+
+def fsync_dir(path: str | os.PathLike) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], object]) -> None:
+    """Replace ``path`` with what ``write(f)`` writes to a binary file object."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        with open(tmp, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    fsync_dir(path.parent)
+
+
+def atomic_torch_save(obj, path: str | os.PathLike) -> None:
+    import torch  # torch only for the callers that save torch objects
+
+    atomic_write(path, lambda f: torch.save(obj, f))
