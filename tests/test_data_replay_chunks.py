@@ -161,7 +161,7 @@ def test_a_crash_between_the_last_chunk_and_the_manifest_is_committed_on_reopen(
 def test_a_torn_staging_file_is_removed_on_reopen(tmp_path):
     inserts = ChunkedInserts(open_replay(tmp_path))
     insert(inserts, piece(make_episode(9, tag=3), 0, 4), 0, False)
-    (tmp_path / "staging" / "abc.npz.tmp").write_bytes(b"half a chunk")
+    (tmp_path / "staging" / ".abc.npz.tmp123").write_bytes(b"half a chunk")
     reopened = ChunkedInserts(open_replay(tmp_path))
     assert [p.suffix for p in (tmp_path / "staging").iterdir()] == [".npz"] and reopened.staged_chunks == 1
 

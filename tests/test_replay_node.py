@@ -268,4 +268,4 @@ def test_kill_9_during_an_insert_and_during_the_manifest_update_loses_no_acked_c
     assert len(storage.entries) == 1 and storage.entries[0]["length"] == 12
     np.testing.assert_array_equal(storage.load_frames(storage.entries[0])[:, 0], episode.images[:, 0])
     np.testing.assert_array_equal(storage.load_steps(storage.entries[0])["action"], episode.action)
-    assert not list((root / "staging").iterdir()) and not list(root.glob("*.tmp"))
+    assert not list((root / "staging").iterdir()) and not list(root.glob(".*.tmp*"))  # torn temp files removed

@@ -24,7 +24,8 @@ chunk_sha256, last_chunk, demo, task, seed, names, description, meta). A staging
 all, so it needs no manifest record (no manifest rewrite per chunk). When an episode's chunks are all there, the
 assembled episode's entry goes in with the one manifest replace of :meth:`ReplayStorage.append` (its record lists
 ``chunk_sha256``, so a late retry of any of its chunks is recognised); the staged files are removed after that. On
-open, ``*.tmp`` files and staged files whose episode the manifest already lists are removed; the rest survive.
+open, temp files (a torn write) and staged files whose episode the manifest already lists are removed; the rest
+survive.
 
 Test-only: ``ROBOHORIZON_TEST_PAUSE_AT=stage`` or ``=manifest`` (optionally ``:N``, skip the first N times) makes
 the process print one line to stderr and sleep forever with a staged chunk's temp file fsynced but not renamed
@@ -47,6 +48,8 @@ from typing import Any
 
 import numpy as np
 
+from robohorizon_nodes.data.atomic import atomic_write
+
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
 FILE_KINDS = ("feat", "frames", "steps")
@@ -68,25 +71,18 @@ def _pause_for_test(point: str) -> None:
         time.sleep(3600)
 
 
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 def _write_durable(path: Path, data: bytes, pause_point: str = "") -> None:
-    """Temp file + fsync + rename + folder fsync: after return ``path`` holds ``data`` across a power cut."""
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
+    """``data`` into ``path`` through :func:`robohorizon_nodes.data.atomic.atomic_write` (temp + fsync + rename +
+    folder fsync); ``pause_point`` names the test-only crash point after the temp file is written and fsynced."""
+
+    def write(f) -> None:
         f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    if pause_point:
-        _pause_for_test(pause_point)
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
+        if pause_point and os.environ.get(TEST_PAUSE_ENV):
+            f.flush()
+            os.fsync(f.fileno())
+            _pause_for_test(pause_point)
+
+    atomic_write(path, write)
 
 
 def _npy_bytes(array: np.ndarray) -> bytes:
@@ -132,6 +128,8 @@ class ReplayStorage:
                              "next_id": 0, "entries": []}
             self._replace_manifest(self.manifest)
         self._by_key = {e["key"]: e for e in self.manifest["entries"]}
+        for tmp in self.root.glob(f".{MANIFEST}.tmp*"):  # a manifest replace torn by a crash: the old one holds
+            tmp.unlink()
         self._remove_unlisted_files()
         self._remove_finished_staging()
         if verify:
