@@ -269,3 +269,27 @@ def test_kill_9_during_an_insert_and_during_the_manifest_update_loses_no_acked_c
     np.testing.assert_array_equal(storage.load_frames(storage.entries[0])[:, 0], episode.images[:, 0])
     np.testing.assert_array_equal(storage.load_steps(storage.entries[0])["action"], episode.action)
     assert not list((root / "staging").iterdir()) and not list(root.glob(".*.tmp*"))  # torn temp files removed
+
+
+def test_with_rate_limit_inserts_an_actor_ahead_of_the_learner_is_refused_until_it_samples(ros, tmp_path, episode):
+    _, insert, sample, _ = make_node(ros, tmp_path, rate_limit_inserts=True, min_size_to_sample=4,
+                                     samples_per_insert=1.0, error_buffer=4.0)
+    assert all(call_insert(ros, insert, chunk_msg(episode, i)).ok for i in (0, 1, 2))  # 12 steps committed
+    ahead = call_insert(ros, insert, chunk_msg(episode, 0, episode_id=4))
+    assert not ahead.ok and "wait for the learner to sample" in ahead.message, ahead.message
+    assert all(ros.call(sample, SampleBatch.Request(batch_size=2, sequence_length=4)).ok for _ in range(4))
+    assert call_insert(ros, insert, chunk_msg(episode, 0, episode_id=4)).ok  # 8 sequences drawn: within the buffer
+
+
+def test_bad_parameters_fail_start_up_with_the_field_named(ros, tmp_path):
+    from robohorizon_nodes.config import ConfigError
+
+    with pytest.raises(ConfigError, match="parameter root"):
+        ReplayNode(context=ros.context, parameter_overrides=[Parameter("mae_run", value="random:0")])
+    with pytest.raises(ValueError, match="mae_run: expected random:<integer seed>"):
+        ReplayNode(context=ros.context, parameter_overrides=[Parameter("root", value=str(tmp_path)),
+                                                             Parameter("mae_run", value="random:x")])
+    with pytest.raises(ConfigError, match="encodes 64 px, replay resolution is 96"):
+        ReplayNode(context=ros.context, parameter_overrides=[Parameter("root", value=str(tmp_path)),
+                                                             Parameter("mae_run", value="random:0"),
+                                                             Parameter("resolution", value=96)])

@@ -17,7 +17,7 @@ blocks) or the replay cannot serve the batch. ``features`` = (B, L, N, D) float1
 Parameters: the ``replay`` config section (``preset`` and every ReplayConfig field, ros/params.py), and ``root`` (the
 replay directory, required), ``mae_run`` (a KMV-MAE pretraining run dir whose ``encode_front`` gives the features;
 ``random:<seed>`` = a random cpu-preset MAE, TEST ONLY), ``max_delta_m`` (the sim's action limit, for policy-unit
-actions), ``seed``, ``stats_period_s``.
+actions), ``seed``, ``stats_period_s``, ``torch_threads`` (the encoder's; default 1).
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ import sys
 from collections import Counter
 
 import numpy as np
+import torch
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
@@ -53,9 +54,10 @@ class ReplayNode(Node):
         super().__init__("replay_node", namespace=kwargs.pop("namespace", graph_names.DEFAULT_NAMESPACE), **kwargs)
         self.cfg = declare_section(self, "replay")
         p = declare_node_parameters(self, {"root": "", "mae_run": "", "max_delta_m": SimConfig.max_delta_m,
-                                           "seed": 0, "stats_period_s": 30.0})
+                                           "seed": 0, "stats_period_s": 30.0, "torch_threads": 1})
         if not p["root"]:
             raise ConfigError("replay_node: parameter root (the replay directory) is required")
+        torch.set_num_threads(int(p["torch_threads"]))  # FINDINGS.md: 1-thread torch next to sims/learner shares best
         self.encoder = FrontEncoder.from_spec(p["mae_run"])
         if self.encoder.resolution != self.cfg.resolution:
             raise ConfigError(f"replay_node: mae_run {p['mae_run']} encodes {self.encoder.resolution} px, "
