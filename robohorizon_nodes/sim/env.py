@@ -72,6 +72,12 @@ class RoboHorizonEnv(gym.Env):
         truncated = (not terminated) and o.step_id >= self.scene.max_steps
         return self._obs(o), float(o.success), terminated, truncated, self._info(o)
 
+    @property
+    def last_observation(self) -> Observation | None:
+        """The scene's latest :class:`Observation` (proprioception, task state, stage, success, images), for code
+        that records the same Episode fields as :func:`rollout_expert`."""
+        return self._last
+
     def render(self):
         if self._last is None or self._last.images is None:
             return None
@@ -81,7 +87,8 @@ class RoboHorizonEnv(gym.Env):
         self.scene.close()
 
 
-def _add(builder: EpisodeBuilder, o: Observation, spec_names: tuple[str, ...]) -> None:
+def add_observation(builder: EpisodeBuilder, o: Observation, spec_names: tuple[str, ...]) -> None:
+    """Append observation ``o`` to ``builder`` as one Episode step (state columns in ``spec_names`` order)."""
     builder.add(images=o.image_stack(), joint_pos=o.joint_pos, joint_vel=o.joint_vel,
                 gripper_open=float(o.gripper_open), gripper_opening_m=o.gripper_opening_m,
                 state=[o.task_state[n] for n in spec_names], stage=o.stage, success=o.success)
@@ -102,13 +109,13 @@ def rollout_expert(scene: Scene, task: Task | str, seed: int, description: str |
     builder = EpisodeBuilder(spec.name, seed, spec.state_names, description=description,
                              meta={"source": "scripted_expert", "control_hz": scene.cfg.control_hz,
                                    "max_delta_m": scene.cfg.max_delta_m})
-    _add(builder, o, spec.state_names)
+    add_observation(builder, o, spec.state_names)
     for action in task.expert(scene):
         if scene.step_id >= scene.max_steps:
             break
         builder.set_last_action(action)
         o = scene.step(action)
-        _add(builder, o, spec.state_names)
+        add_observation(builder, o, spec.state_names)
     return builder.build(ACTION_DIM)
 
 

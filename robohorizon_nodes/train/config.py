@@ -1,0 +1,66 @@
+"""The ``train`` config section: the one-process loop's schedule, evaluation and checkpointing.
+
+    cfg = load_section("train", preset="cpu", overrides={"steps": 300})
+
+Defaults are MV-MWM's (../shared/design/MVMWM_DEFAULTS.md) unless a comment says otherwise; ``config/train.yaml``
+holds the presets ``cpu`` (this 2-core machine), ``paper`` and ``tiny`` (tests).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from robohorizon_nodes.config import register_section
+
+
+@register_section("train")
+@dataclasses.dataclass
+class TrainConfig:
+    steps: int = 302_000                 # total env steps of a run (MV-MWM: 302k per run)
+    train_ratio: int = 16                # env steps per agent update (MV-MWM: one update every 16 env steps)
+    pretrain_updates: int = 1_000        # agent updates on demos only before RL (MV-MWM: 1,000; no random prefill)
+    eval_every: int = 10_000             # env steps between periodic evaluations (MV-MWM: every 1e4 env steps)
+    eval_episodes: int = 24              # episodes per periodic evaluation (MV-MWM: 24, actor's mode)
+    final_eval_episodes: int = 50        # the final evaluation (issue 10: >= 50; 20 cannot resolve < ~20 points)
+    eval_seed_base: int = 10_000         # our choice: eval seeds eval_seed_base + i, disjoint from demo seeds 0..N-1
+    train_seed_base: int = 1_000_000     # our choice: online episode i starts from seed train_seed_base + i
+    max_episode_steps: int = 0           # 0 = the task's own step limit (MV-MWM: the task's episode length)
+    seed: int = 0                        # learner / policy initialisation
+    checkpoint_every: int = 250          # our choice: agent updates between checkpoints (~5-10 min on the cpu preset)
+    log_every_s: float = 5.0             # our choice: seconds between progress lines
+    policy_sync_every: int = 1           # our choice: updates between copying the learner's weights to the actor
+                                         # (one process: cheap, and the actor never lags)
+    threads: int = 1                     # torch CPU threads (FINDINGS: 1 thread next to a running simulator)
+    num_demos: int = 50                  # demos generated when --demos is not given (MV-MWM: 50 per task)
+    mae_preset: str = "cpu"              # sense preset for pretraining when --mae is not given
+    mae_steps: int = 2_000               # pretraining steps then (the sense cpu preset's default)
+    mae_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)   # extra sense values (tests: tiny MAE)
+    agent_preset: str = "cpu"            # preset of the `agent` section (plan engineer's) for --agent dreamer
+    replay_preset: str = "cpu"           # preset of the `replay` section (replay engineer's)
+    # BC-alone baseline (--agent bc): FINDINGS.md's probe, a 512-512 MLP on the flattened frozen tokens.
+    bc_hidden: tuple[int, ...] = (512, 512)
+    bc_learning_rate: float = 3e-4       # MV-MWM's actor learning rate scale (Adam 3e-4 as the probe)
+    bc_updates: int = 5_000              # our choice: BC updates of the baseline (its loss flattens by then on 50 demos)
+    bc_eval_every_updates: int = 1_000   # our choice: periodic evaluation of the BC baseline, in updates
+
+    def validate(self) -> None:
+        for name in ("steps", "pretrain_updates", "max_episode_steps", "bc_updates"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("train_ratio", "eval_every", "eval_episodes", "final_eval_episodes", "checkpoint_every",
+                     "policy_sync_every", "num_demos", "mae_steps", "bc_eval_every_updates"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.threads < 0:
+            raise ValueError(f"threads must be >= 0 (0 = every core), got {self.threads}")
+        if self.log_every_s <= 0:
+            raise ValueError(f"log_every_s must be positive, got {self.log_every_s}")
+        if self.eval_seed_base < 1_000 or self.train_seed_base < 1_000:
+            raise ValueError("eval_seed_base and train_seed_base must be >= 1000 (demos use seeds 0..N-1)")
+        if abs(self.eval_seed_base - self.train_seed_base) < 100_000:
+            raise ValueError("eval_seed_base and train_seed_base must be >= 100000 apart (disjoint seed ranges)")
+        if not self.bc_hidden or any(h < 1 for h in self.bc_hidden):
+            raise ValueError(f"bc_hidden must be positive layer widths, got {self.bc_hidden}")
+        if self.bc_learning_rate <= 0:
+            raise ValueError(f"bc_learning_rate must be positive, got {self.bc_learning_rate}")
