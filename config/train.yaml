@@ -27,7 +27,8 @@ presets:
                     decoder_depth: 1, heads: 2, batch_size: 2, holdout_episodes: 1, warmup_steps: 1,
                     log_every: 1, image_every: 1000, checkpoint_every: 1000}
     agent_preset: tiny
-    replay_preset: tiny
+    replay_preset: cpu
+    replay_overrides: {capacity_steps: 2000, batch_size: 4, seq_len: 8, augmented_copies: 1}
     bc_hidden: [32, 32]
     bc_updates: 4
     bc_eval_every_updates: 2

@@ -16,6 +16,7 @@ VERBS = {
     "contact-sheet": "contact_sheet",
     "reward": "reward",
     "pretrain": "pretrain",
+    "train": "train",
 }
 
 

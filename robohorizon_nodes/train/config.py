@@ -38,6 +38,7 @@ class TrainConfig:
     mae_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)   # extra sense values (tests: tiny MAE)
     agent_preset: str = "cpu"            # preset of the `agent` section (plan engineer's) for --agent dreamer
     replay_preset: str = "cpu"           # preset of the `replay` section (replay engineer's)
+    replay_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)  # extra replay values (tests)
     # BC-alone baseline (--agent bc): FINDINGS.md's probe, a 512-512 MLP on the flattened frozen tokens.
     bc_hidden: tuple[int, ...] = (512, 512)
     bc_learning_rate: float = 3e-4       # MV-MWM's actor learning rate scale (Adam 3e-4 as the probe)

@@ -37,7 +37,7 @@ LEARNER_FILE = "checkpoint/learner.pt"
 @dataclasses.dataclass
 class LoopState:
     env_steps: int = 0              # online env steps taken (evaluation steps are not counted)
-    updates: int = 0                # learner updates, demo-only pretraining included
+    updates: int = 0                # learner update calls (skipped non-finite ones too), demo-only included
     pretrain_updates: int = 0       # of which demo-only
     episodes: int = 0               # online episodes finished (and in the replay)
     episodes_started: int = 0       # online episode i starts from seed train_seed_base + i
@@ -60,12 +60,14 @@ class LoopState:
 
 class TrainLoop:
     def __init__(self, cfg: TrainConfig, run_dir: str | os.PathLike, collector: Collector, learner, policy, replay,
-                 metrics: MetricsLog, agent: str = "dreamer", printer: Callable[[str], None] = print):
+                 metrics: MetricsLog, agent: str = "dreamer", printer: Callable[[str], None] = print,
+                 batch_shape: tuple[int, int] | None = None):
         if agent not in ("dreamer", "bc"):
             raise ValueError(f"agent must be 'dreamer' or 'bc', got {agent!r}")
         self.cfg, self.run_dir, self.agent = cfg, Path(run_dir), agent
         self.collector, self.learner, self.policy, self.replay = collector, learner, policy, replay
         self.metrics, self.print = metrics, printer
+        self.batch_shape = batch_shape          # (sequences, steps) per batch; None = the replay's config
         self.state = LoopState()
         self._recent = deque(maxlen=10)
         self._window = {"t": time.monotonic(), "env_steps": 0, "updates": 0, "env_s": 0.0, "update_s": 0.0}
@@ -88,14 +90,19 @@ class TrainLoop:
             return False
         self.state = LoopState.load(self.run_dir / STATE_FILE)
         self.learner.restore(self.run_dir / LEARNER_FILE)
-        if self.learner.updates != self.state.updates:
-            raise ValueError(f"{self.run_dir}: learner checkpoint has {self.learner.updates} updates, "
+        calls = self.learner.updates + getattr(self.learner, "skipped_updates", 0)
+        if calls != self.state.updates:
+            raise ValueError(f"{self.run_dir}: learner checkpoint has {calls} update calls, "
                              f"loop_state.json {self.state.updates}")
         self._wall_at_start = self.state.wall_s
         self.metrics.wall_offset_s = self.state.wall_s
         self._last_checkpoint_updates = self.state.updates
         self.sync_policy()
         return True
+
+    def sample(self, demo_only: bool) -> dict:
+        b, t = self.batch_shape if self.batch_shape is not None else (None, None)
+        return self.replay.sample(batch_size=b, seq_len=t, demo_only=demo_only)
 
     def sync_policy(self) -> None:
         self.policy.load_weights(self.learner.export_policy())
@@ -104,7 +111,7 @@ class TrainLoop:
     def update(self, demo_only: bool) -> dict:
         """One learner update on a replay batch (demo pool only when ``demo_only``)."""
         t0 = time.monotonic()
-        batch = self.replay.sample(demo_only=demo_only)
+        batch = self.sample(demo_only=demo_only)
         metrics = self.learner.update(batch)
         self.state.updates += 1
         self.state.pretrain_updates += int(demo_only and self.agent == "dreamer")
@@ -126,7 +133,7 @@ class TrainLoop:
         self.state.env_steps += 1
         summary = None
         if episode is not None:
-            self.replay.add_episode(episode, demo=False)
+            self.replay.insert(episode, demo=False, key=f"online-{self.state.episodes_started - 1:07d}")
             self.state.episodes += 1
             summary = episode_summary(episode)
             self._recent.append(summary)

@@ -1,0 +1,251 @@
+"""Train the world-model agent (or the BC-alone baseline) on one task in one process, then evaluate it.
+
+Example:
+    robohorizon train --task phone_on_base --preset cpu --mae runs/pob/kmv_mae --demos runs/pob/demos \\
+        --out runs/pob/train --steps 20000
+    robohorizon train ... --out runs/pob/train --resume              # continue after Ctrl-C or a crash
+    robohorizon train ... --agent bc --out runs/pob/bc               # the BC-alone baseline, same features
+
+Phases:
+  0. inputs: demos from --demos (else `num_demos` scripted-expert demos into DIR/demos); the frozen KMV-MAE from
+     --mae (else `pretrain` runs first into DIR/kmv_mae); the gated reward program (the offline plan compiler,
+     gated on the demos; kept in DIR/reward_program.py); the demos, labelled by it, into the replay's demo pool
+     (DIR/replay: features of the front view and its augmented copies cached once per frame).
+  1. demo-only pretraining: `pretrain_updates` agent updates on demo batches (MV-MWM: 1,000; cpu preset: fewer).
+  2. RL: env steps with exploration, one agent update per `train_ratio` env steps (MV-MWM: 16); online episodes
+     go into the replay's online pool; an evaluation every `eval_every` env steps (`eval_episodes` episodes).
+     --agent bc skips this phase: `bc_updates` BC updates on the demo pool, evaluated every `bc_eval_every_updates`.
+  3. final evaluation: `final_eval_episodes` (>= 50) episodes on held-out seeds `eval_seed_base`+i (demos use
+     0..N-1), the actor's mean action, success = any step succeeds; and the furthest stage of each episode.
+Settings: config/train.yaml (presets cpu, paper, tiny; --set key=value overrides); the agent uses the `agent`
+section's preset `agent_preset`, the replay the `replay` section's `replay_preset`.
+
+Outputs in DIR: metrics.jsonl (episode / progress / eval records), tb/ (TensorBoard scalars), curve.png (return and
+success vs env steps), eval.json (the final evaluation, per episode), checkpoint/learner.pt + loop_state.json
+(every `checkpoint_every` updates and on SIGINT/SIGTERM: Ctrl-C leaves a run that --resume continues), replay/.
+A progress line every `log_every_s` seconds: env steps, updates, return and success of the last 10 episodes,
+updates/s and env steps/s with the cost of each call. Exit status: 0 done, 130 interrupted (resumable), 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import signal
+import sys
+import time
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--task", required=True, metavar="T", help="task name (see `robohorizon tasks`)")
+    parser.add_argument("--preset", default="cpu", help="config/train.yaml preset: cpu, paper, tiny (tests)")
+    parser.add_argument("--steps", type=int, default=None, metavar="N", help="total env steps (default: preset's)")
+    parser.add_argument("--out", default=None, metavar="DIR", help="run directory (default runs/<task>/train_<agent>)")
+    parser.add_argument("--resume", action="store_true", help="continue the run in DIR (counters, learner, replay)")
+    parser.add_argument("--mae", default=None, metavar="RUN_DIR",
+                        help="a `robohorizon pretrain` run (its checkpoint.pt); default: pretrain into DIR/kmv_mae")
+    parser.add_argument("--demos", default=None, metavar="DIR",
+                        help="episode store of expert demos (`robohorizon demos`); default: generate into DIR/demos")
+    parser.add_argument("--agent", choices=("dreamer", "bc"), default="dreamer",
+                        help="dreamer = world model + actor-critic + BC (default); bc = the BC-alone baseline")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a train config value, e.g. --set eval_episodes=10 (repeatable)")
+
+
+def _fail(message: str) -> int:
+    print(f"robohorizon train: {message}", file=sys.stderr)
+    return 2
+
+
+def _say(message: str) -> None:
+    print(message, flush=True)
+
+
+class _StopFlag:
+    """SIGINT / SIGTERM set the flag; the loop checkpoints at its next call boundary. A second signal aborts."""
+
+    def __init__(self):
+        self.stopped = False
+        self._previous = {}
+
+    def __call__(self) -> bool:
+        return self.stopped
+
+    def _handle(self, signum, frame):
+        if self.stopped:
+            raise KeyboardInterrupt
+        self.stopped = True
+        print(f"robohorizon train: {signal.Signals(signum).name}: checkpointing, then exiting (again to abort)",
+              file=sys.stderr, flush=True)
+
+    def __enter__(self):
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc):
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+
+def _prepare_dir(out: Path, resume: bool, agent: str, task: str) -> dict | None:
+    """The run's saved inputs on --resume; refuses to clobber a non-empty DIR without it (ValueError)."""
+    saved = out / "run.json"
+    if resume and saved.is_file():
+        run = json.loads(saved.read_text())
+        if run["agent"] != agent or run["task"] != task:
+            raise ValueError(f"{out} is a {run['agent']} run of {run['task']}; got --agent {agent} --task {task}")
+        return run
+    if out.exists() and any(out.iterdir()) and not resume:
+        raise ValueError(f"{out} is not empty; pass --resume to continue it or choose another --out")
+    if resume:
+        print(f"robohorizon train: nothing to resume in {out}; starting fresh", file=sys.stderr)
+    out.mkdir(parents=True, exist_ok=True)
+    return None
+
+
+def _pretrain_mae(cfg, task: str, demos_dir: Path, out: Path) -> Path:
+    import robohorizon_nodes.sense.config  # noqa: F401,PLC0415
+    from robohorizon_nodes.config import load_section  # noqa: PLC0415
+    from robohorizon_nodes.sense.pretrain import build_pretrainer  # noqa: PLC0415
+
+    mae_dir = out / "kmv_mae"
+    sense_cfg = load_section("sense", preset=cfg.mae_preset,
+                             overrides=dict(cfg.mae_overrides) | {"steps": cfg.mae_steps, "threads": cfg.threads})
+    trainer = build_pretrainer(sense_cfg, [str(demos_dir)], [task], mae_dir)
+    if trainer.restore():
+        _say(f"[mae] resuming pretraining at step {trainer.step}")
+    _say(f"[mae] pretraining KMV-MAE ({cfg.mae_preset} preset, {cfg.mae_steps} steps) into {mae_dir}")
+    trainer.train(cfg.mae_steps, progress=False)
+    return mae_dir
+
+
+def _mae_resolution(cfg, mae: str | None) -> int:
+    """Image size the demos and the env must have: the given MAE's, else the one ``pretrain`` will train."""
+    if mae:
+        from robohorizon_nodes.train.features import FrontEncoder  # noqa: PLC0415
+
+        return FrontEncoder.from_run(mae).resolution
+    import robohorizon_nodes.sense.config  # noqa: F401,PLC0415
+    from robohorizon_nodes.config import load_section  # noqa: PLC0415
+
+    return load_section("sense", preset=cfg.mae_preset, overrides=dict(cfg.mae_overrides)).resolution
+
+
+def run(args: argparse.Namespace) -> int:
+    from robohorizon_nodes.config import load_section, parse_override  # noqa: PLC0415
+    from robohorizon_nodes.sim.tasks import TASKS  # noqa: PLC0415
+
+    import robohorizon_nodes.train.config  # noqa: F401,PLC0415  (registers the `train` section)
+
+    if args.task not in TASKS:
+        return _fail(f"unknown task {args.task!r}; known: {', '.join(TASKS)}")
+    overrides = dict(parse_override(s) for s in args.set)
+    if args.steps is not None:
+        overrides["steps"] = args.steps
+    cfg = load_section("train", preset=args.preset, overrides=overrides)   # ConfigError -> exit 2 in cli.main
+    out = Path(args.out or f"runs/{args.task}/train_{args.agent}")
+    try:
+        saved = _prepare_dir(out, args.resume, args.agent, args.task)
+    except ValueError as exc:
+        return _fail(str(exc))
+    mae = args.mae or (saved or {}).get("mae")
+    demos = args.demos or (saved or {}).get("demos")
+    if mae and not (Path(mae) / "checkpoint.pt").is_file():
+        return _fail(f"--mae {mae}: no checkpoint.pt (a `robohorizon pretrain` run directory)")
+    if demos and not (Path(demos) / "meta" / "info.json").is_file():
+        return _fail(f"--demos {demos}: not an episode store (no meta/info.json)")
+
+    import torch  # noqa: PLC0415
+
+    if cfg.threads > 0:
+        torch.set_num_threads(cfg.threads)
+    from robohorizon_nodes.train import session  # noqa: PLC0415
+
+    t_start = time.monotonic()
+    if not demos:
+        demos = out / "demos"
+        if not (demos / "meta" / "info.json").is_file() or not session.load_demo_store(demos, args.task, False):
+            res = _mae_resolution(cfg, mae)
+            _say(f"[demos] generating {cfg.num_demos} expert demos of {args.task} at {res} px into {demos}")
+            session.generate_demos(args.task, cfg.num_demos, demos, res, printer=_say)
+    if not mae:
+        mae = _pretrain_mae(cfg, args.task, Path(demos), out)
+    run_info = {"task": args.task, "agent": args.agent, "preset": args.preset, "mae": str(mae), "demos": str(demos),
+                "config": dataclasses.asdict(cfg)}
+    if saved is None:
+        (out / "run.json").write_text(json.dumps(run_info, indent=1))
+    try:
+        return _train(args, cfg, out, Path(mae), Path(demos), t_start)
+    except ValueError as exc:
+        return _fail(str(exc))
+
+
+def _train(args, cfg, out: Path, mae: Path, demos: Path, t_start: float) -> int:
+    from robohorizon_nodes.config import load_section  # noqa: PLC0415
+    from robohorizon_nodes.recognize.label import RewardProgramError  # noqa: PLC0415
+    from robohorizon_nodes.sim.env import RoboHorizonEnv  # noqa: PLC0415
+    from robohorizon_nodes.train import session  # noqa: PLC0415
+    from robohorizon_nodes.train.collect import Collector  # noqa: PLC0415
+    from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds  # noqa: PLC0415
+    from robohorizon_nodes.train.features import FrontEncoder  # noqa: PLC0415
+    from robohorizon_nodes.train.loop import TrainLoop  # noqa: PLC0415
+    from robohorizon_nodes.train.metrics import MetricsLog  # noqa: PLC0415
+    from robohorizon_nodes.train.rewards import run_reward_program, with_program_rewards  # noqa: PLC0415
+
+    encoder = FrontEncoder.from_run(mae)
+    demo_states = session.load_demo_store(demos, args.task, with_images=False)
+    check_disjoint(eval_seeds(cfg.eval_seed_base, cfg.final_eval_episodes), [d.seed for d in demo_states])
+    recognize_cfg = load_section("recognize")
+    try:
+        program = run_reward_program(args.task, demo_states, out, recognize_cfg)
+    except RewardProgramError as exc:
+        print(f"robohorizon train: {exc}", file=sys.stderr)
+        return 1
+    _say(f"[inputs] {len(demo_states)} demos from {demos}; KMV-MAE {mae} (features {encoder.feat_shape}, "
+         f"{encoder.resolution} px); reward program sha256 {program.sha256[:12]} ({out / 'reward_program.py'})")
+    sim_cfg = load_section("sim", preset="cpu", overrides={"resolution": encoder.resolution})
+    env = RoboHorizonEnv(args.task, sim_cfg)
+    replay = session.open_replay(out / "replay", cfg, encoder, sim_cfg.max_delta_m)
+    if not any(e["pool"] == "demo" for e in replay.episodes):
+        t0 = time.monotonic()
+        labelled = with_program_rewards(demo_states, program, recognize_cfg)
+        from robohorizon_nodes.data.episode_store import EpisodeStore  # noqa: PLC0415
+
+        store = EpisodeStore(demos, create=False)
+        rows = [r["index"] for r in store.index if r["task"] == args.task]
+        for i, (row, lab) in enumerate(zip(rows, labelled)):
+            ep = store.load(row)
+            session.insert_demos(replay, [dataclasses.replace(ep, reward=lab.reward)])
+            if i % 10 == 0:
+                _say(f"[replay] demo {i + 1}/{len(rows)} encoded into the demo pool")
+        _say(f"[replay] {len(rows)} demos ({replay.num_steps('demo')} steps) in {time.monotonic() - t0:.0f} s; "
+             f"demo returns {min(float(d.reward.sum()) for d in labelled):.1f}.."
+             f"{max(float(d.reward.sum()) for d in labelled):.1f}")
+    learner, policy = session.build_agent(args.agent, cfg, encoder.feat_shape, sim_cfg.max_delta_m)
+    collector = Collector(env, encoder, policy, reward_fn=lambda ep: with_program_rewards(ep, program, recognize_cfg),
+                          max_steps=cfg.max_episode_steps)
+    metrics = MetricsLog(out)
+    loop = TrainLoop(cfg, out, collector, learner, policy, replay, metrics, agent=args.agent, printer=_say,
+                     batch_shape=session.batch_shape(args.agent, cfg))
+    if args.resume and loop.restore():
+        s = loop.state
+        _say(f"[resume] {out}: {s.env_steps} env steps, {s.updates} updates, {s.episodes} episodes")
+    _say(f"[start] {args.agent} on {args.task}: {cfg.steps if args.agent == 'dreamer' else 0} env steps, "
+         f"{cfg.pretrain_updates if args.agent == 'dreamer' else cfg.bc_updates} demo-only updates first, "
+         f"1 update / {cfg.train_ratio} env steps; setup {time.monotonic() - t_start:.0f} s")
+    try:
+        with _StopFlag() as stop:
+            outcome = loop.run(stop)
+    finally:
+        metrics.close()
+        env.close()
+    if outcome == "stopped":
+        print(f"robohorizon train: stopped at {loop.state.env_steps} env steps, {loop.state.updates} updates; "
+              f"continue with --resume --out {out}", file=sys.stderr)
+        return 130
+    result = json.loads((out / "eval.json").read_text())
+    _say(json.dumps({k: v for k, v in result.items() if k != "per_episode"}))
+    return 0

@@ -1,0 +1,95 @@
+"""Wiring of one training run: the agent (world model or BC alone), the replay, demos and the run's inputs.
+
+    learner, policy = build_agent("dreamer", train_cfg, feat_shape=(16, 128), max_delta_m=0.02)
+    replay = open_replay(run_dir / "replay", train_cfg, encoder, max_delta_m)
+    insert_demos(replay, demo_episodes)            # labelled with the gated program; skipped if already there
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from robohorizon_nodes.config import load_section
+from robohorizon_nodes.train.config import TrainConfig
+
+AGENTS = ("dreamer", "bc")
+
+
+def build_agent(kind: str, cfg: TrainConfig, feat_shape: tuple[int, int], max_delta_m: float):
+    """(learner, policy) with CONTRACT.md's interface; the policy has random weights until ``load_weights``."""
+    if kind == "dreamer":
+        import robohorizon_nodes.act.config  # noqa: F401,PLC0415  (registers the `agent` section)
+        from robohorizon_nodes.act.learner import Learner  # noqa: PLC0415
+        from robohorizon_nodes.act.policy import Policy  # noqa: PLC0415
+
+        agent_cfg = load_section("agent", preset=cfg.agent_preset)
+        return (Learner(agent_cfg, feat_shape, cfg.seed),
+                Policy(agent_cfg, feat_shape, max_delta_m, seed=cfg.seed + 1))
+    if kind == "bc":
+        from robohorizon_nodes.act.bc_agent import BCConfig, BCLearner, BCPolicy  # noqa: PLC0415
+
+        bc_cfg = BCConfig(hidden=tuple(cfg.bc_hidden), learning_rate=cfg.bc_learning_rate)
+        return BCLearner(bc_cfg, feat_shape, cfg.seed), BCPolicy(bc_cfg, feat_shape, max_delta_m, seed=cfg.seed + 1)
+    raise ValueError(f"agent must be one of {AGENTS}, got {kind!r}")
+
+
+def batch_shape(kind: str, cfg: TrainConfig) -> tuple[int, int] | None:
+    """(sequences, steps) per batch: the agent config's for the world model, the replay's for BC alone."""
+    if kind != "dreamer":
+        return None
+    import robohorizon_nodes.act.config  # noqa: F401,PLC0415
+
+    agent_cfg = load_section("agent", preset=cfg.agent_preset)
+    return agent_cfg.batch_size, agent_cfg.seq_len
+
+
+def open_replay(root: str | os.PathLike, cfg: TrainConfig, encoder, max_delta_m: float):
+    import robohorizon_nodes.data.replay_config  # noqa: F401,PLC0415  (registers the `replay` section)
+    import robohorizon_nodes.sense.config  # noqa: F401,PLC0415
+    from robohorizon_nodes.data.replay import Replay  # noqa: PLC0415
+    from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter  # noqa: PLC0415
+
+    replay_cfg = load_section("replay", preset=cfg.replay_preset,
+                              overrides=dict(cfg.replay_overrides) | {"resolution": encoder.resolution})
+    segmenter = KeyHorizonSegmenter.from_config(load_section("sense"))
+    return Replay(Path(root), replay_cfg, encoder, segmenter, max_delta_m, seed=cfg.seed)
+
+
+def insert_demos(replay, episodes) -> int:
+    """Put the demos into the demo pool (keys "demo-<seed>": a resumed run finds them there); returns how many
+    were new."""
+    before = len(replay)
+    for ep in episodes:
+        replay.insert(ep, demo=True, key=f"demo-{int(ep.seed)}")
+    return len(replay) - before
+
+
+def load_demo_store(directory: str | os.PathLike, task: str, with_images: bool = True) -> list:
+    from robohorizon_nodes.data.episode_store import EpisodeStore  # noqa: PLC0415
+
+    store = EpisodeStore(directory, create=False)
+    episodes = [store.load(r["index"], with_images=with_images) for r in store.index if r["task"] == task]
+    if not episodes:
+        raise ValueError(f"{directory} holds no episodes of {task}")
+    return episodes
+
+
+def generate_demos(task: str, count: int, out: str | os.PathLike, resolution: int, printer=print) -> Path:
+    """``count`` successful scripted-expert demos (seeds from 0, failures skipped) into an episode store."""
+    from robohorizon_nodes.data.episode_store import EpisodeStore  # noqa: PLC0415
+    from robohorizon_nodes.sim.env import rollout_expert  # noqa: PLC0415
+    from robohorizon_nodes.sim.scene import Scene  # noqa: PLC0415
+
+    store = EpisodeStore(out)
+    seed = 0
+    with Scene(load_section("sim", preset="cpu", overrides={"resolution": resolution})) as scene:
+        while len(store) < count:
+            if seed >= 3 * count + 10:
+                raise RuntimeError(f"the expert for {task} succeeded on only {len(store)} of {seed} seeds")
+            episode = rollout_expert(scene, task, seed)
+            if episode.succeeded:
+                store.append(episode)
+                printer(f"demo {len(store)}/{count}: seed {seed}, {len(episode)} steps")
+            seed += 1
+    return Path(out)
