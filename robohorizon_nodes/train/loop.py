@@ -147,14 +147,14 @@ class TrainLoop:
     def evaluate(self, episodes: int, tag: str) -> dict:
         t0 = time.monotonic()
         result = evaluate(self.collector, eval_seeds(self.cfg.eval_seed_base, episodes))
-        result["wall_s"] = round(time.monotonic() - t0, 2)
+        result["eval_s"] = round(time.monotonic() - t0, 2)
         row = {k: v for k, v in result.items() if isinstance(v, (int, float))}
         row |= {f"stage_reached_{k + 1}": v for k, v in enumerate(result["stage_reached"])} | {"tag": tag}
         self.metrics.write("eval", self.state.env_steps, self.state.updates, row)
         self.print(f"[eval {tag}] {result['episodes']} episodes (seeds {result['seeds'][0]}..{result['seeds'][-1]}):"
                    f" success {100 * result['success_rate']:.0f}%, return {result['return_mean']:.2f}, furthest stage "
                    f"{result['max_stage_mean']:.2f} (reached per stage: "
-                   f"{', '.join(f'{100 * s:.0f}%' for s in result['stage_reached'])}), {result['wall_s']:.0f} s")
+                   f"{', '.join(f'{100 * s:.0f}%' for s in result['stage_reached'])}), {result['eval_s']:.0f} s")
         return result
 
     def progress(self, phase: str, force: bool = False) -> None:
@@ -171,7 +171,8 @@ class TrainLoop:
                   # per-call costs, the numbers a distributed graph must beat
                   "env_step_ms": 1e3 * w["env_s"] / max(w["env_steps"], 1),
                   "update_ms": 1e3 * w["update_s"] / max(w["updates"], 1)}
-        values |= {k: v for k, v in self._last_update_metrics.items() if isinstance(v, (int, float))}
+        values |= {("learner_" + k if k == "updates" else k): v for k, v in self._last_update_metrics.items()
+                   if isinstance(v, (int, float))}
         self.metrics.write("progress", self.state.env_steps, self.state.updates, values | {"phase": phase})
         s = self.state
         self.print(f"[{phase}] env {s.env_steps}/{self.cfg.steps if self.agent == 'dreamer' else 0} "
@@ -190,9 +191,11 @@ class TrainLoop:
         (a checkpoint is written either way)."""
         cfg, s = self.cfg, self.state
         self.sync_policy()
-        if s.finished:
-            return "done"
         demo_phase = cfg.pretrain_updates if self.agent == "dreamer" else cfg.bc_updates
+        target_reached = s.env_steps >= cfg.steps if self.agent == "dreamer" else s.updates >= demo_phase
+        if s.finished and target_reached:
+            return "done"
+        s.finished = False                    # a resumed run with a larger --steps goes on
         while (s.updates if self.agent == "bc" else s.pretrain_updates) < demo_phase:
             if stop():
                 return self._stop()
@@ -216,7 +219,8 @@ class TrainLoop:
                     s.last_eval_env_steps = s.env_steps
                 self.progress("rl")
                 self._maybe_checkpoint()
-        self.progress("final", force=True)
+        if self._window["env_steps"] or self._window["updates"]:
+            self.progress("final", force=True)
         self.checkpoint()
         result = self.evaluate(cfg.final_eval_episodes, "final")
         result |= {"agent": self.agent, "env_steps": s.env_steps, "updates": s.updates,

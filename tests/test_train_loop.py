@@ -1,0 +1,186 @@
+"""The one-process trainer: collector alignment and gated rewards, eval seeds, the loop's schedule and resume,
+and `robohorizon train` end to end (tiny presets).
+
+Real pieces: the PyBullet env (16 px for the in-process tests), the gated plan-compiler program, the Replay, the
+world-model Learner/Policy. Fakes: a deterministic feature function instead of the KMV-MAE in the in-process tests
+(the CLI tests pretrain a real tiny KMV-MAE for 3 steps), and a scripted policy where a trained one is not needed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from robohorizon_nodes.config import ConfigError, load_section
+from robohorizon_nodes.recognize.sandbox import run_reward_program as sandbox_run
+from robohorizon_nodes.sim.env import RoboHorizonEnv
+from robohorizon_nodes.train import session
+from robohorizon_nodes.train.collect import Collector
+from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds, evaluate
+from robohorizon_nodes.train.rewards import run_reward_program, with_program_rewards
+
+import robohorizon_nodes.train.config  # noqa: F401  (registers `train`)
+
+TASK = "phone_on_base"
+REPO = Path(__file__).resolve().parent.parent
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def demo_store(tmp_path_factory):
+    """Two scripted-expert demos of the task at 64 px (the tiny KMV-MAE's resolution)."""
+    out = tmp_path_factory.mktemp("demos") / "store"
+    session.generate_demos(TASK, 2, out, 64, printer=lambda s: None)
+    return out
+
+
+@pytest.fixture(scope="module")
+def program(demo_store, tmp_path_factory):
+    demos = session.load_demo_store(demo_store, TASK, with_images=False)
+    return run_reward_program(TASK, demos, tmp_path_factory.mktemp("prog"))
+
+
+class RecordingEnv(RoboHorizonEnv):
+    """The env, recording every task state it reports and every action it is given (independent of Episode)."""
+
+    def reset(self, **kw):
+        obs, info = super().reset(**kw)
+        self.states, self.actions = [info["task_state"]], []
+        return obs, info
+
+    def step(self, action):
+        out = super().step(action)
+        self.actions.append(np.array(action, np.float32))
+        self.states.append(out[-1]["task_state"])
+        return out
+
+
+class ScriptedPolicy:
+    """Seeded random actions in sim units; counts resets."""
+
+    def __init__(self, seed=0, max_delta_m=0.02):
+        self.rng, self.m, self.resets = np.random.default_rng(seed), max_delta_m, 0
+
+    def reset(self):
+        self.resets += 1
+
+    def act(self, feat, explore):
+        assert feat.shape == (4, 8) and feat.dtype == np.float32
+        xyz = self.rng.uniform(-self.m, self.m, 3)
+        return np.array([*xyz, float(self.rng.random() > 0.5)], np.float32)
+
+
+def fake_encoder(images):
+    """Deterministic (N, 4, 8) features of (N, H, W, 3) uint8 frames (mean colour per image quadrant)."""
+    n, h, w, _ = images.shape
+    q = images.reshape(n, 2, h // 2, 2, w // 2, 3).mean(axis=(2, 4)).reshape(n, 4, 3) / 255.0
+    return np.concatenate([q, q ** 2, np.ones((n, 4, 2))], axis=-1).astype(np.float32)
+
+
+def small_env(cls=RoboHorizonEnv):
+    return cls(TASK, load_section("sim", preset="cpu", overrides={"resolution": 16}))
+
+
+def test_collector_episode_aligns_with_env_and_rewards_equal_the_gated_program(program):
+    env = small_env(RecordingEnv)
+    try:
+        collector = Collector(env, fake_encoder, ScriptedPolicy(), reward_fn=lambda ep: with_program_rewards(ep, program),
+                              max_steps=12)
+        episode = collector.run_episode(seed=1_000_000, explore=True)
+    finally:
+        env.close()
+    assert len(episode) == 13 and len(env.actions) == 12
+    # action[t] is the action taken after observation t; the last row is zeros (CONTRACT.md).
+    np.testing.assert_array_equal(episode.action[:-1], np.stack(env.actions))
+    np.testing.assert_array_equal(episode.action[-1], np.zeros(4, np.float32))
+    # state[t] is the task state the env reported at step t, and reward[t] the program on exactly that state.
+    names = episode.state_names
+    env_states = np.array([[s[n] for n in names] for s in env.states], np.float32)
+    np.testing.assert_array_equal(episode.state, env_states)
+    result = sandbox_run(program.source, [(names, env_states)], cpu_seconds=5, memory_mb=512, timeout_s=20)
+    assert result.ok, result.error
+    np.testing.assert_allclose(episode.reward, result.rewards[0].astype(np.float32), rtol=0, atol=1e-6)
+    assert np.ptp(episode.reward) > 0, "a constant reward cannot show the alignment"
+    assert episode.meta["source"] == "policy" and episode.images.shape[1:] == (4, 16, 16, 3)
+
+
+def test_eval_seeds_are_disjoint_from_demo_seeds_and_are_the_ones_run(demo_store):
+    cfg = load_section("train", preset="cpu")
+    demo_seeds = [d.seed for d in session.load_demo_store(demo_store, TASK, with_images=False)]
+    assert demo_seeds == [0, 1]
+    seeds = eval_seeds(cfg.eval_seed_base, cfg.final_eval_episodes)
+    assert len(seeds) >= 50 and min(seeds) >= 1_000 and len(set(seeds)) == len(seeds)
+    check_disjoint(seeds, list(range(1_000)))          # `robohorizon demos --num 1000` would still not overlap
+    with pytest.raises(ValueError, match="overlap"):
+        check_disjoint(eval_seeds(0, 5), demo_seeds)
+    with pytest.raises(ConfigError, match="eval_seed_base"):
+        load_section("train", preset="cpu", overrides={"eval_seed_base": 10})
+    env = small_env()
+    try:
+        policy = ScriptedPolicy()
+        result = evaluate(Collector(env, fake_encoder, policy, max_steps=3), seeds[:3])
+    finally:
+        env.close()
+    assert [e["seed"] for e in result["per_episode"]] == seeds[:3] and policy.resets == 3
+    assert result["episodes"] == 3 and len(result["stage_reached"]) == 2 and result["steps_mean"] == 3
+
+
+def _run_cli(*args, timeout=240):
+    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO))
+    return subprocess.run([sys.executable, "-m", "robohorizon_nodes.cli.main", "train", "--task", TASK,
+                           "--preset", "tiny", *args], capture_output=True, text=True, timeout=timeout, env=env,
+                          cwd=REPO)
+
+
+def test_cli_end_to_end_resume_and_refusing_to_clobber(demo_store, tmp_path):
+    """No --mae: pretrains a tiny KMV-MAE (3 steps) first; 24 env steps; then --resume to 40."""
+    out = tmp_path / "run"
+    first = _run_cli("--demos", str(demo_store), "--out", str(out))
+    assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]
+    assert (out / "checkpoint" / "learner.pt").is_file() and (out / "kmv_mae" / "checkpoint.pt").is_file()
+    assert "upd/s" in first.stdout and "env/s" in first.stdout
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert {"episode", "progress", "eval"} <= {r["kind"] for r in rows}
+    result = json.loads((out / "eval.json").read_text())
+    assert result["episodes"] == 2 and result["env_steps"] == 24 and result["seeds"] == [10_000, 10_001]
+    assert (out / "curve.png").stat().st_size > 1000 and any((out / "tb").iterdir())
+    state = json.loads((out / "loop_state.json").read_text())
+    # tiny: 2 demo-only updates, then one per 8 env steps -> 2 + 24 // 8
+    assert (state["env_steps"], state["updates"], state["pretrain_updates"]) == (24, 5, 2)
+
+    again = _run_cli("--demos", str(demo_store), "--out", str(out))
+    assert again.returncode == 2 and "not empty" in again.stderr and "--resume" in again.stderr
+
+    resumed = _run_cli("--out", str(out), "--resume", "--steps", "40")
+    assert resumed.returncode == 0, resumed.stdout[-3000:] + resumed.stderr[-3000:]
+    assert "[resume]" in resumed.stdout and "24 env steps, 5 updates" in resumed.stdout
+    state = json.loads((out / "loop_state.json").read_text())
+    assert (state["env_steps"], state["updates"], state["pretrain_updates"]) == (40, 7, 2)
+    assert json.loads((out / "eval.json").read_text())["env_steps"] == 40
+
+
+def test_cli_bc_baseline_and_bad_input(demo_store, tmp_path):
+    mae = tmp_path / "mae"
+    from robohorizon_nodes.sense.pretrain import build_pretrainer
+
+    import robohorizon_nodes.sense.config  # noqa: F401
+    cfg = load_section("train", preset="tiny")
+    sense = load_section("sense", preset="cpu", overrides=dict(cfg.mae_overrides) | {"steps": 2, "threads": 1})
+    build_pretrainer(sense, [str(demo_store)], [TASK], mae).train(2, progress=False)
+    out = tmp_path / "bc"
+    done = _run_cli("--agent", "bc", "--mae", str(mae), "--demos", str(demo_store), "--out", str(out))
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    result = json.loads((out / "eval.json").read_text())
+    assert result["agent"] == "bc" and result["env_steps"] == 0 and result["updates"] == cfg.bc_updates
+    assert not any(json.loads(r)["kind"] == "episode" for r in (out / "metrics.jsonl").read_text().splitlines())
+    bad = _run_cli("--mae", str(tmp_path / "nowhere"), "--demos", str(demo_store), "--out", str(tmp_path / "x"))
+    assert bad.returncode == 2 and "no checkpoint.pt" in bad.stderr and "Traceback" not in bad.stderr
+    bad = _run_cli("--set", "train_ratio=0", "--out", str(tmp_path / "y"))
+    assert bad.returncode == 2 and "train_ratio" in bad.stderr
