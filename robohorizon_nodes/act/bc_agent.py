@@ -110,8 +110,8 @@ class BCLearner:
         count = valid.sum().clamp(min=1)
         loss = -(logp * valid).sum() / count
         mse = (((mean - target) ** 2).mean(-1) * valid).sum() / count
-        return loss, {"bc_loss": float(loss), "bc_mse": float(mse), "bc_steps": float(valid.sum()),
-                      "bc_std": float(std.mean())}
+        return loss, {"bc_loss": float(loss.detach()), "bc_mse": float(mse.detach()), "bc_steps": float(valid.sum()),
+                      "bc_std": float(std.mean().detach())}
 
     def update(self, batch: dict) -> dict[str, float]:
         self.actor.train()
