@@ -132,6 +132,17 @@ def test_eval_seeds_are_disjoint_from_demo_seeds_and_are_the_ones_run(demo_store
     assert result["episodes"] == 3 and len(result["stage_reached"]) == 2 and result["steps_mean"] == 3
 
 
+def tiny_mae(demo_store, out, steps):
+    """A real KMV-MAE of the tiny train preset's sizes, pretrained for ``steps`` steps."""
+    import robohorizon_nodes.sense.config  # noqa: F401
+    from robohorizon_nodes.sense.pretrain import build_pretrainer
+
+    overrides = dict(load_section("train", preset="tiny").mae_overrides) | {"steps": steps, "threads": 1}
+    build_pretrainer(load_section("sense", preset="cpu", overrides=overrides), [str(demo_store)], [TASK],
+                     out).train(steps, progress=False)
+    return out
+
+
 def _run_cli(*args, timeout=240):
     env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO))
     return subprocess.run([sys.executable, "-m", "robohorizon_nodes.cli.main", "train", "--task", TASK,
@@ -167,13 +178,8 @@ def test_cli_end_to_end_resume_and_refusing_to_clobber(demo_store, tmp_path):
 
 
 def test_cli_bc_baseline_and_bad_input(demo_store, tmp_path):
-    mae = tmp_path / "mae"
-    from robohorizon_nodes.sense.pretrain import build_pretrainer
-
-    import robohorizon_nodes.sense.config  # noqa: F401
     cfg = load_section("train", preset="tiny")
-    sense = load_section("sense", preset="cpu", overrides=dict(cfg.mae_overrides) | {"steps": 2, "threads": 1})
-    build_pretrainer(sense, [str(demo_store)], [TASK], mae).train(2, progress=False)
+    mae = tiny_mae(demo_store, tmp_path / "mae", steps=2)
     out = tmp_path / "bc"
     done = _run_cli("--agent", "bc", "--mae", str(mae), "--demos", str(demo_store), "--out", str(out))
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
@@ -184,3 +190,36 @@ def test_cli_bc_baseline_and_bad_input(demo_store, tmp_path):
     assert bad.returncode == 2 and "no checkpoint.pt" in bad.stderr and "Traceback" not in bad.stderr
     bad = _run_cli("--set", "train_ratio=0", "--out", str(tmp_path / "y"))
     assert bad.returncode == 2 and "train_ratio" in bad.stderr
+
+
+def test_sigint_leaves_a_resumable_run(demo_store, tmp_path):
+    """SIGINT during the RL phase: exit 130 after a checkpoint; --resume continues from those counters."""
+    import signal
+    import time
+
+    cfg = load_section("train", preset="tiny")
+    mae = tiny_mae(demo_store, tmp_path / "mae", steps=1)
+    out = tmp_path / "run"
+    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO))
+    cmd = [sys.executable, "-m", "robohorizon_nodes.cli.main", "train", "--task", TASK, "--preset", "tiny",
+           "--mae", str(mae), "--demos", str(demo_store), "--out", str(out), "--steps", "100000"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
+    try:
+        deadline = time.monotonic() + 180
+        for line in proc.stdout:
+            if line.startswith("[rl]") or time.monotonic() > deadline:
+                break
+        proc.send_signal(signal.SIGINT)
+        rest, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err[-2000:]
+    assert "--resume" in err
+    state = json.loads((out / "loop_state.json").read_text())
+    assert state["env_steps"] > 0 and not state["finished"] and state["updates"] >= cfg.pretrain_updates
+    resumed = _run_cli("--out", str(out), "--resume", "--steps", str(state["env_steps"] + 8))
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert f"[resume] {out}: {state['env_steps']} env steps, {state['updates']} updates" in resumed.stdout
+    after = json.loads((out / "loop_state.json").read_text())
+    assert after["env_steps"] == state["env_steps"] + 8 and after["finished"]
