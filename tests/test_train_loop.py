@@ -38,6 +38,9 @@ def demo_store(tmp_path_factory):
     """Two scripted-expert demos of the task at 64 px (the tiny KMV-MAE's resolution)."""
     out = tmp_path_factory.mktemp("demos") / "store"
     session.generate_demos(TASK, 2, out, 64, printer=lambda s: None)
+    demos = session.load_demo_store(out, TASK, with_images=False)
+    prog = run_reward_program(TASK, demos, out.parent)        # the store labelled, as `robohorizon reward` does
+    session.label_store(out, TASK, prog, load_section("recognize"))
     return out
 
 
@@ -109,6 +112,8 @@ def test_collector_episode_aligns_with_env_and_rewards_equal_the_gated_program(p
     np.testing.assert_allclose(episode.reward, result.rewards[0].astype(np.float32), rtol=0, atol=1e-6)
     assert np.ptp(episode.reward) > 0, "a constant reward cannot show the alignment"
     assert episode.meta["source"] == "policy" and episode.images.shape[1:] == (4, 16, 16, 3)
+    # the clean features the actor saw, one per step, are what the replay is handed as copy 0
+    np.testing.assert_array_equal(collector.last_front_feat, fake_encoder(episode.images[:, 0]))
 
 
 def test_eval_seeds_are_disjoint_from_demo_seeds_and_are_the_ones_run(demo_store):
@@ -135,7 +140,7 @@ def test_eval_seeds_are_disjoint_from_demo_seeds_and_are_the_ones_run(demo_store
 def tiny_mae(demo_store, out, steps):
     """A real KMV-MAE of the tiny train preset's sizes, pretrained for ``steps`` steps."""
     import robohorizon_nodes.sense.config  # noqa: F401
-    from robohorizon_nodes.sense.pretrain import build_pretrainer
+    from robohorizon_nodes.sense.pretrain_data import build_pretrainer
 
     overrides = dict(load_section("train", preset="tiny").mae_overrides) | {"steps": steps, "threads": 1}
     build_pretrainer(load_section("sense", preset="cpu", overrides=overrides), [str(demo_store)], [TASK],

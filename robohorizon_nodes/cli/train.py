@@ -109,7 +109,7 @@ def _prepare_dir(out: Path, resume: bool, agent: str, task: str) -> dict | None:
 def _pretrain_mae(cfg, task: str, demos_dir: Path, out: Path) -> Path:
     import robohorizon_nodes.sense.config  # noqa: F401,PLC0415
     from robohorizon_nodes.config import load_section  # noqa: PLC0415
-    from robohorizon_nodes.sense.pretrain import build_pretrainer  # noqa: PLC0415
+    from robohorizon_nodes.sense.pretrain_data import build_pretrainer  # noqa: PLC0415
 
     mae_dir = out / "kmv_mae"
     sense_cfg = load_section("sense", preset=cfg.mae_preset,
@@ -165,27 +165,43 @@ def run(args: argparse.Namespace) -> int:
     from robohorizon_nodes.train import session  # noqa: PLC0415
 
     t_start = time.monotonic()
-    if not demos:
+    from robohorizon_nodes.recognize.label import RewardProgramError  # noqa: PLC0415
+    from robohorizon_nodes.train.rewards import run_reward_program  # noqa: PLC0415
+
+    generated = not demos
+    if generated:
         demos = out / "demos"
         if not (demos / "meta" / "info.json").is_file() or not session.load_demo_store(demos, args.task, False):
             res = _mae_resolution(cfg, mae)
             _say(f"[demos] generating {cfg.num_demos} expert demos of {args.task} at {res} px into {demos}")
             session.generate_demos(args.task, cfg.num_demos, demos, res, printer=_say)
+    try:
+        demo_states = session.load_demo_store(demos, args.task, with_images=False)
+        program = run_reward_program(args.task, demo_states, out, load_section("recognize"))
+    except RewardProgramError as exc:
+        print(f"robohorizon train: {exc}", file=sys.stderr)
+        return 1
+    except ValueError as exc:
+        return _fail(str(exc))
+    if generated and any(ep.reward_labels is None for ep in demo_states):
+        session.label_store(demos, args.task, program, load_section("recognize"))   # pretraining reads them
     if not mae:
-        mae = _pretrain_mae(cfg, args.task, Path(demos), out)
+        try:
+            mae = _pretrain_mae(cfg, args.task, Path(demos), out)
+        except ValueError as exc:      # e.g. a --demos store without reward labels (`robohorizon reward`)
+            return _fail(str(exc))
     run_info = {"task": args.task, "agent": args.agent, "preset": args.preset, "mae": str(mae), "demos": str(demos),
                 "config": dataclasses.asdict(cfg)}
     if saved is None:
         (out / "run.json").write_text(json.dumps(run_info, indent=1))
     try:
-        return _train(args, cfg, out, Path(mae), Path(demos), t_start)
+        return _train(args, cfg, out, Path(mae), Path(demos), program, t_start)
     except ValueError as exc:
         return _fail(str(exc))
 
 
-def _train(args, cfg, out: Path, mae: Path, demos: Path, t_start: float) -> int:
+def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float) -> int:
     from robohorizon_nodes.config import load_section  # noqa: PLC0415
-    from robohorizon_nodes.recognize.label import RewardProgramError  # noqa: PLC0415
     from robohorizon_nodes.sim.env import RoboHorizonEnv  # noqa: PLC0415
     from robohorizon_nodes.train import session  # noqa: PLC0415
     from robohorizon_nodes.train.collect import Collector  # noqa: PLC0415
@@ -193,17 +209,12 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, t_start: float) -> int:
     from robohorizon_nodes.train.features import FrontEncoder  # noqa: PLC0415
     from robohorizon_nodes.train.loop import TrainLoop  # noqa: PLC0415
     from robohorizon_nodes.train.metrics import MetricsLog  # noqa: PLC0415
-    from robohorizon_nodes.train.rewards import run_reward_program, with_program_rewards  # noqa: PLC0415
+    from robohorizon_nodes.train.rewards import with_program_rewards  # noqa: PLC0415
 
     encoder = FrontEncoder.from_run(mae)
     demo_states = session.load_demo_store(demos, args.task, with_images=False)
     check_disjoint(eval_seeds(cfg.eval_seed_base, cfg.final_eval_episodes), [d.seed for d in demo_states])
     recognize_cfg = load_section("recognize")
-    try:
-        program = run_reward_program(args.task, demo_states, out, recognize_cfg)
-    except RewardProgramError as exc:
-        print(f"robohorizon train: {exc}", file=sys.stderr)
-        return 1
     _say(f"[inputs] {len(demo_states)} demos from {demos}; KMV-MAE {mae} (features {encoder.feat_shape}, "
          f"{encoder.resolution} px); reward program sha256 {program.sha256[:12]} ({out / 'reward_program.py'})")
     sim_cfg = load_section("sim", preset="cpu", overrides={"resolution": encoder.resolution})
@@ -215,7 +226,7 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, t_start: float) -> int:
         from robohorizon_nodes.data.episode_store import EpisodeStore  # noqa: PLC0415
 
         store = EpisodeStore(demos, create=False)
-        rows = [r["index"] for r in store.index if r["task"] == args.task]
+        rows = store.indices_of(args.task)
         for i, (row, lab) in enumerate(zip(rows, labelled)):
             ep = store.load(row)
             session.insert_demos(replay, [dataclasses.replace(ep, reward=lab.reward)])

@@ -4,7 +4,8 @@
     collector.start(seed=1_000_000, explore=True)
     while (episode := collector.step()) is None:   # one env step per call (the loop interleaves updates)
         ...
-    # episode: the same fields as sim.env.rollout_expert's, meta["source"] = "policy", reward from reward_fn
+    # episode: the same fields as sim.env.rollout_expert's, meta["source"] = "policy", reward from reward_fn;
+    # collector.last_front_feat: its (T, N, D) clean front features (the replay need not encode them again)
 
 An episode ends on success (the env terminates; MV-MWM counts an episode a success if any step succeeds), at
 the task's step limit (the env truncates) or after ``max_steps`` actions when that is smaller.
@@ -32,6 +33,8 @@ class Collector:
         self.max_steps = int(max_steps)
         self._builder: EpisodeBuilder | None = None
         self._feat: np.ndarray | None = None
+        self._feats: list[np.ndarray] = []
+        self.last_front_feat: np.ndarray | None = None   # (T, N, D) clean features of the last finished episode
         self._explore = False
         self._done = False
 
@@ -56,6 +59,7 @@ class Collector:
         self.policy.reset()
         self._explore = bool(explore)
         self._feat = self.encoder(obs["front"][None])[0]
+        self._feats = [self._feat]
 
     def step(self) -> Episode | None:
         """One control step; the finished Episode (rewards from ``reward_fn``) when this step ended it."""
@@ -67,11 +71,13 @@ class Collector:
         self._builder.set_last_action(action)
         obs, _, terminated, truncated, _ = self.env.step(action)
         add_observation(self._builder, self.env.last_observation, self.env.task.spec.state_names)
+        self._feat = self.encoder(obs["front"][None])[0]   # the last frame too: the replay stores it as copy 0
+        self._feats.append(self._feat)
         if terminated or truncated or len(self._builder) - 1 >= self.step_limit:
             episode = self._builder.build(ACTION_DIM)
-            self._builder, self._feat = None, None
+            self.last_front_feat = np.stack(self._feats)
+            self._builder, self._feat, self._feats = None, None, []
             return self.reward_fn(episode) if self.reward_fn is not None else episode
-        self._feat = self.encoder(obs["front"][None])[0]
         return None
 
     def run_episode(self, seed: int, explore: bool) -> Episode:

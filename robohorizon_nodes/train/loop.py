@@ -133,7 +133,8 @@ class TrainLoop:
         self.state.env_steps += 1
         summary = None
         if episode is not None:
-            self.replay.insert(episode, demo=False, key=f"online-{self.state.episodes_started - 1:07d}")
+            self.replay.insert(episode, demo=False, key=f"online-{self.state.episodes_started - 1:07d}",
+                               front_feat=self.collector.last_front_feat)
             self.state.episodes += 1
             summary = episode_summary(episode)
             self._recent.append(summary)

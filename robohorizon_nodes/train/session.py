@@ -68,11 +68,25 @@ def insert_demos(replay, episodes) -> int:
 def load_demo_store(directory: str | os.PathLike, task: str, with_images: bool = True) -> list:
     from robohorizon_nodes.data.episode_store import EpisodeStore  # noqa: PLC0415
 
-    store = EpisodeStore(directory, create=False)
-    episodes = [store.load(r["index"], with_images=with_images) for r in store.index if r["task"] == task]
+    episodes = EpisodeStore(directory, create=False).episodes_of(task, with_images=with_images)
     if not episodes:
         raise ValueError(f"{directory} holds no episodes of {task}")
     return episodes
+
+
+def label_store(directory: str | os.PathLike, task: str, program, recognize_cfg) -> None:
+    """Write ``program``'s rewards and stages into the store's episodes of ``task`` (what `robohorizon reward`
+    does; KMV-MAE pretraining reads these labels)."""
+    from robohorizon_nodes.data.episode_store import EpisodeStore  # noqa: PLC0415
+    from robohorizon_nodes.recognize.label import label_episodes  # noqa: PLC0415
+
+    store = EpisodeStore(directory, create=False)
+    rows = store.indices_of(task)
+    labels = label_episodes([store.load(i, with_images=False) for i in rows], program, recognize_cfg)
+    provenance = {"program_sha256": program.sha256, "backend": program.backend, "model": program.model,
+                  "written_by": "robohorizon train"}
+    for i, (rewards, stages) in zip(rows, labels):
+        store.write_reward_labels(i, rewards, stages, provenance)
 
 
 def generate_demos(task: str, count: int, out: str | os.PathLike, resolution: int, printer=print) -> Path:
