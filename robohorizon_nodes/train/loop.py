@@ -25,6 +25,7 @@ from collections import deque
 from pathlib import Path
 from typing import Callable
 
+from robohorizon_nodes.train.atomic import atomic_write_json
 from robohorizon_nodes.train.collect import Collector, episode_summary
 from robohorizon_nodes.train.config import TrainConfig
 from robohorizon_nodes.train.evaluate import eval_seeds, evaluate
@@ -46,12 +47,7 @@ class LoopState:
     finished: bool = False          # the final evaluation has been written
 
     def save(self, path: Path) -> None:
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "w") as f:
-            json.dump(dataclasses.asdict(self), f, indent=1)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
+        atomic_write_json(path, dataclasses.asdict(self))
 
     @classmethod
     def load(cls, path: Path) -> "LoopState":
@@ -226,7 +222,7 @@ class TrainLoop:
         result = self.evaluate(cfg.final_eval_episodes, "final")
         result |= {"agent": self.agent, "env_steps": s.env_steps, "updates": s.updates,
                    "task": self.collector.env.task.spec.name}
-        _atomic_write_json(self.run_dir / "eval.json", result)
+        atomic_write_json(self.run_dir / "eval.json", result)
         self.plot()
         s.finished = True
         self.checkpoint()
@@ -243,11 +239,3 @@ class TrainLoop:
                           title=f"{self.collector.env.task.spec.name}: {self.agent}, {self.state.env_steps} env steps, "
                                 f"{self.state.updates} updates")
 
-
-def _atomic_write_json(path: Path, obj) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        json.dump(obj, f, indent=1)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)

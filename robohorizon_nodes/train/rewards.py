@@ -18,17 +18,9 @@ from robohorizon_nodes.config import load_section
 from robohorizon_nodes.recognize.config import RecognizeConfig
 from robohorizon_nodes.recognize.contract import RewardProgram
 from robohorizon_nodes.recognize.label import gated_offline_program, label_episodes
+from robohorizon_nodes.train.atomic import atomic_write_text
 
 PROGRAM_FILE = "reward_program.py"
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def run_reward_program(task: str, demos: Sequence, run_dir: str | os.PathLike,
@@ -38,7 +30,7 @@ def run_reward_program(task: str, demos: Sequence, run_dir: str | os.PathLike,
     if path.is_file():
         return RewardProgram(path.read_text(), backend="offline", model="saved")
     program = gated_offline_program(task, demos=list(demos), cfg=cfg)
-    _atomic_write_text(path, program.source)
+    atomic_write_text(path, program.source)
     return program
 
 
