@@ -86,15 +86,20 @@ def plot_curve(metrics_path: str | os.PathLike, out: str | os.PathLike, title: s
         ax_ret.plot(xe, [r["return_mean"] for r in evals], "o-", color="tab:red", label="eval (no exploration)")
         ax_suc.plot(xe, [100 * r["success_rate"] for r in evals], "o-", color="tab:red",
                     label="eval success (any step)")
-        ax_suc.plot(xe, [r["max_stage_mean"] for r in evals], "s--", color="tab:green",
-                    label="eval furthest stage (mean, in stages)")
+        ax_stage = ax_suc.twinx()
+        ax_stage.plot(xe, [r["max_stage_mean"] for r in evals], "s--", color="tab:green",
+                      label="eval furthest stage (mean)")
+        ax_stage.set_ylabel("furthest completed stage", color="tab:green")
+        ax_stage.set_ylim(-0.1, max(len([k for k in evals[-1] if k.startswith("stage_reached_")]), 1) + 0.1)
+        ax_stage.legend(fontsize=7, loc="upper right")
         for r in evals:
             ax_suc.annotate(f"{r['episodes']:.0f} ep", (r[x], 100 * r["success_rate"]), fontsize=7)
     if episodes:
         ax_suc.plot([r[x] for r in episodes], [100 * r["success"] for r in episodes], "|", color="tab:blue", alpha=0.4,
                     label="online episode success")
     ax_ret.set_ylabel("return (gated program)")
-    ax_suc.set_ylabel("success %  /  stage")
+    ax_suc.set_ylabel("success %")
+    ax_suc.set_ylim(-3, 103)
     ax_suc.set_xlabel(x.replace("_", " "))
     for ax in (ax_ret, ax_suc):
         ax.grid(alpha=0.3)
