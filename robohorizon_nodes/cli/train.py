@@ -220,21 +220,7 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float
     sim_cfg = load_section("sim", preset="cpu", overrides={"resolution": encoder.resolution})
     env = RoboHorizonEnv(args.task, sim_cfg)
     replay = session.open_replay(out / "replay", cfg, encoder, sim_cfg.max_delta_m)
-    if not any(e["pool"] == "demo" for e in replay.episodes):
-        t0 = time.monotonic()
-        labelled = with_program_rewards(demo_states, program, recognize_cfg)
-        from robohorizon_nodes.data.episode_store import EpisodeStore  # noqa: PLC0415
-
-        store = EpisodeStore(demos, create=False)
-        rows = store.indices_of(args.task)
-        for i, (row, lab) in enumerate(zip(rows, labelled)):
-            ep = store.load(row)
-            session.insert_demos(replay, [dataclasses.replace(ep, reward=lab.reward)])
-            if i % 10 == 0:
-                _say(f"[replay] demo {i + 1}/{len(rows)} encoded into the demo pool")
-        _say(f"[replay] {len(rows)} demos ({replay.num_steps('demo')} steps) in {time.monotonic() - t0:.0f} s; "
-             f"demo returns {min(float(d.reward.sum()) for d in labelled):.1f}.."
-             f"{max(float(d.reward.sum()) for d in labelled):.1f}")
+    session.fill_demo_pool(replay, demos, args.task, program, recognize_cfg, printer=_say)
     learner, policy = session.build_agent(args.agent, cfg, encoder.feat_shape, sim_cfg.max_delta_m)
     collector = Collector(env, encoder, policy, reward_fn=lambda ep: with_program_rewards(ep, program, recognize_cfg),
                           max_steps=cfg.max_episode_steps)
@@ -244,9 +230,10 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float
     if args.resume and loop.restore():
         s = loop.state
         _say(f"[resume] {out}: {s.env_steps} env steps, {s.updates} updates, {s.episodes} episodes")
-    _say(f"[start] {args.agent} on {args.task}: {cfg.steps if args.agent == 'dreamer' else 0} env steps, "
-         f"{cfg.pretrain_updates if args.agent == 'dreamer' else cfg.bc_updates} demo-only updates first, "
-         f"1 update / {cfg.train_ratio} env steps; setup {time.monotonic() - t_start:.0f} s")
+    plan = (f"{cfg.pretrain_updates} demo-only updates, then {cfg.steps} env steps with 1 update / "
+            f"{cfg.train_ratio} env steps" if args.agent == "dreamer" else
+            f"{cfg.bc_updates} BC updates on the demo pool, no online steps")
+    _say(f"[start] {args.agent} on {args.task}: {plan}; setup {time.monotonic() - t_start:.0f} s")
     try:
         with _StopFlag() as stop:
             outcome = loop.run(stop)

@@ -2,7 +2,7 @@
 
     learner, policy = build_agent("dreamer", train_cfg, feat_shape=(16, 128), max_delta_m=0.02)
     replay = open_replay(run_dir / "replay", train_cfg, encoder, max_delta_m)
-    insert_demos(replay, demo_episodes)            # labelled with the gated program; skipped if already there
+    fill_demo_pool(replay, demos_dir, task, program, recognize_cfg)   # labelled by the gated program; idempotent
 """
 
 from __future__ import annotations
@@ -56,13 +56,31 @@ def open_replay(root: str | os.PathLike, cfg: TrainConfig, encoder, max_delta_m:
     return Replay(Path(root), replay_cfg, encoder, segmenter, max_delta_m, seed=cfg.seed)
 
 
-def insert_demos(replay, episodes) -> int:
-    """Put the demos into the demo pool (keys "demo-<seed>": a resumed run finds them there); returns how many
-    were new."""
-    before = len(replay)
-    for ep in episodes:
-        replay.insert(ep, demo=True, key=f"demo-{int(ep.seed)}")
-    return len(replay) - before
+def fill_demo_pool(replay, demos_dir: str | os.PathLike, task: str, program, recognize_cfg, printer=print) -> int:
+    """Every demo of ``task`` in the store into the replay's demo pool, rewards from ``program`` (key
+    "demo-<seed>"; demos already there are skipped, so a run interrupted while filling completes it on resume).
+    Returns how many were inserted."""
+    import dataclasses  # noqa: PLC0415
+    import time  # noqa: PLC0415
+
+    from robohorizon_nodes.data.episode_store import EpisodeStore  # noqa: PLC0415
+    from robohorizon_nodes.train.rewards import with_program_rewards  # noqa: PLC0415
+
+    store = EpisodeStore(demos_dir, create=False)
+    rows = [i for i in store.indices_of(task) if f"demo-{int(store.index[i]['seed'])}" not in replay]
+    if not rows:
+        return 0
+    t0 = time.monotonic()
+    labelled = with_program_rewards([store.load(i, with_images=False) for i in rows], program, recognize_cfg)
+    for n, (i, lab) in enumerate(zip(rows, labelled)):
+        episode = dataclasses.replace(store.load(i), reward=lab.reward)
+        replay.insert(episode, demo=True, key=f"demo-{int(episode.seed)}")
+        if n % 10 == 0:
+            printer(f"[replay] demo {n + 1}/{len(rows)} encoded into the demo pool")
+    returns = [float(d.reward.sum()) for d in labelled]
+    printer(f"[replay] {len(rows)} demos in {time.monotonic() - t0:.0f} s ({replay.num_steps('demo')} demo steps); "
+            f"demo returns {min(returns):.1f}..{max(returns):.1f}")
+    return len(rows)
 
 
 def load_demo_store(directory: str | os.PathLike, task: str, with_images: bool = True) -> list:
