@@ -28,6 +28,8 @@ class TrainConfig:
     max_episode_steps: int = 0           # 0 = the task's own step limit (MV-MWM: the task's episode length)
     seed: int = 0                        # learner / policy initialisation
     checkpoint_every: int = 250          # our choice: agent updates between checkpoints (~5-10 min on the cpu preset)
+    checkpoint_every_s: float = 600.0    # our choice: also checkpoint after this much wall time (slow updates on a
+                                         # loaded machine: 100 updates took ~13 min at load 7)
     log_every_s: float = 5.0             # our choice: seconds between progress lines
     policy_sync_every: int = 1           # our choice: updates between copying the learner's weights to the actor
                                          # (one process: cheap, and the actor never lags)
@@ -55,8 +57,8 @@ class TrainConfig:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.threads < 0:
             raise ValueError(f"threads must be >= 0 (0 = every core), got {self.threads}")
-        if self.log_every_s <= 0:
-            raise ValueError(f"log_every_s must be positive, got {self.log_every_s}")
+        if self.log_every_s <= 0 or self.checkpoint_every_s <= 0:
+            raise ValueError("log_every_s and checkpoint_every_s must be positive")
         if self.eval_seed_base < 1_000 or self.train_seed_base < 1_000:
             raise ValueError("eval_seed_base and train_seed_base must be >= 1000 (demos use seeds 0..N-1)")
         if abs(self.eval_seed_base - self.train_seed_base) < 100_000:

@@ -71,6 +71,7 @@ class TrainLoop:
         self._session_start = time.monotonic()
         self._wall_at_start = 0.0
         self._last_checkpoint_updates = 0
+        self._last_checkpoint_t = time.monotonic()
 
     # ---- persistence ---------------------------------------------------------------------------------------
     def checkpoint(self) -> None:
@@ -79,6 +80,7 @@ class TrainLoop:
         self.state.wall_s = self._wall_at_start + time.monotonic() - self._session_start
         self.state.save(self.run_dir / STATE_FILE)
         self._last_checkpoint_updates = self.state.updates
+        self._last_checkpoint_t = time.monotonic()
 
     def restore(self) -> bool:
         """Counters and learner from RUN_DIR; False when the run has no checkpoint yet."""
@@ -179,7 +181,8 @@ class TrainLoop:
         self._window = {"t": now, "env_steps": 0, "updates": 0, "env_s": 0.0, "update_s": 0.0}
 
     def _maybe_checkpoint(self) -> None:
-        if self.state.updates - self._last_checkpoint_updates >= self.cfg.checkpoint_every:
+        if (self.state.updates - self._last_checkpoint_updates >= self.cfg.checkpoint_every
+                or time.monotonic() - self._last_checkpoint_t >= self.cfg.checkpoint_every_s):
             self.checkpoint()
 
     # ---- the schedule --------------------------------------------------------------------------------------
