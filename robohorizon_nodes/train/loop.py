@@ -177,7 +177,8 @@ class TrainLoop:
         self.print(f"[{phase}] env {s.env_steps}/{self.cfg.steps if self.agent == 'dreamer' else 0} "
                    f"upd {s.updates} ep {s.episodes} | return(last {len(recent)}) {ret:.2f} success {suc:.2f} | "
                    f"{values['updates_per_s']:.2f} upd/s ({values['update_ms']:.0f} ms each) "
-                   f"{values['env_steps_per_s']:.1f} env/s ({values['env_step_ms']:.1f} ms each)")
+                   f"{values['env_steps_per_s']:.1f} env/s ({values['env_step_ms']:.1f} ms each)"
+                   + "".join(f" | {k} {values[k]:.3g}" for k in ("wm_loss", "bc_loss", "actor_entropy") if k in values))
         self._window = {"t": now, "env_steps": 0, "updates": 0, "env_s": 0.0, "update_s": 0.0}
 
     def _maybe_checkpoint(self) -> None:
