@@ -19,9 +19,10 @@ BACKENDS = ("offline", "openai")
 @register_section("recognize")
 @dataclasses.dataclass
 class RecognizeConfig:
-    backend: str = "offline"              # "offline" (plan compiler, no network) | "openai" (any compatible server)
+    # "offline" (the plan compiler: deterministic, no key, no network) | "openai" (any compatible server)
+    backend: str = "offline"
     base_url: str = ""                    # OpenAI-compatible endpoint, e.g. http://127.0.0.1:8000/v1; "" = api.openai.com
-    model: str = "gpt-4o"                 # chat model name sent to the endpoint
+    model: str = "gpt-4o"                 # chat model name sent to the endpoint; the paper found only GPT-4o reliable
     api_key_env: str = "OPENAI_API_KEY"   # env var holding the key (local servers accept any non-empty key)
     max_attempts: int = 3                 # programs asked for per task before giving up (Eureka-style retries)
     cache_dir: str = "~/.cache/robohorizon/recognize"   # responses keyed by (backend, model, prompt hash)
@@ -32,12 +33,23 @@ class RecognizeConfig:
     request_timeout_s: float = 600.0      # one chat completion (local CPU models are slow)
     max_tokens: int = 1500
     max_loop_bound: int = 100             # largest literal range() bound a program may loop over
-    stage_bonus: float = 5.0              # plan compiler: staged reward per completed stage
-    reach_scale_m: float = 0.25           # plan compiler: distance at which the approach reward falls to 1/e
+    # plan compiler: staged reward per completed stage (the paper's example pays 4-5 per finished stage, ~1-2
+    # for shaping)
+    stage_bonus: float = 5.0
+    # plan compiler: distance at which the approach reward falls to 1/e; workspace distances are 0.1-0.5 m, and
+    # 0.1 left transport stages flat (seen in --check plots)
+    reach_scale_m: float = 0.25
     joint_scale: float = 0.5              # plan compiler: joint error (rad or m) at which its reward falls to 1/e
     min_return_rise: float = 1.0          # gate: the return at a demo's end must exceed its start by this much
-    max_stage_dip_steps: int = 5          # gate: consecutive steps completed stages may drop and recover (a falling object)
-    min_stage_agreement: float = 0.8      # gate: share of demo steps where stages match the episode's stage column
+    # gate: consecutive steps completed stages may drop and recover (a falling object: in put_rubbish_in_bin the
+    # released rubbish falls for 3 steps, measured over 5 demos)
+    max_stage_dip_steps: int = 5
+    min_stage_agreement: float = 0.8      # gate: share of demo steps (80%) where stages match the episode's stage column
+    # gate: CPU time per reward() call, measured in the sandbox on the demos (it runs at every control step,
+    # and the compiler's programs take a median of 0.004-0.008 ms, at most 0.22 ms); a median or a single call
+    # over budget rejects the program with the measured figure.
+    call_budget_median_ms: float = 1.0
+    call_budget_max_ms: float = 20.0
     gate_demos: int = 2                   # expert demos recorded to gate a program when none are given
     demo_resolution_px: int = 16          # those demos' camera size: the gate reads only the task state
 
@@ -50,6 +62,9 @@ class RecognizeConfig:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.timeout_s <= 0 or self.request_timeout_s <= 0:
             raise ValueError("timeout_s and request_timeout_s must be positive")
+        if not 0.0 < self.call_budget_median_ms <= self.call_budget_max_ms:
+            raise ValueError(f"call_budget_median_ms must be positive and at most call_budget_max_ms, got "
+                             f"{self.call_budget_median_ms} and {self.call_budget_max_ms}")
         if not 0.0 <= self.min_stage_agreement <= 1.0:
             raise ValueError(f"min_stage_agreement must be within [0, 1], got {self.min_stage_agreement}")
         if self.stage_bonus <= 1.0:
