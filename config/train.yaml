@@ -21,14 +21,10 @@ presets:
     max_episode_steps: 8
     checkpoint_every: 2
     log_every_s: 0.5
-    num_demos: 2
+    num_demos: 3                   # the sense preset holds 2 out
     mae_steps: 3
-    mae_overrides: {stem_channels: [4, 8, 16, 16], width: 16, encoder_depth: 1, decoder_width: 16,
-                    decoder_depth: 1, heads: 2, batch_size: 2, holdout_episodes: 1, warmup_steps: 1,
-                    log_every: 1, image_every: 1000, checkpoint_every: 1000}
     agent_preset: tiny
     replay_preset: cpu
-    replay_overrides: {capacity_steps: 2000, batch_size: 4, seq_len: 8, augmented_copies: 1}
     bc_hidden: [32, 32]
     bc_updates: 4
     bc_eval_every_updates: 2

@@ -26,7 +26,6 @@ from robohorizon_nodes.train.collect import Collector
 from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds, evaluate
 from robohorizon_nodes.train.rewards import run_reward_program, with_program_rewards
 
-import robohorizon_nodes.train.config  # noqa: F401  (registers `train`)
 
 TASK = "phone_on_base"
 REPO = Path(__file__).resolve().parent.parent
@@ -35,9 +34,9 @@ torch.set_num_threads(1)
 
 @pytest.fixture(scope="module")
 def demo_store(tmp_path_factory):
-    """Two scripted-expert demos of the task at 64 px (the tiny KMV-MAE's resolution)."""
+    """Three scripted-expert demos of the task at 64 px (the KMV-MAE's resolution; its pretraining holds 2 out)."""
     out = tmp_path_factory.mktemp("demos") / "store"
-    session.generate_demos(TASK, 2, out, 64, printer=lambda s: None)
+    session.generate_demos(TASK, 3, out, 64, printer=lambda s: None)
     demos = session.load_demo_store(out, TASK, with_images=False)
     prog = run_reward_program(TASK, demos, out.parent)        # the store labelled, as `robohorizon reward` does
     session.label_store(out, TASK, prog, load_section("recognize"))
@@ -119,7 +118,7 @@ def test_collector_episode_aligns_with_env_and_rewards_equal_the_gated_program(p
 def test_eval_seeds_are_disjoint_from_demo_seeds_and_are_the_ones_run(demo_store):
     cfg = load_section("train", preset="cpu")
     demo_seeds = [d.seed for d in session.load_demo_store(demo_store, TASK, with_images=False)]
-    assert demo_seeds == [0, 1]
+    assert demo_seeds == [0, 1, 2]
     seeds = eval_seeds(cfg.eval_seed_base, cfg.final_eval_episodes)
     assert len(seeds) >= 50 and min(seeds) >= 1_000 and len(set(seeds)) == len(seeds)
     check_disjoint(seeds, list(range(1_000)))          # `robohorizon demos --num 1000` would still not overlap
@@ -139,10 +138,11 @@ def test_eval_seeds_are_disjoint_from_demo_seeds_and_are_the_ones_run(demo_store
 
 def tiny_mae(demo_store, out, steps):
     """A real KMV-MAE of the tiny train preset's sizes, pretrained for ``steps`` steps."""
-    import robohorizon_nodes.sense.config  # noqa: F401
     from robohorizon_nodes.sense.pretrain_data import build_pretrainer
 
-    overrides = dict(load_section("train", preset="tiny").mae_overrides) | {"steps": steps, "threads": 1}
+    overrides = {"stem_channels": [4, 8, 16, 16], "width": 16, "encoder_depth": 1, "decoder_width": 16,
+                 "decoder_depth": 1, "heads": 2, "batch_size": 2, "warmup_steps": 1, "log_every": 1,
+                 "image_every": 1000, "checkpoint_every": 1000, "steps": steps, "threads": 1}
     build_pretrainer(load_section("sense", preset="cpu", overrides=overrides), [str(demo_store)], [TASK],
                      out).train(steps, progress=False)
     return out
@@ -156,7 +156,7 @@ def _run_cli(*args, timeout=240):
 
 
 def test_cli_end_to_end_resume_and_refusing_to_clobber(demo_store, tmp_path):
-    """No --mae: pretrains a tiny KMV-MAE (3 steps) first; 24 env steps; then --resume to 40."""
+    """No --mae: pretrains the cpu-preset KMV-MAE for 3 steps first; 24 env steps; then --resume to 40."""
     out = tmp_path / "run"
     first = _run_cli("--demos", str(demo_store), "--out", str(out))
     assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]

@@ -21,13 +21,13 @@ import dataclasses
 import hashlib
 import io
 import os
-from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
 from robohorizon_nodes.act.action_space import ACTION_DIM, to_sim
+from robohorizon_nodes.data.atomic import atomic_torch_save
 
 BUNDLE_VERSION = 1
 
@@ -138,13 +138,8 @@ class BCLearner:
                 "skipped_updates": self.skipped_updates, "torch_rng": torch.get_rng_state()}
 
     def save(self, path: str | os.PathLike) -> None:
-        path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "wb") as f:
-            torch.save(self.state(), f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
+        """Atomic: temp file + fsync + rename (data/atomic.py)."""
+        atomic_torch_save(self.state(), path)
 
     def restore(self, path: str | os.PathLike) -> None:
         state = torch.load(path, map_location="cpu", weights_only=False)

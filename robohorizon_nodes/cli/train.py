@@ -107,13 +107,12 @@ def _prepare_dir(out: Path, resume: bool, agent: str, task: str) -> dict | None:
 
 
 def _pretrain_mae(cfg, task: str, demos_dir: Path, out: Path) -> Path:
-    import robohorizon_nodes.sense.config  # noqa: F401,PLC0415
     from robohorizon_nodes.config import load_section  # noqa: PLC0415
     from robohorizon_nodes.sense.pretrain_data import build_pretrainer  # noqa: PLC0415
 
     mae_dir = out / "kmv_mae"
     sense_cfg = load_section("sense", preset=cfg.mae_preset,
-                             overrides=dict(cfg.mae_overrides) | {"steps": cfg.mae_steps, "threads": cfg.threads})
+                             overrides={"steps": cfg.mae_steps, "threads": cfg.threads})
     trainer = build_pretrainer(sense_cfg, [str(demos_dir)], [task], mae_dir)
     if trainer.restore():
         _say(f"[mae] resuming pretraining at step {trainer.step}")
@@ -128,17 +127,15 @@ def _mae_resolution(cfg, mae: str | None) -> int:
         from robohorizon_nodes.train.features import FrontEncoder  # noqa: PLC0415
 
         return FrontEncoder.from_run(mae).resolution
-    import robohorizon_nodes.sense.config  # noqa: F401,PLC0415
     from robohorizon_nodes.config import load_section  # noqa: PLC0415
 
-    return load_section("sense", preset=cfg.mae_preset, overrides=dict(cfg.mae_overrides)).resolution
+    return load_section("sense", preset=cfg.mae_preset).resolution
 
 
 def run(args: argparse.Namespace) -> int:
     from robohorizon_nodes.config import load_section, parse_override  # noqa: PLC0415
     from robohorizon_nodes.sim.tasks import TASKS  # noqa: PLC0415
 
-    import robohorizon_nodes.train.config  # noqa: F401,PLC0415  (registers the `train` section)
 
     if args.task not in TASKS:
         return _fail(f"unknown task {args.task!r}; known: {', '.join(TASKS)}")

@@ -9,8 +9,6 @@ holds the presets ``cpu`` (this 2-core machine), ``paper`` and ``tiny`` (tests).
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
-
 from robohorizon_nodes.config import register_section
 
 
@@ -37,10 +35,8 @@ class TrainConfig:
     num_demos: int = 50                  # demos generated when --demos is not given (MV-MWM: 50 per task)
     mae_preset: str = "cpu"              # sense preset for pretraining when --mae is not given
     mae_steps: int = 2_000               # pretraining steps then (the sense cpu preset's default)
-    mae_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)   # extra sense values (tests: tiny MAE)
     agent_preset: str = "cpu"            # preset of the `agent` section (plan engineer's) for --agent dreamer
     replay_preset: str = "cpu"           # preset of the `replay` section (replay engineer's)
-    replay_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)  # extra replay values (tests)
     # BC-alone baseline (--agent bc): FINDINGS.md's probe, a 512-512 MLP on the flattened frozen tokens.
     bc_hidden: tuple[int, ...] = (512, 512)
     bc_learning_rate: float = 3e-4       # MV-MWM's actor learning rate scale (Adam 3e-4 as the probe)

@@ -25,7 +25,7 @@ from collections import deque
 from pathlib import Path
 from typing import Callable
 
-from robohorizon_nodes.train.atomic import atomic_write_json
+from robohorizon_nodes.data.atomic import atomic_write
 from robohorizon_nodes.train.collect import Collector, episode_summary
 from robohorizon_nodes.train.config import TrainConfig
 from robohorizon_nodes.train.evaluate import eval_seeds, evaluate
@@ -47,7 +47,7 @@ class LoopState:
     finished: bool = False          # the final evaluation has been written
 
     def save(self, path: Path) -> None:
-        atomic_write_json(path, dataclasses.asdict(self))
+        atomic_write(path, lambda f: f.write(json.dumps(dataclasses.asdict(self), indent=1).encode()))
 
     @classmethod
     def load(cls, path: Path) -> "LoopState":
@@ -226,7 +226,7 @@ class TrainLoop:
         result = self.evaluate(cfg.final_eval_episodes, "final")
         result |= {"agent": self.agent, "env_steps": s.env_steps, "updates": s.updates,
                    "task": self.collector.env.task.spec.name}
-        atomic_write_json(self.run_dir / "eval.json", result)
+        atomic_write(self.run_dir / "eval.json", lambda f: f.write(json.dumps(result, indent=1).encode()))
         self.plot()
         s.finished = True
         self.checkpoint()

@@ -18,7 +18,7 @@ from robohorizon_nodes.config import load_section
 from robohorizon_nodes.recognize.config import RecognizeConfig
 from robohorizon_nodes.recognize.contract import RewardProgram
 from robohorizon_nodes.recognize.label import gated_offline_program, label_episodes
-from robohorizon_nodes.train.atomic import atomic_write_text
+from robohorizon_nodes.data.atomic import atomic_write
 
 PROGRAM_FILE = "reward_program.py"
 
@@ -30,7 +30,7 @@ def run_reward_program(task: str, demos: Sequence, run_dir: str | os.PathLike,
     if path.is_file():
         return RewardProgram(path.read_text(), backend="offline", model="saved")
     program = gated_offline_program(task, demos=list(demos), cfg=cfg)
-    atomic_write_text(path, program.source)
+    atomic_write(path, lambda f: f.write(program.source.encode()))
     return program
 
 

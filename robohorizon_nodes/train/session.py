@@ -19,7 +19,6 @@ AGENTS = ("dreamer", "bc")
 def build_agent(kind: str, cfg: TrainConfig, feat_shape: tuple[int, int], max_delta_m: float):
     """(learner, policy) with CONTRACT.md's interface; the policy has random weights until ``load_weights``."""
     if kind == "dreamer":
-        import robohorizon_nodes.act.config  # noqa: F401,PLC0415  (registers the `agent` section)
         from robohorizon_nodes.act.learner import Learner  # noqa: PLC0415
         from robohorizon_nodes.act.policy import Policy  # noqa: PLC0415
 
@@ -38,20 +37,16 @@ def batch_shape(kind: str, cfg: TrainConfig) -> tuple[int, int] | None:
     """(sequences, steps) per batch: the agent config's for the world model, the replay's for BC alone."""
     if kind != "dreamer":
         return None
-    import robohorizon_nodes.act.config  # noqa: F401,PLC0415
 
     agent_cfg = load_section("agent", preset=cfg.agent_preset)
     return agent_cfg.batch_size, agent_cfg.seq_len
 
 
 def open_replay(root: str | os.PathLike, cfg: TrainConfig, encoder, max_delta_m: float):
-    import robohorizon_nodes.data.replay_config  # noqa: F401,PLC0415  (registers the `replay` section)
-    import robohorizon_nodes.sense.config  # noqa: F401,PLC0415
     from robohorizon_nodes.data.replay import Replay  # noqa: PLC0415
     from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter  # noqa: PLC0415
 
-    replay_cfg = load_section("replay", preset=cfg.replay_preset,
-                              overrides=dict(cfg.replay_overrides) | {"resolution": encoder.resolution})
+    replay_cfg = load_section("replay", preset=cfg.replay_preset, overrides={"resolution": encoder.resolution})
     segmenter = KeyHorizonSegmenter.from_config(load_section("sense"))
     return Replay(Path(root), replay_cfg, encoder, segmenter, max_delta_m, seed=cfg.seed)
 
