@@ -219,17 +219,19 @@ def test_kill_9_during_an_insert_and_during_the_manifest_update_loses_no_acked_c
             harness.spin_until(client.service_is_ready, 60.0, "replay_node's ~/insert")
             return proc, client
 
-        def call(client, msg):
+        def call(proc, client, msg):
             """As an actor does: a deadline per call and a retry (the killed server's endpoints may still be in the
             graph for a moment, so a first request can go nowhere); inserts are idempotent, so retrying is safe."""
-            for _ in range(4):
+            for _ in range(6):
                 future = client.call_async(InsertChunk.Request(chunk=msg))
                 try:
                     harness.spin_until(future.done, 10.0, "an insert reply")
                     return future.result()
                 except TimeoutError:
                     client.remove_pending_request(future)
-            pytest.fail("no reply to an insert after 4 tries")
+                    if not proc.alive():
+                        break
+            pytest.fail(f"no reply to an insert (node alive: {proc.alive()}); log:\n{proc.log_text()}")
 
         def kill_when_paused(proc, client, msg, point):
             future = client.call_async(InsertChunk.Request(chunk=msg))
@@ -241,23 +243,23 @@ def test_kill_9_during_an_insert_and_during_the_manifest_update_loses_no_acked_c
             peer.destroy_client(client)
 
         proc, client = start("stage:1")  # the second chunk's staging pauses with its temp file fsynced
-        res = call(client, chunk_msg(episode, 0))
+        res = call(proc, client, chunk_msg(episode, 0))
         assert res.ok and not res.duplicate
         acked[0] = res
         kill_when_paused(proc, client, chunk_msg(episode, 1), "stage")
 
         proc, client = start("manifest")  # the episode's commit pauses before the manifest's rename
         for i in (0, 1):  # the actor's retries: chunk 0 was acked (duplicate), chunk 1 was not
-            res = call(client, chunk_msg(episode, i))
+            res = call(proc, client, chunk_msg(episode, i))
             assert res.ok and res.duplicate == (i == 0), res.message
             acked[i] = res
         kill_when_paused(proc, client, chunk_msg(episode, 2), "manifest")
 
         proc, client = start(None)  # the complete staged episode is committed on open
-        res = call(client, chunk_msg(episode, 2))
+        res = call(proc, client, chunk_msg(episode, 2))
         assert res.ok and res.duplicate and (res.episodes, res.steps) == (1, 12), res.message
         for i in (0, 1):
-            again = call(client, chunk_msg(episode, i))
+            again = call(proc, client, chunk_msg(episode, i))
             assert again.ok and again.duplicate and (again.episodes, again.steps) == (1, 12)
         assert proc.stop() == 0
     finally:
