@@ -124,9 +124,9 @@ def _pretrain_mae(cfg, task: str, demos_dir: Path, out: Path) -> Path:
 def _mae_resolution(cfg, mae: str | None) -> int:
     """Image size the demos and the env must have: the given MAE's, else the one ``pretrain`` will train."""
     if mae:
-        from robohorizon_nodes.train.features import FrontEncoder  # noqa: PLC0415
+        from robohorizon_nodes.sense.front_encoder import FrontEncoder  # noqa: PLC0415
 
-        return FrontEncoder.from_run(mae).resolution
+        return FrontEncoder.from_spec(mae).resolution
     from robohorizon_nodes.config import load_section  # noqa: PLC0415
 
     return load_section("sense", preset=cfg.mae_preset).resolution
@@ -203,12 +203,12 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float
     from robohorizon_nodes.train import session  # noqa: PLC0415
     from robohorizon_nodes.train.collect import Collector  # noqa: PLC0415
     from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds  # noqa: PLC0415
-    from robohorizon_nodes.train.features import FrontEncoder  # noqa: PLC0415
+    from robohorizon_nodes.sense.front_encoder import FrontEncoder  # noqa: PLC0415
     from robohorizon_nodes.train.loop import TrainLoop  # noqa: PLC0415
     from robohorizon_nodes.train.metrics import MetricsLog  # noqa: PLC0415
     from robohorizon_nodes.train.rewards import with_program_rewards  # noqa: PLC0415
 
-    encoder = FrontEncoder.from_run(mae)
+    encoder = FrontEncoder.from_spec(mae)
     demo_states = session.load_demo_store(demos, args.task, with_images=False)
     check_disjoint(eval_seeds(cfg.eval_seed_base, cfg.final_eval_episodes), [d.seed for d in demo_states])
     recognize_cfg = load_section("recognize")
