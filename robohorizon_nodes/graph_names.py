@@ -19,6 +19,20 @@ POLICY_TOPIC = "policy"               # PolicyWeights, learner -> actors (latche
 RESET_SERVICE = "reset"                           # Reset, on the sim / playback driver
 GENERATE_REWARD_SERVICE = "~/generate"            # GenerateReward, on reward_node
 SEGMENT_KEYFRAMES_SERVICE = "~/segment"           # SegmentKeyframes, on keyframe_node
+INSERT_CHUNK_SERVICE = "~/insert"                 # InsertChunk, on replay_node
+SAMPLE_BATCH_SERVICE = "~/sample"                 # SampleBatch, on replay_node
+GET_WEIGHTS_SERVICE = "~/get_weights"             # GetWeights, on learner_node
+
+# The global nodes' names as the namespaced actor pairs (/robohorizon/pair<i>) reach them.
+REPLAY_INSERT = "/robohorizon/replay_node/insert"
+REPLAY_SAMPLE = "/robohorizon/replay_node/sample"
+LEARNER_GET_WEIGHTS = "/robohorizon/learner_node/get_weights"
+POLICY = "/robohorizon/policy"                    # PolicyWeights, RELIABLE + TRANSIENT_LOCAL, depth 1 (qos.LATCHED)
+
+
+def pair_namespace(index: int) -> str:
+    """Namespace of actor pair ``index`` (its sim_node, reward_node and actor_node)."""
+    return f"{DEFAULT_NAMESPACE}/pair{int(index)}"
 
 OBSERVATION_TYPE = "robohorizon_msgs/msg/MultiViewObservation"
 ACTION_TYPE = "robohorizon_msgs/msg/Action"

@@ -1,0 +1,83 @@
+"""An actor's way of getting finished episodes into replay_node without losing any (issue 11 item 3).
+
+    sender = ChunkSender(node, ChunkSpool(dir, max_bytes, max_chunks), actor_id="pair0", chunk_steps=100,
+                         deadline_s=10.0)
+    sender.ship(episode, episode_id)   # sliced into chunks, each spooled to disk (fsync) before any is sent
+    sender.pump()                      # from a timer: sends the oldest unacknowledged chunk, one at a time
+
+A chunk leaves the spool only when the replay acknowledged it (after its own fsync) or when the spool is full
+(oldest dropped, logged). A call that times out or finds no server is retried after a backoff; a refusal
+(``ok = false``) is retried ``max_refusals`` times (a rate limiter may refuse for a while), then the chunk is
+dropped with the replay's reason -- a malformed chunk would never be accepted. The spool holds serialized
+``EpisodeChunk`` messages, so a restarted actor re-sends exactly the bytes it spooled.
+"""
+
+from __future__ import annotations
+
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message, serialize_message
+
+from robohorizon_msgs.msg import EpisodeChunk
+from robohorizon_msgs.srv import InsertChunk
+from robohorizon_nodes import graph_names
+from robohorizon_nodes.graph.chunk_spool import ChunkSpool
+from robohorizon_nodes.graph.episode_recorder import chunk_slices
+from robohorizon_nodes.ros.convert import episode_to_chunk
+from robohorizon_nodes.ros.service_call import DeadlineCall
+
+
+class ChunkSender:
+    def __init__(self, node: Node, spool: ChunkSpool, actor_id: str, chunk_steps: int, deadline_s: float,
+                 max_refusals: int = 3, service: str = graph_names.REPLAY_INSERT):
+        self.node, self.spool, self.actor_id, self.chunk_steps = node, spool, actor_id, int(chunk_steps)
+        self.max_refusals = int(max_refusals)
+        self.insert = DeadlineCall(node, InsertChunk, service, deadline_s)
+        self._in_flight: str | None = None
+        self._refusals: dict[str, int] = {}
+        self.acked = self.refused = 0
+        self.replay_episodes = self.replay_steps = 0   # what the replay reported with the last ack
+        for problem in spool.problems:
+            node.get_logger().warning(f"spool: {problem}")
+        if len(spool):
+            node.get_logger().info(f"spool: {len(spool)} chunks ({spool.bytes_used / 1e6:.1f} MB) from an earlier "
+                                   f"run not yet acknowledged; re-sending them")
+
+    def ship(self, episode, episode_id: int) -> None:
+        parts = chunk_slices(episode, self.chunk_steps)
+        for i, part in enumerate(parts):
+            msg = episode_to_chunk(part, actor_id=self.actor_id, episode_id=episode_id, chunk_index=i,
+                                   last_chunk=i == len(parts) - 1)
+            dropped = self.spool.put(f"{self.actor_id}/{episode_id}/{i}", serialize_message(msg))
+            if dropped:
+                self.node.get_logger().warning(f"spool full ({len(self.spool)} chunks, {self.spool.bytes_used} "
+                                               f"bytes): dropped the oldest unacknowledged chunks {dropped}")
+
+    def pump(self) -> None:
+        response = self.insert.poll()
+        if response is not None:
+            key, self._in_flight = self._in_flight, None
+            if response.ok:
+                self.spool.ack(key)
+                self._refusals.pop(key, None)
+                self.acked += 1
+                self.replay_episodes, self.replay_steps = int(response.episodes), int(response.steps)
+            else:
+                self._refusals[key] = self._refusals.get(key, 0) + 1
+                if self._refusals[key] >= self.max_refusals:
+                    self.node.get_logger().error(f"replay refused chunk {key} {self.max_refusals} times "
+                                                 f"({response.message}); dropped")
+                    self.spool.ack(key)
+                    self._refusals.pop(key)
+                    self.refused += 1
+                else:
+                    self.insert.fail(f"refused {key}: {response.message}")
+        elif self.insert.idle:
+            self._in_flight = None  # timed out: the same chunk goes again after the backoff
+        if self.insert.idle and self.insert.ready() and len(self.spool):
+            key = self.spool.pending()[0]
+            msg = deserialize_message(self.spool.read(key), EpisodeChunk)
+            if self.insert.send(InsertChunk.Request(chunk=msg)):
+                self._in_flight = key
+
+    def close(self) -> None:
+        self.insert.cancel()

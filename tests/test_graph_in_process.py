@@ -1,0 +1,44 @@
+"""The actor/learner graph in one process (issue 11, "Must show"): sim + reward + actor + replay + learner nodes on
+one executor, tiny agent preset, a few hundred env steps. The actor's policy version increases, the replay holds
+the actor's episodes, the learner's update count advances past its demo-only pretraining."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+import torch
+
+from tests.graph_fixtures import ReplayService, make_learner, make_pair, open_replay
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    torch.set_num_threads(1)
+
+
+def test_graph_steps_inserts_trains_and_swaps_weights(ros, tmp_path):
+    replay = open_replay(tmp_path / "replay", demos=1)
+    ros.add(ReplayService(replay, context=ros.context))
+    learner = make_learner(ros, tmp_path)
+    _, _, actor = make_pair(ros, 0, tmp_path)
+    versions_seen = []
+    t0 = time.monotonic()
+
+    def progressed():
+        if not versions_seen or versions_seen[-1] != actor.weights.version:
+            versions_seen.append(actor.weights.version)
+        return actor.counts["steps"] >= 300 and len(replay) - 1 >= 10
+
+    ros.spin_until(progressed, timeout_s=600, what="300 env steps and 10 actor episodes in the replay")
+    elapsed = time.monotonic() - t0
+    online = [e for e in replay.episodes if e["pool"] == "online"]
+    print(f"{actor.counts} in {elapsed:.0f} s; learner {learner.calls} updates, versions {versions_seen}; "
+          f"replay {len(online)} online episodes, {replay.num_steps('online')} steps")
+    assert actor.counts["rejected_observations"] == 0 and actor.counts["no_rewards"] == 0
+    assert len(online) >= 10 and all(e["length"] == 21 for e in online)   # 20 actions + the first observation
+    assert {tuple(__import__("json").loads(e["key"]))[0] for e in online} == {"pair0"}
+    assert learner.calls > learner.schedule.pretrain_updates + 10
+    assert learner.calls <= learner.schedule.pretrain_updates + learner.env_steps // 4 + 1  # the ratio holds
+    assert len([v for v in versions_seen if v > 0]) >= 3 and versions_seen == sorted(versions_seen)
+    assert actor.sender.acked >= 3 * len(online) and len(actor.sender.spool) <= 3   # 21 steps = 3 chunks of 8
