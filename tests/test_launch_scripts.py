@@ -31,6 +31,14 @@ EXPECTED: dict[str, tuple[list[str], set[str], set[str]]] = {
     "keyframe_node.sh": ([], set(), {"/robohorizon/keyframe_node/segment"}),
     # the recorder subscribes only to topics that exist; its own parameter services show it is up
     "recorder_node.sh": (["-p", "output:={tmp}/rec.mcap"], set(), {"/robohorizon/recorder_node/list_parameters"}),
+    # no driver: the actor waits for one, its lock-step and weights topics already up
+    "actor_node.sh": (["-p", "mae_run:=random:0", "-p", "run_dir:={tmp}/actors", "-p", "sim.resolution:=32",
+                       "-p", "preset:=tiny"],
+                      {"/robohorizon/observation", "/robohorizon/action", "/robohorizon/reward", "/robohorizon/policy"},
+                      {"/robohorizon/actor_node/list_parameters"}),
+    # no replay: the learner waits for batches, its weights topic and fallback service already up
+    "learner_node.sh": (["-p", "run_dir:={tmp}/learner", "-p", "preset:=tiny"], {"/robohorizon/policy"},
+                        {"/robohorizon/learner_node/get_weights"}),
 }
 
 START_TIMEOUT_S = 90.0  # pybullet + torch imports on a loaded 2-core machine

@@ -82,7 +82,7 @@ class ActorNode(Node):
         self.last_action, self.last_action_t, self.resends, self.finish_by = None, 0.0, 0, 0.0
         self.next_weights_poll = 0.0
         self.counts = {"episodes": 0, "steps": 0, "rejected_observations": 0, "abandoned": 0, "no_rewards": 0}
-        self.returns: list[float] = []
+        self.returns: deque[float] = deque(maxlen=100)   # recent episode returns (bounded)
         self.early_rewards: deque[StepReward] = deque(maxlen=16)
 
         self.action_pub = self.create_publisher(Action, graph_names.ACTION_TOPIC, qos.LOCKSTEP)

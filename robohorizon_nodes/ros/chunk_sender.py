@@ -44,13 +44,14 @@ class ChunkSender:
 
     def ship(self, episode, episode_id: int) -> None:
         parts = chunk_slices(episode, self.chunk_steps)
+        dropped = []
         for i, part in enumerate(parts):
             msg = episode_to_chunk(part, actor_id=self.actor_id, episode_id=episode_id, chunk_index=i,
                                    last_chunk=i == len(parts) - 1)
-            dropped = self.spool.put(f"{self.actor_id}/{episode_id}/{i}", serialize_message(msg))
-            if dropped:
-                self.node.get_logger().warning(f"spool full ({len(self.spool)} chunks, {self.spool.bytes_used} "
-                                               f"bytes): dropped the oldest unacknowledged chunks {dropped}")
+            dropped += self.spool.put(f"{self.actor_id}/{episode_id}/{i}", serialize_message(msg))
+        if dropped:
+            self.node.get_logger().warning(f"spool full ({len(self.spool)} chunks, {self.spool.bytes_used} bytes): "
+                                           f"dropped the oldest unacknowledged chunks {dropped}")
 
     def pump(self) -> None:
         response = self.insert.poll()

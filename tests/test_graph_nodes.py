@@ -1,0 +1,162 @@
+"""actor_node and learner_node in-process, one failure at a time: corrupted or foreign weights ignored (and the
+get_weights fallback used), an observation with wrong image sizes rejected while the actor keeps serving, the
+replay gone (the actor keeps stepping into a bounded spool, a restarted actor re-sends it, both catch up when the
+replay returns), and a learner killed and restarted (resumes its checkpoint, versions keep increasing)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+import torch
+from rclpy.node import Node
+
+from robohorizon_msgs.msg import MultiViewObservation, PolicyWeights
+from robohorizon_msgs.srv import GetWeights, Reset
+from robohorizon_nodes import graph_names
+from robohorizon_nodes.data.episode import VIEW_NAMES
+from robohorizon_nodes.graph.policy_bundle import bundle_fields
+from robohorizon_nodes.ros import convert, qos
+from tests.graph_fixtures import RESOLUTION, ReplayService, expert_demo, make_learner, make_pair, open_replay, params
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    torch.set_num_threads(1)
+
+
+def tiny_bundle(version: int, **cfg_changes) -> PolicyWeights:
+    import robohorizon_nodes.act.config  # noqa: F401
+    from robohorizon_nodes.act.learner import Learner
+    from robohorizon_nodes.config import load_section
+
+    cfg = dataclasses.replace(load_section("agent", preset="tiny"), **cfg_changes)
+    learner = Learner(cfg, (4, 128), seed=version)
+    return convert.fill_message(PolicyWeights(), bundle_fields(learner.export_policy(), version, cfg))
+
+
+def kill(ros, node) -> None:
+    """Remove ``node`` as a crash would: no close(), so nothing is flushed or checkpointed on the way out."""
+    ros.nodes.remove(node)
+    ros.executor.remove_node(node)
+    node.destroy_node()
+
+
+def rss_mb() -> float:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * 4096 / 1e6
+
+
+def test_corrupted_or_foreign_weights_are_ignored_and_get_weights_is_the_fallback(ros, tmp_path):
+    _, _, actor = make_pair(ros, 0, tmp_path, mode="eval")
+    peer = ros.add(Node("weights_peer", namespace="/robohorizon", context=ros.context))
+    pub = peer.create_publisher(PolicyWeights, graph_names.POLICY, qos.LATCHED)
+    corrupted = tiny_bundle(5)
+    corrupted.sha256 = "0" * 64
+    pub.publish(corrupted)
+    ros.spin_until(lambda: actor.weights.ignored >= 1, timeout_s=30, what="the corrupted weights refused")
+    pub.publish(tiny_bundle(6, deter=64))                                   # another agent config
+    ros.spin_until(lambda: actor.weights.ignored >= 2, timeout_s=30, what="the foreign weights refused")
+    first = actor.counts["episodes"]
+    ros.spin_until(lambda: actor.counts["episodes"] >= first + 1, timeout_s=60, what="an episode on old weights")
+    assert actor.weights.version == 0 and actor.pending is None
+
+    good = tiny_bundle(7)                           # offered only by the get_weights service
+    peer.create_service(GetWeights, graph_names.LEARNER_GET_WEIGHTS,
+                        lambda req, res: setattr(res, "ok", req.min_version <= 7) or
+                        setattr(res, "weights", good) or res)
+    ros.spin_until(lambda: actor.weights.version == 7, timeout_s=60, what="weights 7 from get_weights")
+    assert actor.counts["episodes"] >= first + 1 and actor.counts["rejected_observations"] == 0
+
+
+def test_an_observation_with_wrong_image_sizes_is_rejected_and_the_actor_keeps_serving(ros, tmp_path):
+    from robohorizon_nodes.nodes.actor_node import ActorNode
+
+    demo = expert_demo(0)
+    ns = graph_names.pair_namespace(3)
+    peer = ros.add(Node("fake_driver", namespace=ns, context=ros.context))
+    obs_pub = peer.create_publisher(MultiViewObservation, graph_names.OBSERVATION_TOPIC, qos.LOCKSTEP)
+    actions = []
+    peer.create_subscription(convert.Action, graph_names.ACTION_TOPIC, actions.append, qos.LOCKSTEP)
+    resets = []
+
+    def on_reset(request, response):
+        resets.append(request.seed)
+        px = RESOLUTION // 2 if len(resets) == 1 else RESOLUTION     # the first episode comes at the wrong size
+        response.ok = True
+        response.observation = convert.observation_to_msg(
+            images={v: demo.images[0, i, :px, :px] for i, v in enumerate(VIEW_NAMES)},
+            joint_names=[f"j{i}" for i in range(demo.joint_pos.shape[1])], joint_pos=demo.joint_pos[0],
+            joint_vel=demo.joint_vel[0], gripper_opening_m=float(demo.gripper_opening_m[0]), gripper_open=True,
+            state=demo.state_dict(0), episode_id=len(resets), step_id=0, task=demo.task)
+        obs_pub.publish(response.observation)
+        return response
+
+    peer.create_service(Reset, graph_names.RESET_SERVICE, on_reset)
+    actor = ros.add(ActorNode(context=ros.context, namespace=ns, parameter_overrides=params(
+        mae_run="random:0", run_dir=str(tmp_path / "actors"), preset="tiny", mode="eval",
+        step_timeout_s=0.2, **{"sim.resolution": RESOLUTION})))
+    ros.spin_until(lambda: len(actions) >= 1, timeout_s=60, what="an action for the second, well-sized reset")
+    assert actor.counts["rejected_observations"] == 1 and len(resets) == 2 and actions[0].episode_id == 2
+    assert actor.counts["abandoned"] == 1                                  # the bad episode, not the node
+
+
+def test_replay_gone_actor_spools_boundedly_restarts_and_catches_up(ros, tmp_path):
+    sim, _, actor = make_pair(ros, 0, tmp_path, spool_max_chunks=9, service_deadline_s=1.0)
+    ros.spin_until(lambda: actor.counts["episodes"] >= 4, timeout_s=120, what="4 episodes with no replay")
+    rss_start = rss_mb()
+    ros.spin_until(lambda: actor.counts["episodes"] >= 16, timeout_s=300, what="12 more episodes with no replay")
+    growth = rss_mb() - rss_start
+    spool = actor.sender.spool
+    print(f"replay gone: {actor.counts}, spool {len(spool)} chunks {spool.bytes_used / 1e6:.2f} MB, "
+          f"dropped {spool.dropped_total}, RSS growth over 12 episodes {growth:.1f} MB")
+    assert len(spool) <= 9 and spool.dropped_total >= 3 * 16 - 9 - 3
+    assert growth < 3.0   # measured 0.0-0.1 MB; keeping each episode and its chunks in memory (planted): 6.6 MB
+    assert actor.sender.insert.backoff.failures > 0
+
+    kill(ros, actor)                                                       # the actor crashes as well
+    actor = make_pair_actor_again(ros, tmp_path)
+    waiting = set(actor.sender.spool.pending())
+    assert len(waiting) >= 6                                                # re-read from disk
+    replay = open_replay(tmp_path / "replay", demos=0)
+    ros.add(ReplayService(replay, context=ros.context))
+    ros.spin_until(lambda: not waiting & set(actor.sender.spool.pending()), timeout_s=60,
+                   what="the spooled chunks acknowledged")
+    keys = {tuple(json.loads(e["key"])) for e in replay.episodes}
+    spooled_episodes = {("pair0", int(k.split("/")[1])) for k in waiting}
+    complete = {e for e in spooled_episodes if all(f"pair0/{e[1]}/{i}" in waiting for i in range(3))}
+    assert complete <= keys and len(complete) >= 2
+    ids_before = max(e[1] for e in spooled_episodes)
+    ros.spin_until(lambda: len(replay) > len(keys), timeout_s=60, what="a new episode from the restarted actor")
+    newest = max(tuple(json.loads(e["key"]))[1] for e in replay.episodes)
+    assert newest > ids_before                                              # episode ids never reused
+
+
+def make_pair_actor_again(ros, tmp_path):
+    from robohorizon_nodes.nodes.actor_node import ActorNode
+
+    return ros.add(ActorNode(context=ros.context, namespace=graph_names.pair_namespace(0), parameter_overrides=params(
+        mae_run="random:0", run_dir=str(tmp_path / "actors"), task="phone_on_base", preset="tiny",
+        chunk_steps=8, spool_max_chunks=9, service_deadline_s=1.0, **{"sim.resolution": RESOLUTION})))
+
+
+def test_a_killed_learner_resumes_from_its_checkpoint_and_versions_keep_increasing(ros, tmp_path):
+    replay = open_replay(tmp_path / "replay", demos=1)
+    ros.add(ReplayService(replay, context=ros.context))
+    learner = make_learner(ros, tmp_path, **{"train.pretrain_updates": 40, "train.checkpoint_every": 8,
+                                             "train.policy_sync_every": 3})
+    ros.spin_until(lambda: learner.calls >= 20, timeout_s=120, what="20 demo-only updates")
+    published, calls = learner.versions.value, learner.calls
+    kill(ros, learner)
+    checkpointed = torch.load(tmp_path / "learner" / "learner.pt", weights_only=False)
+    assert 8 <= checkpointed["updates"] <= calls and checkpointed["updates"] % 8 == 0
+
+    again = make_learner(ros, tmp_path, **{"train.pretrain_updates": 40, "train.checkpoint_every": 8,
+                                           "train.policy_sync_every": 3})
+    assert again.calls == checkpointed["updates"] and again.latest.version == published + 1
+    got = []
+    peer = ros.add(Node("late_actor", namespace="/robohorizon", context=ros.context))
+    peer.create_subscription(PolicyWeights, graph_names.POLICY, lambda m: got.append(m.version), qos.LATCHED)
+    ros.spin_until(lambda: again.calls >= calls + 6 and len(got) >= 2, timeout_s=120, what="updates after resume")
+    assert got[0] > published and got == sorted(set(got))
