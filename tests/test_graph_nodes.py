@@ -147,7 +147,7 @@ def test_a_killed_learner_resumes_from_its_checkpoint_and_versions_keep_increasi
     learner = make_learner(ros, tmp_path, **{"train.pretrain_updates": 40, "train.checkpoint_every": 8,
                                              "train.policy_sync_every": 3})
     ros.spin_until(lambda: learner.calls >= 20, timeout_s=120, what="20 demo-only updates")
-    published, calls = learner.versions.value, learner.calls
+    published, calls = learner.latest.version, learner.calls
     kill(ros, learner)
     checkpointed = torch.load(tmp_path / "learner" / "learner.pt", weights_only=False)
     assert 8 <= checkpointed["updates"] <= calls and checkpointed["updates"] % 8 == 0
