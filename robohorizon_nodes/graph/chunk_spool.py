@@ -23,7 +23,7 @@ import json
 import os
 from pathlib import Path
 
-from robohorizon_nodes.train.atomic import atomic_write_bytes
+from robohorizon_nodes.data.atomic import atomic_write
 
 MAGIC = b"RHSPOOL1\n"
 
@@ -107,7 +107,7 @@ class ChunkSpool:
         self.dropped_total += len(dropped)
         header = json.dumps({"key": key, "size": len(payload), "sha256": hashlib.sha256(payload).hexdigest()})
         seq = self._next_seq
-        atomic_write_bytes(self._path(seq), MAGIC + header.encode() + b"\n" + payload)
+        atomic_write(self._path(seq), lambda f: f.write(MAGIC + header.encode() + b"\n" + payload))
         self._next_seq += 1
         self._entries[key] = (seq, len(payload))
         self.bytes_used += len(payload)

@@ -12,7 +12,7 @@ import json
 import os
 from pathlib import Path
 
-from robohorizon_nodes.train.atomic import atomic_write_json
+from robohorizon_nodes.data.atomic import atomic_write
 
 
 class DurableCounter:
@@ -23,12 +23,15 @@ class DurableCounter:
 
     def next(self) -> int:
         """value + 1, on disk before the caller can use it."""
-        atomic_write_json(self.path, {"value": self.value + 1})
+        self._write(self.value + 1)
         self.value += 1
         return self.value
 
     def advance_to(self, floor: int) -> None:
         """Make the next value > ``floor`` (e.g. a version seen from an earlier learner without this file)."""
         if floor > self.value:
-            atomic_write_json(self.path, {"value": int(floor)})
+            self._write(int(floor))
             self.value = int(floor)
+
+    def _write(self, value: int) -> None:
+        atomic_write(self.path, lambda f: f.write(json.dumps({"value": value}).encode()))

@@ -27,7 +27,8 @@ from rclpy.node import Node
 from robohorizon_msgs.msg import PolicyWeights
 from robohorizon_msgs.srv import GetWeights, SampleBatch
 from robohorizon_nodes import graph_names
-from robohorizon_nodes.act.learner import Learner, atomic_torch_save
+from robohorizon_nodes.act.learner import Learner
+from robohorizon_nodes.data.atomic import atomic_torch_save
 from robohorizon_nodes.graph.durable_counter import DurableCounter
 from robohorizon_nodes.graph.policy_bundle import bundle_fields
 from robohorizon_nodes.graph.update_schedule import UpdateSchedule
