@@ -19,8 +19,9 @@ POLICY_TOPIC = "policy"               # PolicyWeights, learner -> actors (latche
 RESET_SERVICE = "reset"                           # Reset, on the sim / playback driver
 GENERATE_REWARD_SERVICE = "~/generate"            # GenerateReward, on reward_node
 SEGMENT_KEYFRAMES_SERVICE = "~/segment"           # SegmentKeyframes, on keyframe_node
-INSERT_CHUNK_SERVICE = "~/insert"                 # InsertChunk, on replay_node
-SAMPLE_BATCH_SERVICE = "~/sample"                 # SampleBatch, on replay_node
+REPLAY_INSERT_SERVICE = "~/insert"                # InsertChunk, on replay_node (/robohorizon/replay_node/insert)
+REPLAY_SAMPLE_SERVICE = "~/sample"                # SampleBatch, on replay_node (/robohorizon/replay_node/sample)
+REPLAY_STATS_SERVICE = "~/stats"                  # std_srvs/Trigger, on replay_node: counters as JSON
 GET_WEIGHTS_SERVICE = "~/get_weights"             # GetWeights, on learner_node
 
 # The global nodes' names as the namespaced actor pairs (/robohorizon/pair<i>) reach them.

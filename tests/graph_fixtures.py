@@ -1,28 +1,22 @@
 """Shared pieces of the actor/learner graph tests: one pair (sim_node + reward_node + actor_node) under
-/robohorizon/pair<i>, a learner_node, and a replay service.
+/robohorizon/pair<i>, a learner_node, and the real replay_node over a replay that already holds expert demos.
 
-``ReplayService`` is the stepping stone the brief allows until branch ``greplay``'s replay_node lands: ``~/insert``
-(chunks reassembled per (actor_id, episode_id), an episode inserted into the replay core once its last chunk and
-every earlier one are there; idempotent per chunk key) and ``~/sample`` over ``data/replay.Replay``.
+64 px: the test-only ``random:0`` encoder is the cpu sense preset's MAE (64 px, 16 tokens x 128).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 
-import numpy as np
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from robohorizon_msgs.srv import InsertChunk, SampleBatch
 from robohorizon_nodes import graph_names
-from robohorizon_nodes.ros.convert import chunk_to_episode
-from robohorizon_nodes.ros.sample_batch import batch_to_response
 
-RESOLUTION = 32          # 4 tokens x 128 from the random-init cpu MAE; renders fast
+RESOLUTION = 64
 ENCODER = "random:0"
 TASK = "phone_on_base"
+REPLAY_OVERRIDES = {"augmented_copies": 1, "capacity_steps": 100_000, "min_size_to_sample": 8,
+                    "stored_views": ["front"]}
 
 
 def params(**values) -> list[Parameter]:
@@ -39,57 +33,27 @@ def expert_demo(seed: int = 0):
         return rollout_expert(scene, TASK, seed)
 
 
-def open_replay(root, demos: int = 1):
-    import robohorizon_nodes.data.replay_config  # noqa: F401
-    import robohorizon_nodes.sense.config  # noqa: F401
+def fill_demos(root, demos: int) -> None:
+    """Expert demos into the replay at ``root`` with the replay core, as a run fills its demo pool first."""
     from robohorizon_nodes.config import load_section
     from robohorizon_nodes.data.replay import Replay
-    from robohorizon_nodes.graph.front_encoder import front_encoder
+    from robohorizon_nodes.sense.front_encoder import FrontEncoder
     from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
 
-    cfg = load_section("replay", preset="cpu", overrides={"resolution": RESOLUTION, "augmented_copies": 1,
-                                                          "capacity_steps": 100_000})
-    replay = Replay(root, cfg, front_encoder(ENCODER, RESOLUTION), KeyHorizonSegmenter.from_config(
-        load_section("sense")), max_delta_m=0.02)
+    encoder = FrontEncoder.from_spec(ENCODER)
+    replay = Replay(root, load_section("replay", preset="cpu", overrides=REPLAY_OVERRIDES), encoder,
+                    KeyHorizonSegmenter.from_config(encoder.sense_cfg), max_delta_m=0.02)
     for seed in range(demos):
         replay.insert(expert_demo(seed), demo=True, key=f"demo-{seed}")
-    return replay
 
 
-class ReplayService(Node):
-    def __init__(self, replay, **kwargs):
-        super().__init__("replay_node", namespace=graph_names.DEFAULT_NAMESPACE, **kwargs)
-        self.replay = replay
-        self.parts: dict[tuple[str, int], dict[int, object]] = {}
-        self.acked: set[tuple[str, int, int]] = set()
-        self.create_service(InsertChunk, graph_names.INSERT_CHUNK_SERVICE, self.on_insert)
-        self.create_service(SampleBatch, graph_names.SAMPLE_BATCH_SERVICE, self.on_sample)
+def make_replay(ros, tmp_path, demos: int = 1):
+    """branch greplay's replay_node at ``tmp_path/replay`` (``node.replay`` is its replay core)."""
+    from robohorizon_nodes.nodes.replay_node import ReplayNode
 
-    def on_insert(self, request, response):
-        chunk = request.chunk
-        key = (chunk.actor_id, int(chunk.episode_id), int(chunk.chunk_index))
-        response.duplicate = key in self.acked
-        parts = self.parts.setdefault(key[:2], {})
-        parts[key[2]] = (chunk_to_episode(chunk), chunk.last_chunk)
-        last = [i for i, (_, is_last) in parts.items() if is_last]
-        if last and all(i in parts for i in range(last[0] + 1)):
-            pieces = [parts[i][0] for i in range(last[0] + 1)]
-            whole = dataclasses.replace(pieces[0], **{k: np.concatenate([p.arrays()[k] for p in pieces])
-                                                      for k in pieces[0].arrays()})
-            self.replay.insert(whole, demo=False, key=key[:2])
-        self.acked.add(key)
-        response.ok = True
-        response.episodes, response.steps = len(self.replay), self.replay.num_steps()
-        return response
-
-    def on_sample(self, request, response):
-        try:
-            batch = self.replay.sample(request.batch_size or None, request.sequence_length or None,
-                                       clean=request.clean, demo_only=request.demo_only)
-        except RuntimeError as exc:
-            response.ok, response.message = False, str(exc)
-            return response
-        return batch_to_response(batch, response, replay_steps=self.replay.num_steps("online"))
+    fill_demos(tmp_path / "replay", demos)
+    return ros.add(ReplayNode(context=ros.context, parameter_overrides=params(
+        root=str(tmp_path / "replay"), mae_run=ENCODER, stats_period_s=0.0, **REPLAY_OVERRIDES)))
 
 
 def make_pair(ros, index: int, tmp_path, **actor_params):

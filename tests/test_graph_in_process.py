@@ -9,7 +9,7 @@ import time
 import pytest
 import torch
 
-from tests.graph_fixtures import ReplayService, make_learner, make_pair, open_replay
+from tests.graph_fixtures import make_learner, make_pair, make_replay
 
 
 @pytest.fixture(autouse=True)
@@ -18,8 +18,7 @@ def one_thread():
 
 
 def test_graph_steps_inserts_trains_and_swaps_weights(ros, tmp_path):
-    replay = open_replay(tmp_path / "replay", demos=1)
-    ros.add(ReplayService(replay, context=ros.context))
+    replay = make_replay(ros, tmp_path, demos=1).replay
     learner = make_learner(ros, tmp_path)
     _, _, actor = make_pair(ros, 0, tmp_path)
     versions_seen = []

@@ -18,7 +18,7 @@ from robohorizon_nodes import graph_names
 from robohorizon_nodes.data.episode import VIEW_NAMES
 from robohorizon_nodes.graph.policy_bundle import bundle_fields
 from robohorizon_nodes.ros import convert, qos
-from tests.graph_fixtures import RESOLUTION, ReplayService, expert_demo, make_learner, make_pair, open_replay, params
+from tests.graph_fixtures import RESOLUTION, expert_demo, make_learner, make_pair, make_replay, params
 
 
 @pytest.fixture(autouse=True)
@@ -32,7 +32,7 @@ def tiny_bundle(version: int, **cfg_changes) -> PolicyWeights:
     from robohorizon_nodes.config import load_section
 
     cfg = dataclasses.replace(load_section("agent", preset="tiny"), **cfg_changes)
-    learner = Learner(cfg, (4, 128), seed=version)
+    learner = Learner(cfg, (16, 128), seed=version)   # the random:0 encoder at 64 px
     return convert.fill_message(PolicyWeights(), bundle_fields(learner.export_policy(), version, cfg))
 
 
@@ -119,8 +119,7 @@ def test_replay_gone_actor_spools_boundedly_restarts_and_catches_up(ros, tmp_pat
     actor = make_pair_actor_again(ros, tmp_path)
     waiting = set(actor.sender.spool.pending())
     assert len(waiting) >= 6                                                # re-read from disk
-    replay = open_replay(tmp_path / "replay", demos=0)
-    ros.add(ReplayService(replay, context=ros.context))
+    replay = make_replay(ros, tmp_path, demos=0).replay
     ros.spin_until(lambda: not waiting & set(actor.sender.spool.pending()), timeout_s=60,
                    what="the spooled chunks acknowledged")
     keys = {tuple(json.loads(e["key"])) for e in replay.episodes}
@@ -142,8 +141,7 @@ def make_pair_actor_again(ros, tmp_path):
 
 
 def test_a_killed_learner_resumes_from_its_checkpoint_and_versions_keep_increasing(ros, tmp_path):
-    replay = open_replay(tmp_path / "replay", demos=1)
-    ros.add(ReplayService(replay, context=ros.context))
+    make_replay(ros, tmp_path, demos=1)
     learner = make_learner(ros, tmp_path, **{"train.pretrain_updates": 40, "train.checkpoint_every": 8,
                                              "train.policy_sync_every": 3})
     ros.spin_until(lambda: learner.calls >= 20, timeout_s=120, what="20 demo-only updates")

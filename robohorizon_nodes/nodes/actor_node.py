@@ -34,16 +34,17 @@ from rclpy.node import Node
 from robohorizon_msgs.msg import Action, MultiViewObservation, PolicyWeights, StepReward
 from robohorizon_msgs.srv import GetWeights, Reset
 from robohorizon_nodes import graph_names
+from robohorizon_nodes.config import ConfigError
 from robohorizon_nodes.graph.chunk_spool import ChunkSpool
 from robohorizon_nodes.graph.durable_counter import DurableCounter
 from robohorizon_nodes.graph.episode_recorder import EpisodeRecorder
-from robohorizon_nodes.graph.front_encoder import front_encoder
 from robohorizon_nodes.graph.policy_bundle import WeightsCheck, policy_bundle
 from robohorizon_nodes.ros import convert, qos
 from robohorizon_nodes.ros.chunk_sender import ChunkSender
 from robohorizon_nodes.ros.node_main import run_node
 from robohorizon_nodes.ros.params import declare_node_parameters, declare_section
 from robohorizon_nodes.ros.service_call import DeadlineCall
+from robohorizon_nodes.sense.front_encoder import FrontEncoder
 
 PARAMETERS = {"actor_id": "", "mode": "train", "task": "phone_on_base", "mae_run": "", "run_dir": "runs/actors",
               "chunk_steps": 100, "spool_max_bytes": 1 << 30, "spool_max_chunks": 10_000, "seed_base": 1_000_000,
@@ -67,8 +68,12 @@ class ActorNode(Node):
             torch.set_num_threads(p["threads"])
         self.actor_id = p["actor_id"] or self.get_namespace().rstrip("/").rsplit("/", 1)[-1] or "actor"
         self.explore = p["mode"] == "train"
-        self.encoder = front_encoder(p["mae_run"], self.sim_cfg.resolution)
-        self.policy = Policy(self.agent_cfg, self.encoder.feat_shape, self.sim_cfg.max_delta_m, seed=p["policy_seed"])
+        self.encoder = FrontEncoder.from_spec(p["mae_run"])
+        if self.encoder.resolution != self.sim_cfg.resolution:
+            raise ConfigError(f"actor_node: mae_run {p['mae_run']} encodes {self.encoder.resolution} px, the driver "
+                              f"sends sim.resolution {self.sim_cfg.resolution}")
+        feat_shape = self.encoder(np.zeros((1, self.encoder.resolution, self.encoder.resolution, 3), np.uint8)).shape
+        self.policy = Policy(self.agent_cfg, feat_shape[1:], self.sim_cfg.max_delta_m, seed=p["policy_seed"])
         self.weights = WeightsCheck(self.agent_cfg)
         self.pending: PolicyWeights | None = None
         home = Path(p["run_dir"]) / self.actor_id
@@ -92,7 +97,7 @@ class ActorNode(Node):
         self.create_subscription(PolicyWeights, graph_names.POLICY, self.on_weights, qos.LATCHED)
         self.create_timer(0.01, self.tick)
         self.get_logger().info(f"actor_node {self.actor_id} ready: mode={p['mode']} mae_run={p['mae_run']} "
-                               f"feat {self.encoder.feat_shape}, waiting for the driver's reset service")
+                               f"feat {feat_shape[1:]}, waiting for the driver's reset service")
 
     # ---- weights ---------------------------------------------------------------------------------------------
     def on_weights(self, msg: PolicyWeights) -> None:
@@ -145,8 +150,8 @@ class ActorNode(Node):
         elif self.state == "step" and now - self.last_action_t > self.p["step_timeout_s"]:
             self.resends += 1
             if self.resends > 3 or self.last_action is None:  # the driver is gone: start over once it answers reset again
-                self.get_logger().warning(f"no observation for {self.resends - 1} resent actions; abandoning "
-                                          f"episode {self.rec.episode_id}")
+                self.get_logger().warning(f"no usable observation after {self.resends - 1} resent actions; "
+                                          f"abandoning episode {self.rec.episode_id}")
                 self.counts["abandoned"] += 1
                 self.state = "reset"
             else:  # a lost action or a lost observation: the driver answers a repeat with the current one

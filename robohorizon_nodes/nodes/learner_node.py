@@ -2,8 +2,11 @@
 
 Loop (a 5 ms timer; nothing blocks): one ``~/sample`` request is always in flight while the learner updates on the
 previous batch (prefetch); demo-only batches for the first ``train.pretrain_updates`` updates, then one update per
-``train.train_ratio`` env steps, env steps being the ``replay_steps`` of the latest reply (a batch that arrives
-early waits, and a fresh one is asked for every ``wait_poll_s``). Every ``train.policy_sync_every`` updates it
+``train.train_ratio`` env steps, env steps being the growth of the replies' ``replay_steps`` since this learner's
+first reply (that one counts the demos; the base is checkpointed; a batch that arrives early waits, and a fresh one
+is asked for every ``wait_poll_s``). Limitation: replay_node's ``replay_steps`` counts stored steps, so once the
+replay evicts at capacity env steps stop growing here and so do updates -- a monotonic "online steps inserted"
+count in SampleBatch would fix it (msgs change: the lead's call). Every ``train.policy_sync_every`` updates it
 publishes ``PolicyWeights`` on ``/robohorizon/policy`` (RELIABLE + TRANSIENT_LOCAL, depth 1; version from a durable
 counter, so strictly increasing across restarts) and serves the latest through ``~/get_weights``. Every
 ``train.checkpoint_every`` updates (and on shutdown) it writes ``run_dir/learner.pt`` atomically (model,
@@ -60,6 +63,7 @@ class LearnerNode(Node):
         self.versions = DurableCounter(self.run_dir / "policy_version.json")
         self.learner: Learner | None = None
         self.env_steps = 0
+        self.replay_steps_base: int | None = None   # replay_steps of the first reply (counters, checkpointed)
         self.batch = None                # the prefetched batch waiting for its update
         self.last_reply_t = 0.0
         self.latest: PolicyWeights | None = None
@@ -71,7 +75,8 @@ class LearnerNode(Node):
         self.create_service(GetWeights, graph_names.GET_WEIGHTS_SERVICE, self.on_get_weights)
         if (self.run_dir / CHECKPOINT).is_file():
             self.learner = Learner.load(self.run_dir / CHECKPOINT)
-            self.env_steps = int(torch.load(self.run_dir / CHECKPOINT, weights_only=False)["graph"]["env_steps"])
+            counters = torch.load(self.run_dir / CHECKPOINT, weights_only=False)["graph"]
+            self.env_steps, self.replay_steps_base = int(counters["env_steps"]), counters["replay_steps_base"]
             self._last_checkpoint = self.calls
             self.get_logger().info(f"resumed {self.run_dir / CHECKPOINT}: {self.calls} updates, env steps "
                                    f"{self.env_steps}, last version {self.versions.value}")
@@ -98,7 +103,10 @@ class LearnerNode(Node):
             self.last_reply_t = now
             if response.ok:
                 try:
-                    self.batch, self.env_steps = response_to_batch(response)
+                    self.batch, replay_steps = response_to_batch(response)
+                    if self.replay_steps_base is None:  # the demos (and whatever came before this learner)
+                        self.replay_steps_base = replay_steps
+                    self.env_steps = max(self.env_steps, replay_steps - self.replay_steps_base)
                 except ValueError as exc:
                     self.sample.fail(f"malformed batch: {exc}")
             else:
@@ -146,7 +154,8 @@ class LearnerNode(Node):
         if self.learner is None:
             return
         state = self.learner.state_dict()
-        state["graph"] = {"env_steps": self.env_steps, "version": self.versions.value}
+        state["graph"] = {"env_steps": self.env_steps, "replay_steps_base": self.replay_steps_base,
+                          "version": self.versions.value}
         atomic_torch_save(state, self.run_dir / CHECKPOINT)
         self._last_checkpoint = self.calls
 
