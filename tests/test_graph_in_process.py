@@ -4,6 +4,7 @@ the actor's episodes, the learner's update count advances past its demo-only pre
 
 from __future__ import annotations
 
+import json
 import time
 
 import pytest
@@ -36,8 +37,22 @@ def test_graph_steps_inserts_trains_and_swaps_weights(ros, tmp_path):
           f"replay {len(online)} online episodes, {replay.num_steps('online')} steps")
     assert actor.counts["rejected_observations"] == 0 and actor.counts["no_rewards"] == 0
     assert len(online) >= 10 and all(e["length"] == 21 for e in online)   # 20 actions + the first observation
-    assert {tuple(__import__("json").loads(e["key"]))[0] for e in online} == {"pair0"}
+    assert {json.loads(e["key"])[0] for e in online} == {"pair0"}
     assert learner.calls > learner.schedule.pretrain_updates + 10
     assert learner.calls <= learner.schedule.pretrain_updates + learner.env_steps // 4 + 1  # the ratio holds
     assert len([v for v in versions_seen if v > 0]) >= 3 and versions_seen == sorted(versions_seen)
     assert actor.sender.acked >= 3 * len(online) and len(actor.sender.spool) <= 3   # 21 steps = 3 chunks of 8
+
+
+def test_two_actor_pairs_fill_one_replay_under_their_own_namespaces(ros, tmp_path):
+    replay = make_replay(ros, tmp_path, demos=1).replay
+    make_learner(ros, tmp_path)
+    actors = [make_pair(ros, i, tmp_path, seed_base=1_000_000 * (i + 1))[2] for i in range(2)]
+    ros.spin_until(lambda: all(a.counts["episodes"] >= 3 for a in actors) and len(replay) >= 7, timeout_s=300,
+                   what="3 episodes from each pair in the replay")
+    by_actor = {}
+    for entry in replay.episodes:
+        if entry["pool"] == "online":
+            by_actor.setdefault(json.loads(entry["key"])[0], []).append(entry["seed"])
+    assert set(by_actor) == {"pair0", "pair1"} and all(len(s) >= 3 for s in by_actor.values())
+    assert min(by_actor["pair1"]) >= 2_000_000 > max(by_actor["pair0"])   # each pair stepped its own sim

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import time
 
 import pytest
 import torch
@@ -158,3 +159,26 @@ def test_a_killed_learner_resumes_from_its_checkpoint_and_versions_keep_increasi
     peer.create_subscription(PolicyWeights, graph_names.POLICY, lambda m: got.append(m.version), qos.LATCHED)
     ros.spin_until(lambda: again.calls >= calls + 6 and len(got) >= 2, timeout_s=120, what="updates after resume")
     assert got[0] > published and got == sorted(set(got))
+
+
+def test_a_call_to_a_server_that_never_answers_times_out_and_is_retried_with_backoff(ros):
+    from robohorizon_msgs.srv import InsertChunk
+    from robohorizon_nodes.graph.backoff import Backoff
+    from robohorizon_nodes.ros.service_call import DeadlineCall
+
+    # the server exists in the graph but its node is never spun: requests are received by nobody (a hung peer)
+    hung = Node("replay_node", namespace="/robohorizon", context=ros.context)
+    hung.create_service(InsertChunk, graph_names.REPLAY_INSERT_SERVICE, lambda req, res: res)
+    client_node = ros.add(Node("caller", namespace="/robohorizon", context=ros.context))
+    call = DeadlineCall(client_node, InsertChunk, graph_names.REPLAY_INSERT, deadline_s=0.2,
+                        backoff=Backoff(initial_s=0.1, max_s=0.4, jitter=0.0))
+    ros.spin_until(call.client.service_is_ready, timeout_s=10, what="the hung server discovered")
+    t0 = time.monotonic()
+    while call.timeouts < 3:
+        if call.idle and call.ready():
+            call.send(InsertChunk.Request())
+        assert call.poll() is None
+        ros.spin_for(0.01)
+        assert time.monotonic() - t0 < 10, "the call waited past its deadline"
+    assert call.calls == 3 and call.backoff.failures == 3 and call.backoff.delay_s() == 0.4
+    hung.destroy_node()
