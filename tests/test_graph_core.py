@@ -92,7 +92,6 @@ def test_backoff_refuses_bad_settings(kwargs):
 def tiny_learner_bundle():
     import torch
 
-    import robohorizon_nodes.act.config  # noqa: F401
     from robohorizon_nodes.act.learner import Learner
     from robohorizon_nodes.config import load_section
 

@@ -28,7 +28,6 @@ def one_thread():
 
 
 def tiny_bundle(version: int, **cfg_changes) -> PolicyWeights:
-    import robohorizon_nodes.act.config  # noqa: F401
     from robohorizon_nodes.act.learner import Learner
     from robohorizon_nodes.config import load_section
 
@@ -61,7 +60,7 @@ def test_corrupted_or_foreign_weights_are_ignored_and_get_weights_is_the_fallbac
     ros.spin_until(lambda: actor.weights.ignored >= 2, timeout_s=30, what="the foreign weights refused")
     first = actor.counts["episodes"]
     ros.spin_until(lambda: actor.counts["episodes"] >= first + 1, timeout_s=60, what="an episode on old weights")
-    assert actor.weights.version == 0 and actor.pending is None
+    assert actor.weights.version == 0 and actor.weights.pending is None
 
     good = tiny_bundle(7)                           # offered only by the get_weights service
     peer.create_service(GetWeights, graph_names.LEARNER_GET_WEIGHTS,

@@ -31,34 +31,32 @@ import numpy as np
 import torch
 from rclpy.node import Node
 
-from robohorizon_msgs.msg import Action, MultiViewObservation, PolicyWeights, StepReward
-from robohorizon_msgs.srv import GetWeights, Reset
+from robohorizon_msgs.msg import Action, MultiViewObservation, StepReward
+from robohorizon_msgs.srv import Reset
 from robohorizon_nodes import graph_names
+from robohorizon_nodes.act.policy import Policy
 from robohorizon_nodes.config import ConfigError
 from robohorizon_nodes.graph.chunk_spool import ChunkSpool
 from robohorizon_nodes.graph.durable_counter import DurableCounter
 from robohorizon_nodes.graph.episode_recorder import EpisodeRecorder
-from robohorizon_nodes.graph.policy_bundle import WeightsCheck, policy_bundle
 from robohorizon_nodes.ros import convert, qos
 from robohorizon_nodes.ros.chunk_sender import ChunkSender
 from robohorizon_nodes.ros.node_main import run_node
 from robohorizon_nodes.ros.params import declare_node_parameters, declare_section
 from robohorizon_nodes.ros.service_call import DeadlineCall
+from robohorizon_nodes.ros.weights_follower import WeightsFollower
 from robohorizon_nodes.sense.front_encoder import FrontEncoder
 
 PARAMETERS = {"actor_id": "", "mode": "train", "task": "phone_on_base", "mae_run": "", "run_dir": "runs/actors",
               "chunk_steps": 100, "spool_max_bytes": 1 << 30, "spool_max_chunks": 10_000, "seed_base": 1_000_000,
               "policy_seed": 0, "max_episode_steps": 0, "reward_wait_s": 2.0, "step_timeout_s": 5.0,
-              "service_deadline_s": 10.0, "weights_poll_s": 10.0, "swap_every_steps": 0, "wait_for_weights": False,
+              "service_deadline_s": 30.0, "weights_poll_s": 10.0, "swap_every_steps": 0, "wait_for_weights": False,
               "threads": 1}
 
 
 class ActorNode(Node):
     def __init__(self, **kwargs):
         super().__init__("actor_node", namespace=kwargs.pop("namespace", graph_names.DEFAULT_NAMESPACE), **kwargs)
-        import robohorizon_nodes.act.config  # noqa: F401  (registers `agent`)
-        from robohorizon_nodes.act.policy import Policy
-
         self.sim_cfg = declare_section(self, "sim", prefix="sim.")
         self.agent_cfg = declare_section(self, "agent")
         p = self.p = declare_node_parameters(self, PARAMETERS)
@@ -74,18 +72,15 @@ class ActorNode(Node):
                               f"sends sim.resolution {self.sim_cfg.resolution}")
         feat_shape = self.encoder(np.zeros((1, self.encoder.resolution, self.encoder.resolution, 3), np.uint8)).shape
         self.policy = Policy(self.agent_cfg, feat_shape[1:], self.sim_cfg.max_delta_m, seed=p["policy_seed"])
-        self.weights = WeightsCheck(self.agent_cfg)
-        self.pending: PolicyWeights | None = None
+        self.weights = WeightsFollower(self, self.agent_cfg, self.policy, p["weights_poll_s"], p["service_deadline_s"])
         home = Path(p["run_dir"]) / self.actor_id
         self.episode_ids = DurableCounter(home / "episode_id.json")
         self.sender = None if not self.explore else ChunkSender(
             self, ChunkSpool(home / "spool", p["spool_max_bytes"], p["spool_max_chunks"]), self.actor_id,
             p["chunk_steps"], p["service_deadline_s"])
         self.reset_call = DeadlineCall(self, Reset, graph_names.RESET_SERVICE, p["service_deadline_s"])
-        self.weights_call = DeadlineCall(self, GetWeights, graph_names.LEARNER_GET_WEIGHTS, p["service_deadline_s"])
         self.state, self.rec, self.driver_episode = "reset", None, -1
         self.last_action, self.last_action_t, self.resends, self.finish_by = None, 0.0, 0, 0.0
-        self.next_weights_poll = 0.0
         self.counts = {"episodes": 0, "steps": 0, "rejected_observations": 0, "abandoned": 0, "no_rewards": 0}
         self.returns: deque[float] = deque(maxlen=100)   # recent episode returns (bounded)
         self.early_rewards: deque[StepReward] = deque(maxlen=16)
@@ -94,39 +89,20 @@ class ActorNode(Node):
         self.create_subscription(MultiViewObservation, graph_names.OBSERVATION_TOPIC, self.on_observation,
                                  qos.LOCKSTEP)
         self.create_subscription(StepReward, graph_names.REWARD_TOPIC, self.on_reward, qos.LOCKSTEP)
-        self.create_subscription(PolicyWeights, graph_names.POLICY, self.on_weights, qos.LATCHED)
         self.create_timer(0.01, self.tick)
         self.get_logger().info(f"actor_node {self.actor_id} ready: mode={p['mode']} mae_run={p['mae_run']} "
                                f"feat {feat_shape[1:]}, waiting for the driver's reset service")
-
-    # ---- weights ---------------------------------------------------------------------------------------------
-    def on_weights(self, msg: PolicyWeights) -> None:
-        floor = max(self.weights.version, self.pending.version if self.pending else 0)
-        if msg.version <= floor:
-            return
-        reason = self.weights.reason(msg.version, msg.blob, msg.sha256, msg.config_yaml)
-        if reason:
-            if self.weights.first_time(reason):
-                self.get_logger().warning(f"ignoring policy weights: {reason} (logged once)")
-            return
-        self.pending = msg
-
-    def swap_weights(self) -> None:
-        if self.pending is not None:
-            msg, self.pending = self.pending, None
-            self.policy.load_weights(policy_bundle(msg.version, msg.blob, msg.sha256))
-            self.weights.version = int(msg.version)
 
     # ---- lock-step -------------------------------------------------------------------------------------------
     def tick(self) -> None:
         now = time.monotonic()
         if self.sender is not None:
             self.sender.pump()
-        self.poll_weights(now)
+        self.weights.tick()
         if self.state == "reset" and self.reset_call.idle and self.reset_call.ready():
-            if self.p["wait_for_weights"] and self.weights.version == 0 and self.pending is None:
+            if self.p["wait_for_weights"] and self.weights.version == 0 and self.weights.pending is None:
                 return
-            self.swap_weights()
+            self.weights.swap()
             eid = self.episode_ids.next()
             seed = self.p["seed_base"] + eid
             self.rec = EpisodeRecorder(eid, seed, self.description(seed), meta={
@@ -149,7 +125,7 @@ class ActorNode(Node):
                 self.state = "reset"
         elif self.state == "step" and now - self.last_action_t > self.p["step_timeout_s"]:
             self.resends += 1
-            if self.resends > 3 or self.last_action is None:  # the driver is gone: start over once it answers reset again
+            if self.resends > 3 or self.last_action is None:  # driver gone or step 0 unusable: reset again
                 self.get_logger().warning(f"no usable observation after {self.resends - 1} resent actions; "
                                           f"abandoning episode {self.rec.episode_id}")
                 self.counts["abandoned"] += 1
@@ -189,7 +165,7 @@ class ActorNode(Node):
             self.state, self.finish_by = "finish", time.monotonic() + self.p["reward_wait_s"]
             return
         if self.p["swap_every_steps"] > 0 and step > 0 and step % self.p["swap_every_steps"] == 0:
-            self.swap_weights()
+            self.weights.swap()
         feat = self.encoder(obs["images"]["front"][None])[0]
         action = np.asarray(self.policy.act(feat, explore=self.explore), np.float64)
         self.rec.set_action(step, action)
@@ -221,15 +197,6 @@ class ActorNode(Node):
         self.get_logger().info(f"episode {self.rec.episode_id}: {len(episode) - 1} steps, return "
                                f"{self.returns[-1]:.2f}, success {bool(episode.success.any())}, policy version "
                                f"{self.weights.version}" + (f", spool {len(self.sender.spool)}" if self.sender else ""))
-
-    def poll_weights(self, now: float) -> None:
-        response = self.weights_call.poll()
-        if response is not None and response.ok:
-            self.on_weights(response.weights)
-        if now >= self.next_weights_poll and self.weights_call.idle and self.weights_call.ready():
-            self.next_weights_poll = now + self.p["weights_poll_s"]
-            floor = max(self.weights.version, self.pending.version if self.pending else 0)
-            self.weights_call.send(GetWeights.Request(min_version=floor + 1))
 
     def close(self) -> None:
         if self.sender is not None:

@@ -49,8 +49,6 @@ CHECKPOINT = "learner.pt"
 class LearnerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("learner_node", namespace=kwargs.pop("namespace", graph_names.DEFAULT_NAMESPACE), **kwargs)
-        import robohorizon_nodes.act.config  # noqa: F401  (registers `agent`)
-        import robohorizon_nodes.train.config  # noqa: F401  (registers `train`)
 
         self.agent_cfg = declare_section(self, "agent")
         self.train_cfg = declare_section(self, "train", prefix="train.")
