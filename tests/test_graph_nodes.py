@@ -1,7 +1,8 @@
 """actor_node and learner_node in-process, one failure at a time: corrupted or foreign weights ignored (and the
 get_weights fallback used), an observation with wrong image sizes rejected while the actor keeps serving, the
 replay gone (the actor keeps stepping into a bounded spool, a restarted actor re-sends it, both catch up when the
-replay returns), and a learner killed and restarted (resumes its checkpoint, versions keep increasing)."""
+replay returns), the learner gone (the actor acts on its last weights, takes the restarted learner's), a learner
+killed and restarted (resumes its checkpoint, versions keep increasing), and a server that never answers."""
 
 from __future__ import annotations
 
@@ -181,3 +182,17 @@ def test_a_call_to_a_server_that_never_answers_times_out_and_is_retried_with_bac
         assert time.monotonic() - t0 < 10, "the call waited past its deadline"
     assert call.calls == 3 and call.backoff.failures == 3 and call.backoff.delay_s() == 0.4
     hung.destroy_node()
+
+
+def test_learner_gone_actor_keeps_acting_on_its_last_weights_and_catches_up(ros, tmp_path):
+    make_replay(ros, tmp_path, demos=1)
+    learner = make_learner(ros, tmp_path, **{"train.checkpoint_every": 4})
+    _, _, actor = make_pair(ros, 0, tmp_path)
+    ros.spin_until(lambda: actor.weights.version >= 2, timeout_s=120, what="weights from the learner")
+    kill(ros, learner)
+    held, episodes = actor.weights.version, actor.counts["episodes"]
+    ros.spin_until(lambda: actor.counts["episodes"] >= episodes + 3, timeout_s=120, what="3 episodes, no learner")
+    assert actor.weights.version == held                                # acting on the last weights it had
+    make_learner(ros, tmp_path, **{"train.checkpoint_every": 4})          # resumes, publishes a newer version
+    ros.spin_until(lambda: actor.weights.version > held, timeout_s=120, what="the restarted learner's weights")
+    assert actor.counts["no_rewards"] == 0 and actor.counts["abandoned"] == 0
