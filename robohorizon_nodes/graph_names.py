@@ -22,6 +22,18 @@ SEGMENT_KEYFRAMES_SERVICE = "~/segment"           # SegmentKeyframes, on keyfram
 REPLAY_INSERT_SERVICE = "~/insert"                # InsertChunk, on replay_node (/robohorizon/replay_node/insert)
 REPLAY_SAMPLE_SERVICE = "~/sample"                # SampleBatch, on replay_node (/robohorizon/replay_node/sample)
 REPLAY_STATS_SERVICE = "~/stats"                  # std_srvs/Trigger, on replay_node: counters as JSON
+GET_WEIGHTS_SERVICE = "~/get_weights"             # GetWeights, on learner_node
+
+# The global nodes' names as the namespaced actor pairs (/robohorizon/pair<i>) reach them.
+REPLAY_INSERT = "/robohorizon/replay_node/insert"
+REPLAY_SAMPLE = "/robohorizon/replay_node/sample"
+LEARNER_GET_WEIGHTS = "/robohorizon/learner_node/get_weights"
+POLICY = "/robohorizon/policy"                    # PolicyWeights, RELIABLE + TRANSIENT_LOCAL, depth 1 (qos.LATCHED)
+
+
+def pair_namespace(index: int) -> str:
+    """Namespace of actor pair ``index`` (its sim_node, reward_node and actor_node)."""
+    return f"{DEFAULT_NAMESPACE}/pair{int(index)}"
 
 OBSERVATION_TYPE = "robohorizon_msgs/msg/MultiViewObservation"
 ACTION_TYPE = "robohorizon_msgs/msg/Action"

@@ -1,0 +1,83 @@
+"""Shared pieces of the actor/learner graph tests: one pair (sim_node + reward_node + actor_node) under
+/robohorizon/pair<i>, a learner_node, and the real replay_node over a replay that already holds expert demos.
+
+64 px: the test-only ``random:0`` encoder is the cpu sense preset's MAE (64 px, 16 tokens x 128).
+"""
+
+from __future__ import annotations
+
+import functools
+
+from rclpy.parameter import Parameter
+
+from robohorizon_nodes import graph_names
+
+RESOLUTION = 64
+ENCODER = "random:0"
+TASK = "phone_on_base"
+REPLAY_OVERRIDES = {"augmented_copies": 1, "capacity_steps": 100_000, "min_size_to_sample": 8,
+                    "stored_views": ["front"]}
+
+
+def params(**values) -> list[Parameter]:
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+@functools.lru_cache(maxsize=None)
+def expert_demo(seed: int = 0):
+    from robohorizon_nodes.config import load_section
+    from robohorizon_nodes.sim.env import rollout_expert
+    from robohorizon_nodes.sim.scene import Scene
+
+    with Scene(load_section("sim", preset="cpu", overrides={"resolution": RESOLUTION})) as scene:
+        return rollout_expert(scene, TASK, seed)
+
+
+def fill_demos(root, demos: int) -> None:
+    """Expert demos into the replay at ``root`` with the replay core, as a run fills its demo pool first."""
+    from robohorizon_nodes.config import load_section
+    from robohorizon_nodes.data.replay import Replay
+    from robohorizon_nodes.sense.front_encoder import FrontEncoder
+    from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
+
+    encoder = FrontEncoder.from_spec(ENCODER)
+    replay = Replay(root, load_section("replay", preset="cpu", overrides=REPLAY_OVERRIDES), encoder,
+                    KeyHorizonSegmenter.from_config(encoder.sense_cfg), max_delta_m=0.02)
+    for seed in range(demos):
+        replay.insert(expert_demo(seed), demo=True, key=f"demo-{seed}")
+
+
+def make_replay(ros, tmp_path, demos: int = 1):
+    """branch greplay's replay_node at ``tmp_path/replay`` (``node.replay`` is its replay core)."""
+    from robohorizon_nodes.nodes.replay_node import ReplayNode
+
+    fill_demos(tmp_path / "replay", demos)
+    return ros.add(ReplayNode(context=ros.context, parameter_overrides=params(
+        root=str(tmp_path / "replay"), mae_run=ENCODER, stats_period_s=0.0, **REPLAY_OVERRIDES)))
+
+
+def make_pair(ros, index: int, tmp_path, **actor_params):
+    """sim_node + reward_node (generating its gated program on start) + actor_node under /robohorizon/pair<i>."""
+    from robohorizon_nodes.nodes.actor_node import ActorNode
+    from robohorizon_nodes.nodes.reward_node import RewardNode
+    from robohorizon_nodes.nodes.sim_node import SimNode
+
+    ns = graph_names.pair_namespace(index)
+    sim = ros.add(SimNode(context=ros.context, namespace=ns, parameter_overrides=params(
+        resolution=RESOLUTION, max_steps=actor_params.pop("max_steps", 20), task=TASK)))
+    reward = ros.add(RewardNode(context=ros.context, namespace=ns, parameter_overrides=params(
+        run_dir=str(tmp_path / f"reward{index}"), task=TASK, generate_on_start=True)))
+    defaults = {"mae_run": ENCODER, "run_dir": str(tmp_path / "actors"), "task": TASK, "preset": "tiny",
+                "sim.resolution": RESOLUTION, "weights_poll_s": 1.0, "chunk_steps": 8, "reward_wait_s": 2.0}
+    actor = ros.add(ActorNode(context=ros.context, namespace=ns,
+                              parameter_overrides=params(**(defaults | actor_params))))
+    return sim, reward, actor
+
+
+def make_learner(ros, tmp_path, **overrides):
+    from robohorizon_nodes.nodes.learner_node import LearnerNode
+
+    defaults = {"run_dir": str(tmp_path / "learner"), "preset": "tiny", "train.preset": "tiny",
+                "train.pretrain_updates": 3, "train.train_ratio": 4, "train.checkpoint_every": 10,
+                "train.policy_sync_every": 2, "log_every_s": 2.0}
+    return ros.add(LearnerNode(context=ros.context, parameter_overrides=params(**(defaults | overrides))))
