@@ -29,3 +29,10 @@ EPISODE_CHUNK_TYPE = "robohorizon_msgs/msg/EpisodeChunk"
 def absolute(name: str, namespace: str = DEFAULT_NAMESPACE) -> str:
     """``"observation"`` -> ``"/robohorizon/observation"`` (what a recording or ``ros2 topic`` shows)."""
     return name if name.startswith("/") else f"{namespace.rstrip('/')}/{name}"
+
+
+def pair_namespace(index: int) -> str:
+    """Namespace of actor pair ``index`` (its sim_node, reward_node and actor_node): ``/robohorizon/pair<i>``."""
+    if index < 0:
+        raise ValueError(f"pair index must be >= 0, got {index}")
+    return f"{DEFAULT_NAMESPACE}/pair{index}"

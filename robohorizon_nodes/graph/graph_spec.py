@@ -1,0 +1,144 @@
+"""Which processes make up one actor/learner graph, and the command line of each (ROS-free).
+
+    settings = GraphSettings(task="phone_on_base", preset="cpu", actors=2, run_dir=Path("runs/g"), mae=..., demos=...)
+    programs = graph_programs(settings, root=repo_root)     # -> [ProgramSpec], for supervisor_config
+
+The graph (ARCHITECTURE.md "The graph"): one ``replay`` and one ``learner`` (global, ``/robohorizon``), one
+``recorder``, and per actor pair i a ``sim_<i>``, ``reward_<i>`` and ``actor_<i>`` under ``/robohorizon/pair<i>``
+(graph_names.pair_namespace). ``only`` picks a subset of the roles, e.g. ``("sim", "reward", "actor")`` on a second
+machine that adds actor pairs (``pair_offset`` keeps their names and actor ids distinct) to a graph elsewhere.
+Every node is started through its launch script (``launch_scripts/<node>.sh``), which sources env.sh.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from robohorizon_nodes import graph_names
+from robohorizon_nodes.graph.supervisor_config import ProgramSpec
+
+ROLES = ("replay", "learner", "recorder", "sim", "reward", "actor")
+PAIR_ROLES = ("sim", "reward", "actor")
+
+# Start order (supervisord priority, lower first): storage before its clients, drivers before actors.
+_PRIORITY = {"replay": 10, "learner": 20, "recorder": 30, "sim": 40, "reward": 50, "actor": 60}
+
+
+@dataclasses.dataclass(frozen=True)
+class GraphSettings:
+    """What ``start_graph.sh`` was asked for. ``presets`` maps config section -> preset actually used
+    (run_record.resolve_presets); ``image_every_n``: the recorder keeps every n-th observation's images
+    (0 = none); ``extra_params``: role -> extra ``-p name:=value`` strings (tests, debugging)."""
+
+    task: str
+    actors: int
+    run_dir: Path
+    presets: dict[str, str | None]
+    mae: Path | None = None
+    demos: Path | None = None
+    resolution: int | None = None
+    only: tuple[str, ...] = ROLES
+    pair_offset: int = 0
+    image_every_n: int = 10
+    seed: int = 0
+    extra_params: dict[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.actors < 0:
+            raise ValueError(f"actors must be >= 0, got {self.actors}")
+        if self.pair_offset < 0:
+            raise ValueError(f"pair_offset must be >= 0, got {self.pair_offset}")
+        if self.image_every_n < 0:
+            raise ValueError(f"image_every_n must be >= 0 (0 = no images), got {self.image_every_n}")
+        unknown = sorted(set(self.only) - set(ROLES))
+        if unknown or not self.only:
+            raise ValueError(f"only: unknown role(s) {unknown or '(none given)'}; choose from {', '.join(ROLES)}")
+        if {"learner", "actor"} & set(self.only) and self.mae is None:
+            raise ValueError("the learner and actors need the frozen KMV-MAE: give --mae RUN_DIR "
+                             "(a `robohorizon pretrain` run; `robohorizon train` pretrains one first)")
+        if self.mae is not None and self.resolution is None:
+            raise ValueError("resolution must be given with mae (the MAE's image size; the sims render at it)")
+
+    @property
+    def pair_indices(self) -> range:
+        return range(self.pair_offset, self.pair_offset + self.actors)
+
+
+def _ros_args(*, namespace: str | None = None, params: dict[str, object] | None = None,
+              extra: tuple[str, ...] = ()) -> list[str]:
+    args = ["--ros-args"]
+    if namespace:
+        args += ["-r", f"__ns:={namespace}"]
+    for name, value in (params or {}).items():
+        args += ["-p", f"{name}:={_param_text(value)}"]
+    for item in extra:
+        args += ["-p", item]
+    return args
+
+
+def _param_text(value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_param_text(v) for v in value) + "]"
+    return str(value)
+
+
+def recorded_topics(settings: GraphSettings) -> list[str]:
+    """Observations, actions and rewards of every pair (absolute names)."""
+    topics = []
+    for i in settings.pair_indices:
+        ns = graph_names.pair_namespace(i)
+        topics += [graph_names.absolute(t, ns) for t in
+                   (graph_names.OBSERVATION_TOPIC, graph_names.ACTION_TOPIC, graph_names.REWARD_TOPIC)]
+    return topics
+
+
+def _preset(settings: GraphSettings, section: str) -> str:
+    return settings.presets.get(section) or ""
+
+
+def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
+    """Every process of the graph as a ProgramSpec, in start order."""
+    run = settings.run_dir.absolute()
+    scripts = root / "launch_scripts"
+
+    def program(role: str, name: str, params: dict[str, object], namespace: str | None = None) -> ProgramSpec:
+        argv = ("bash", str(scripts / f"{role}_node.sh"),
+                *_ros_args(namespace=namespace, params=params, extra=settings.extra_params.get(role, ())))
+        return ProgramSpec(name=name, argv=argv, priority=_PRIORITY[role])
+
+    programs: list[ProgramSpec] = []
+    if "replay" in settings.only:
+        programs.append(program("replay", "replay", {
+            "preset": _preset(settings, "replay"), "root": run / "replay", "task": settings.task,
+            **({"demo_store": settings.demos} if settings.demos else {}),
+            **({"mae": settings.mae} if settings.mae else {})}))
+    if "learner" in settings.only:
+        programs.append(program("learner", "learner", {
+            "preset": _preset(settings, "agent"), "checkpoint_dir": run / "checkpoints",
+            "tensorboard_dir": run / "tb", "mae": settings.mae, "seed": settings.seed}))
+    if "recorder" in settings.only:
+        programs.append(program("recorder", "recorder", {
+            "output": run / "recording" / "graph.mcap", "topics": recorded_topics(settings),
+            "image_every_n": settings.image_every_n}))
+    for i in settings.pair_indices:
+        ns = graph_names.pair_namespace(i)
+        if "sim" in settings.only:
+            sim_params: dict[str, object] = {"preset": _preset(settings, "sim"), "task": settings.task,
+                                             "seed": settings.seed + 1000 * (i + 1)}
+            if settings.resolution:
+                sim_params["resolution"] = settings.resolution
+            programs.append(program("sim", f"sim_{i}", sim_params, ns))
+        if "reward" in settings.only:
+            programs.append(program("reward", f"reward_{i}", {
+                "preset": _preset(settings, "recognize"), "task": settings.task, "generate_on_start": True,
+                "run_dir": run / "reward" / f"pair{i}",
+                **({"demo_store": settings.demos} if settings.demos else {})}, ns))
+        if "actor" in settings.only:
+            programs.append(program("actor", f"actor_{i}", {
+                "preset": _preset(settings, "agent"), "actor_id": i, "task": settings.task, "mae": settings.mae,
+                "spool_dir": run / "spool" / f"actor{i}", "ack_log": run / "acks" / f"actor{i}.jsonl",
+                "seed": settings.seed + 1000 * (i + 1)}, ns))
+    return programs
