@@ -3,6 +3,8 @@
 ``McapRecorder(path)``: ``add_topic(topic, "sensor_msgs/msg/Image")`` once per topic, ``write(topic, cdr, t_ns)``
 per message, ``close()`` to write the summary and index. Chunks are flushed as they fill, so a process killed
 without ``close()`` still leaves every complete chunk readable (a non-seeking MCAP reader recovers them).
+``fresh_path(path)`` never overwrites a recording (a restarted recorder writes ``name.1.mcap``, ``name.2.mcap``);
+``keeps_images(step_id, every_n)`` is the image decimation a long run's recorder applies so its disk stays bounded.
 """
 
 from __future__ import annotations
@@ -13,6 +15,25 @@ from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
 from robohorizon_nodes.data.ros2_schema import schema_text
+
+
+def fresh_path(path: str | Path) -> Path:
+    """``path`` if no file is there, else the first free ``stem.<k>.suffix`` (k = 1, 2, ...)."""
+    path = Path(path)
+    k = 0
+    candidate = path
+    while candidate.exists():
+        k += 1
+        candidate = path.with_name(f"{path.stem}.{k}{path.suffix}")
+    return candidate
+
+
+def keeps_images(step_id: int, every_n: int) -> bool:
+    """Whether the observation at ``step_id`` (0 right after a reset) keeps its images: every ``every_n``-th step
+    of each episode, its first included; ``every_n`` 1 keeps all, 0 none. The rest of the message is always kept."""
+    if every_n < 0:
+        raise ValueError(f"image_every_n must be >= 0 (0 = no images), got {every_n}")
+    return every_n > 0 and step_id % every_n == 0
 
 
 class McapRecorder:

@@ -82,7 +82,8 @@ def _param_text(value: object) -> str:
         return "true" if value else "false"
     if isinstance(value, (list, tuple)):
         return "[" + ",".join(_param_text(v) for v in value) + "]"
-    return str(value)
+    text = str(value)
+    return text if text else '""'     # rcl reads the value as YAML: '""' is the empty string, '' a parse error
 
 
 def recorded_topics(settings: GraphSettings) -> list[str]:
