@@ -28,7 +28,8 @@ _PRIORITY = {"replay": 10, "learner": 20, "recorder": 30, "sim": 40, "reward": 5
 @dataclasses.dataclass(frozen=True)
 class GraphSettings:
     """What ``start_graph.sh`` was asked for. ``presets`` maps config section -> preset actually used
-    (run_record.resolve_presets); ``image_every_n``: the recorder keeps every n-th observation's images
+    (run_record.resolve_sections) and ``section_overrides`` its field overrides (passed as ROS parameters to the
+    nodes that declare that section); ``image_every_n``: the recorder keeps every n-th observation's images
     (0 = none); ``extra_params``: role -> extra ``-p name:=value`` strings (tests, debugging)."""
 
     task: str
@@ -43,6 +44,7 @@ class GraphSettings:
     image_every_n: int = 10
     seed: int = 0
     extra_params: dict[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)
+    section_overrides: dict[str, dict[str, object]] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
         if self.actors < 0:
@@ -96,8 +98,9 @@ def recorded_topics(settings: GraphSettings) -> list[str]:
     return topics
 
 
-def _preset(settings: GraphSettings, section: str) -> str:
-    return settings.presets.get(section) or ""
+def _section(settings: GraphSettings, section: str) -> dict[str, object]:
+    """ROS parameters that make a node's ``section`` what the run resolved: its preset, then its overrides."""
+    return {"preset": settings.presets.get(section) or "", **settings.section_overrides.get(section, {})}
 
 
 def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
@@ -112,13 +115,13 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
 
     programs: list[ProgramSpec] = []
     if "replay" in settings.only:
-        programs.append(program("replay", "replay", {
-            "preset": _preset(settings, "replay"), "root": run / "replay", "task": settings.task,
-            **({"demo_store": settings.demos} if settings.demos else {}),
-            **({"mae": settings.mae} if settings.mae else {})}))
+        replay_params = {**_section(settings, "replay"), "root": run / "replay", "seed": settings.seed}
+        if settings.mae:
+            replay_params |= {"mae_run": settings.mae, "resolution": settings.resolution}
+        programs.append(program("replay", "replay", replay_params))
     if "learner" in settings.only:
         programs.append(program("learner", "learner", {
-            "preset": _preset(settings, "agent"), "checkpoint_dir": run / "checkpoints",
+            **_section(settings, "agent"), "checkpoint_dir": run / "checkpoints",
             "tensorboard_dir": run / "tb", "mae": settings.mae, "seed": settings.seed}))
     if "recorder" in settings.only:
         programs.append(program("recorder", "recorder", {
@@ -127,19 +130,19 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
     for i in settings.pair_indices:
         ns = graph_names.pair_namespace(i)
         if "sim" in settings.only:
-            sim_params: dict[str, object] = {"preset": _preset(settings, "sim"), "task": settings.task,
+            sim_params: dict[str, object] = {**_section(settings, "sim"), "task": settings.task,
                                              "seed": settings.seed + 1000 * (i + 1)}
             if settings.resolution:
                 sim_params["resolution"] = settings.resolution
             programs.append(program("sim", f"sim_{i}", sim_params, ns))
         if "reward" in settings.only:
             programs.append(program("reward", f"reward_{i}", {
-                "preset": _preset(settings, "recognize"), "task": settings.task, "generate_on_start": True,
+                **_section(settings, "recognize"), "task": settings.task, "generate_on_start": True,
                 "run_dir": run / "reward" / f"pair{i}",
                 **({"demo_store": settings.demos} if settings.demos else {})}, ns))
         if "actor" in settings.only:
             programs.append(program("actor", f"actor_{i}", {
-                "preset": _preset(settings, "agent"), "actor_id": i, "task": settings.task, "mae": settings.mae,
+                **_section(settings, "agent"), "actor_id": i, "task": settings.task, "mae": settings.mae,
                 "spool_dir": run / "spool" / f"actor{i}", "ack_log": run / "acks" / f"actor{i}.jsonl",
                 "seed": settings.seed + 1000 * (i + 1)}, ns))
     return programs

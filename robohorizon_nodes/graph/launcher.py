@@ -140,6 +140,7 @@ def build_settings(args: argparse.Namespace, run_dir: Path):
     settings = GraphSettings(
         task=args.task, actors=args.actors, run_dir=run_dir, mae=mae, demos=demos,
         presets={name: c.preset for name, c in choices.items()},
+        section_overrides={name: c.overrides for name, c in choices.items() if c.overrides},
         resolution=_mae_resolution(mae) if mae else None,
         only=tuple(args.only.split(",")) if args.only else ROLES, pair_offset=args.pair_offset,
         image_every_n=args.image_every_n, seed=args.seed, extra_params=extra)

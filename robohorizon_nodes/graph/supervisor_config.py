@@ -46,7 +46,7 @@ class ProgramSpec:
 class RestartPolicy:
     """supervisord's restart settings for every node (see the module docstring)."""
 
-    startsecs: int = 5          # our choice: the slowest node (sim_node's scene, reward gate) is up in ~3 s
+X
     startretries: int = 5       # back-off 1+2+3+4+5 s before a node that cannot start is FATAL
     stopwaitsecs: int = 15      # SIGINT -> SIGKILL; a node flushing a recording or checkpoint needs a few s
     log_maxbytes: str = "20MB"
