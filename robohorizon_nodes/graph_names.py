@@ -22,6 +22,16 @@ SEGMENT_KEYFRAMES_SERVICE = "~/segment"           # SegmentKeyframes, on keyfram
 REPLAY_INSERT_SERVICE = "~/insert"                # InsertChunk, on replay_node (/robohorizon/replay_node/insert)
 REPLAY_SAMPLE_SERVICE = "~/sample"                # SampleBatch, on replay_node (/robohorizon/replay_node/sample)
 REPLAY_STATS_SERVICE = "~/stats"                  # std_srvs/Trigger, on replay_node: counters as JSON
+INSERT_CHUNK_SERVICE = "~/insert"                 # InsertChunk, on replay_node
+SAMPLE_BATCH_SERVICE = "~/sample"                 # SampleBatch, on replay_node
+GET_WEIGHTS_SERVICE = "~/get_weights"             # GetWeights, on learner_node
+
+# The global nodes' names as the namespaced actor pairs (/robohorizon/pair<i>) reach them.
+REPLAY_INSERT = "/robohorizon/replay_node/insert"
+REPLAY_SAMPLE = "/robohorizon/replay_node/sample"
+LEARNER_GET_WEIGHTS = "/robohorizon/learner_node/get_weights"
+POLICY = "/robohorizon/policy"                    # PolicyWeights, RELIABLE + TRANSIENT_LOCAL, depth 1 (qos.LATCHED)
+
 
 OBSERVATION_TYPE = "robohorizon_msgs/msg/MultiViewObservation"
 ACTION_TYPE = "robohorizon_msgs/msg/Action"

@@ -45,8 +45,8 @@ def test_two_actor_graph_has_every_node_with_pairs_namespaced(tmp_path):
             assert argv[1] == str(ROOT / "launch_scripts" / f"{role}_node.sh")
             assert argv[argv.index("-r") + 1] == f"__ns:=/robohorizon/pair{i}"
     assert "-r" not in by_name["replay"].argv and "-r" not in by_name["learner"].argv
-    assert "actor_id:=1" in by_name["actor_1"].argv and "actor_id:=0" in by_name["actor_0"].argv
-    assert "resolution:=64" in by_name["sim_0"].argv
+    assert "actor_id:=actor1" in by_name["actor_1"].argv and "actor_id:=actor0" in by_name["actor_0"].argv
+    assert "resolution:=64" in by_name["sim_0"].argv and "sim.resolution:=64" in by_name["actor_0"].argv
     assert "preset:=tiny" in by_name["actor_0"].argv and "preset:=tiny" in by_name["learner"].argv
     assert 'preset:=""' in by_name["reward_0"].argv     # no recognize preset: the dataclass defaults
     # the two sims get different seeds, or both actors would collect the same episodes
@@ -62,7 +62,7 @@ def test_only_and_pair_offset_add_actor_pairs_for_a_second_host(tmp_path):
     with pytest.raises(ValueError, match="only"):
         settings(tmp_path, only=("sim", "learnr"))
     with pytest.raises(ValueError, match="--mae"):
-        settings(tmp_path, mae=None)
+        settings(tmp_path, mae=None, resolution=None)
     assert graph_programs(settings(tmp_path, mae=None, resolution=None, only=("sim", "recorder")), ROOT)
 
 

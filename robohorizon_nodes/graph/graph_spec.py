@@ -56,7 +56,7 @@ class GraphSettings:
         unknown = sorted(set(self.only) - set(ROLES))
         if unknown or not self.only:
             raise ValueError(f"only: unknown role(s) {unknown or '(none given)'}; choose from {', '.join(ROLES)}")
-        if {"learner", "actor"} & set(self.only) and self.mae is None:
+        if "actor" in self.only and self.mae is None and not self.extra_params.get("actor"):
             raise ValueError("the learner and actors need the frozen KMV-MAE: give --mae RUN_DIR "
                              "(a `robohorizon pretrain` run; `robohorizon train` pretrains one first)")
         if self.mae is not None and self.resolution is None:
@@ -121,8 +121,8 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
         programs.append(program("replay", "replay", replay_params))
     if "learner" in settings.only:
         programs.append(program("learner", "learner", {
-            **_section(settings, "agent"), "checkpoint_dir": run / "checkpoints",
-            "tensorboard_dir": run / "tb", "mae": settings.mae, "seed": settings.seed}))
+            **_section(settings, "agent"), "train.preset": settings.presets.get("train") or "",
+            "run_dir": run / "learner"}))
     if "recorder" in settings.only:
         programs.append(program("recorder", "recorder", {
             "output": run / "recording" / "graph.mcap", "topics": recorded_topics(settings),
@@ -141,8 +141,11 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
                 "run_dir": run / "reward" / f"pair{i}",
                 **({"demo_store": settings.demos} if settings.demos else {})}, ns))
         if "actor" in settings.only:
-            programs.append(program("actor", f"actor_{i}", {
-                **_section(settings, "agent"), "actor_id": i, "task": settings.task, "mae": settings.mae,
-                "spool_dir": run / "spool" / f"actor{i}", "ack_log": run / "acks" / f"actor{i}.jsonl",
-                "seed": settings.seed + 1000 * (i + 1)}, ns))
+            actor_params: dict[str, object] = {
+                **_section(settings, "agent"), "sim.preset": settings.presets.get("sim") or "", "actor_id": f"actor{i}",
+                "task": settings.task, "run_dir": run / "actors", "policy_seed": settings.seed + i,
+                "seed_base": 1_000_000 * (i + 1)}
+            if settings.mae:
+                actor_params |= {"mae_run": settings.mae, "sim.resolution": settings.resolution}
+            programs.append(program("actor", f"actor_{i}", actor_params, ns))
     return programs
