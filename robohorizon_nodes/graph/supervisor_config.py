@@ -46,7 +46,8 @@ class ProgramSpec:
 class RestartPolicy:
     """supervisord's restart settings for every node (see the module docstring)."""
 
-X
+    startsecs: int = 15         # measured: replay_node's torch import + MAE load took > 5 s at load ~6; a crash
+                                # inside startsecs is a failed start (back-off), after it an immediate restart
     startretries: int = 5       # back-off 1+2+3+4+5 s before a node that cannot start is FATAL
     stopwaitsecs: int = 15      # SIGINT -> SIGKILL; a node flushing a recording or checkpoint needs a few s
     log_maxbytes: str = "20MB"
