@@ -31,10 +31,6 @@ LEARNER_GET_WEIGHTS = "/robohorizon/learner_node/get_weights"
 POLICY = "/robohorizon/policy"                    # PolicyWeights, RELIABLE + TRANSIENT_LOCAL, depth 1 (qos.LATCHED)
 
 
-def pair_namespace(index: int) -> str:
-    """Namespace of actor pair ``index`` (its sim_node, reward_node and actor_node)."""
-    return f"{DEFAULT_NAMESPACE}/pair{int(index)}"
-
 OBSERVATION_TYPE = "robohorizon_msgs/msg/MultiViewObservation"
 ACTION_TYPE = "robohorizon_msgs/msg/Action"
 REWARD_TYPE = "robohorizon_msgs/msg/StepReward"
@@ -44,3 +40,10 @@ EPISODE_CHUNK_TYPE = "robohorizon_msgs/msg/EpisodeChunk"
 def absolute(name: str, namespace: str = DEFAULT_NAMESPACE) -> str:
     """``"observation"`` -> ``"/robohorizon/observation"`` (what a recording or ``ros2 topic`` shows)."""
     return name if name.startswith("/") else f"{namespace.rstrip('/')}/{name}"
+
+
+def pair_namespace(index: int) -> str:
+    """Namespace of actor pair ``index`` (its sim_node, reward_node and actor_node): ``/robohorizon/pair<i>``."""
+    if index < 0:
+        raise ValueError(f"pair index must be >= 0, got {index}")
+    return f"{DEFAULT_NAMESPACE}/pair{index}"
