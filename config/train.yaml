@@ -20,6 +20,7 @@ presets:
     final_eval_episodes: 2
     max_episode_steps: 8
     checkpoint_every: 2
+    graph_publish_every: 2
     log_every_s: 0.5
     num_demos: 3                   # the sense preset holds 2 out
     mae_steps: 3

@@ -47,13 +47,14 @@ def fill_demos(root, demos: int) -> None:
         replay.insert(expert_demo(seed), demo=True, key=f"demo-{seed}")
 
 
-def make_replay(ros, tmp_path, demos: int = 1):
-    """branch greplay's replay_node at ``tmp_path/replay`` (``node.replay`` is its replay core)."""
+def make_replay(ros, tmp_path, demos: int = 1, **overrides):
+    """branch greplay's replay_node at ``tmp_path/replay`` (``node.replay`` is its replay core); ``overrides``: more
+    of its parameters (e.g. a small ``capacity_steps``)."""
     from robohorizon_nodes.nodes.replay_node import ReplayNode
 
     fill_demos(tmp_path / "replay", demos)
     return ros.add(ReplayNode(context=ros.context, parameter_overrides=params(
-        root=str(tmp_path / "replay"), mae_run=ENCODER, stats_period_s=0.0, **REPLAY_OVERRIDES)))
+        root=str(tmp_path / "replay"), mae_run=ENCODER, stats_period_s=0.0, **(REPLAY_OVERRIDES | overrides))))
 
 
 def make_pair(ros, index: int, tmp_path, **actor_params):
@@ -79,5 +80,5 @@ def make_learner(ros, tmp_path, **overrides):
 
     defaults = {"run_dir": str(tmp_path / "learner"), "preset": "tiny", "train.preset": "tiny",
                 "train.pretrain_updates": 3, "train.train_ratio": 4, "train.checkpoint_every": 10,
-                "train.policy_sync_every": 2, "log_every_s": 2.0}
+                "train.graph_publish_every": 2, "log_every_s": 2.0}
     return ros.add(LearnerNode(context=ros.context, parameter_overrides=params(**(defaults | overrides))))

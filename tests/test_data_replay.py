@@ -274,6 +274,20 @@ def test_eviction_drops_the_oldest_online_episode_and_keeps_demos(tmp_path):
     assert open_replay(tmp_path, capacity_steps=30).checksums() == replay.checksums()
 
 
+def test_online_steps_inserted_counts_every_committed_online_step_through_eviction_and_reopen(tmp_path):
+    replay = open_replay(tmp_path, capacity_steps=30)
+    replay.insert(make_episode(10, 0), demo=True, key="demo")          # demos are not env steps
+    assert replay.online_steps_inserted == 0
+    for name, tag in (("a", 1), ("b", 2), ("c", 3)):                   # "a" is evicted by "c"
+        replay.insert(make_episode(10, tag), demo=False, key=name)
+    replay.insert(make_episode(10, 1), demo=False, key="a")            # not there any more: stored again, counted
+    replay.insert(make_episode(10, 3), demo=False, key="c")            # already stored: a no-op, not counted
+    assert replay.num_steps("online") == 20 and replay.online_steps_inserted == 40
+    reopened = open_replay(tmp_path, capacity_steps=30)
+    assert reopened.online_steps_inserted == 40
+    assert json.loads((tmp_path / MANIFEST).read_text())["online_steps_inserted"] == 40
+
+
 def test_reopening_with_another_layout_is_refused(tmp_path):
     open_replay(tmp_path).insert(make_episode(5, 0), demo=True)
     with pytest.raises(ValueError, match="augmented_copies"):

@@ -206,9 +206,9 @@ def test_sample_batch_response_round_trip_and_bad_sizes():
                  np.float32), "is_first": rng.random((b, t)) < 0.2, "is_demo": rng.random((b, t)) < 0.5,
              "success": rng.random((b, t)) < 0.1, "horizon_id": rng.integers(0, 4, (b, t)).astype(np.int32),
              "steps_to_horizon_end": rng.integers(1, 9, (b, t)).astype(np.int32)}
-    response = batch_to_response(batch, SampleBatch.Response(), replay_steps=123)
+    response = batch_to_response(batch, SampleBatch.Response(), replay_steps=123, online_steps_inserted=456)
     back, steps = response_to_batch(response)
-    assert steps == 123 and set(back) == set(batch)
+    assert steps == 456 and response.replay_steps == 123 and set(back) == set(batch)
     for key in batch:
         assert back[key].dtype == batch[key].dtype and np.array_equal(back[key], batch[key]), key
     response.rewards = response.rewards[:-1]

@@ -144,7 +144,7 @@ def make_pair_actor_again(ros, tmp_path):
 def test_a_killed_learner_resumes_from_its_checkpoint_and_versions_keep_increasing(ros, tmp_path):
     make_replay(ros, tmp_path, demos=1)
     learner = make_learner(ros, tmp_path, **{"train.pretrain_updates": 40, "train.checkpoint_every": 8,
-                                             "train.policy_sync_every": 3})
+                                             "train.graph_publish_every": 3})
     ros.spin_until(lambda: learner.calls >= 20, timeout_s=120, what="20 demo-only updates")
     published, calls = learner.latest.version, learner.calls
     kill(ros, learner)
@@ -152,13 +152,35 @@ def test_a_killed_learner_resumes_from_its_checkpoint_and_versions_keep_increasi
     assert 8 <= checkpointed["updates"] <= calls and checkpointed["updates"] % 8 == 0
 
     again = make_learner(ros, tmp_path, **{"train.pretrain_updates": 40, "train.checkpoint_every": 8,
-                                           "train.policy_sync_every": 3})
+                                           "train.graph_publish_every": 3})
     assert again.calls == checkpointed["updates"] and again.latest.version == published + 1
     got = []
     peer = ros.add(Node("late_actor", namespace="/robohorizon", context=ros.context))
     peer.create_subscription(PolicyWeights, graph_names.POLICY, lambda m: got.append(m.version), qos.LATCHED)
     ros.spin_until(lambda: again.calls >= calls + 6 and len(got) >= 2, timeout_s=120, what="updates after resume")
     assert got[0] > published and got == sorted(set(got))
+
+
+def test_the_update_ratio_follows_online_steps_inserted_through_eviction(ros, tmp_path):
+    """replay_steps falls under eviction (and counts demos); the learner's clock is the replay's monotonic count."""
+    from robohorizon_msgs.srv import InsertChunk
+    from tests.test_data_replay_chunks import piece
+
+    demo = expert_demo(0)
+    replay = make_replay(ros, tmp_path, demos=1, capacity_steps=len(demo) + 40).replay
+    learner = make_learner(ros, tmp_path, **{"train.pretrain_updates": 2, "train.train_ratio": 4})
+    ros.spin_until(lambda: learner.calls >= 2, timeout_s=120, what="the demo-only updates")
+    ros.spin_for(3.0)
+    assert learner.calls == 2                                   # no online steps yet: the learner waits
+    peer = ros.add(Node("online_actor", namespace="/robohorizon", context=ros.context))
+    insert = peer.create_client(InsertChunk, graph_names.REPLAY_INSERT)
+    for episode_id in range(4):                                 # 4 x 20 online steps; the replay keeps 40 of them
+        chunk = convert.episode_to_chunk(piece(demo, 0, 20), actor_id="a0", episode_id=episode_id, last_chunk=True)
+        assert ros.call(insert, InsertChunk.Request(chunk=chunk), timeout_s=30).ok
+    assert replay.num_steps("online") == 40 and replay.online_steps_inserted == 80
+    ros.spin_until(lambda: learner.calls >= 2 + 80 // 4, timeout_s=180, what="one update per 4 online steps")
+    ros.spin_for(3.0)
+    assert learner.calls == 22 and learner.env_steps == 80      # and no more than the ratio allows
 
 
 def test_a_call_to_a_server_that_never_answers_times_out_and_is_retried_with_backoff(ros):

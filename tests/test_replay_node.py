@@ -295,3 +295,46 @@ def test_bad_parameters_fail_start_up_with_the_field_named(ros, tmp_path):
         ReplayNode(context=ros.context, parameter_overrides=[Parameter("root", value=str(tmp_path)),
                                                              Parameter("mae_run", value="random:0"),
                                                              Parameter("resolution", value=96)])
+
+
+def demo_store(root, episode, labelled: bool):
+    """An episode store of two copies of ``episode`` (seeds 5, 6); labelled: reward[t] = 100 * seed + t."""
+    import dataclasses
+
+    from robohorizon_nodes.data.episode_store import EpisodeStore
+
+    store = EpisodeStore(root)
+    for seed in (5, 6):
+        i = store.append(dataclasses.replace(episode, seed=seed))
+        if labelled:
+            store.write_reward_labels(i, 100.0 * seed + np.arange(len(episode)), episode.stage,
+                                      {"program_sha256": "test", "backend": "test"})
+    return root
+
+
+def test_demo_store_fills_the_demo_pool_once_with_the_stores_labels(ros, tmp_path, episode):
+    from robohorizon_nodes.config import ConfigError
+
+    with pytest.raises(ConfigError, match="no reward labels.*robohorizon reward"):
+        make_node(ros, tmp_path / "r0", demo_store=str(demo_store(tmp_path / "raw", episode, False)),
+                  task="phone_on_base")
+    store = str(demo_store(tmp_path / "labelled", episode, True))
+    node, insert, sample, stats = make_node(ros, tmp_path / "r1", demo_store=store, task="phone_on_base")
+    assert sorted(e["key"] for e in node.replay.episodes) == ["demo-5", "demo-6"]
+    assert all(e["pool"] == "demo" for e in node.replay.episodes)
+    res = ros.call(sample, SampleBatch.Request(batch_size=4, sequence_length=6, seed=1, demo_only=True))
+    assert res.ok, res.message
+    rewards = set(np.asarray(res.rewards).astype(int).tolist())      # the store's labels, not the sim's rewards
+    assert rewards <= {100 * s + t for s in (5, 6) for t in range(len(episode))} and len(rewards) > 1
+    before = node.replay.checksums()
+    again = make_node(ros, tmp_path / "r1", demo_store=store, task="phone_on_base")[0]   # a restart: no-op
+    assert again.replay.checksums() == before and again.replay.online_steps_inserted == 0
+
+
+def test_sample_replies_carry_the_monotonic_online_step_count(ros, tmp_path, episode):
+    node, insert, sample, _ = make_node(ros, tmp_path, demo_store=str(demo_store(tmp_path / "d", episode, True)),
+                                        task="phone_on_base")
+    assert all(call_insert(ros, insert, chunk_msg(episode, i)).ok for i in (0, 1, 2))
+    res = ros.call(sample, SampleBatch.Request(batch_size=2, sequence_length=4))
+    assert res.ok, res.message
+    assert (res.replay_steps, res.online_steps_inserted) == (36, 12)     # 2 demos of 12 + one online episode

@@ -113,6 +113,12 @@ class Replay:
         return sum(e["length"] for e in self.storage.entries if pool is None or e["pool"] == pool)
 
     @property
+    def online_steps_inserted(self) -> int:
+        """Online steps ever committed (kept in the manifest: survives restarts, eviction never lowers it) -- the
+        env-step clock of the learner's update ratio; :meth:`num_steps` falls when old episodes are evicted."""
+        return self.storage.online_steps_inserted
+
+    @property
     def episodes(self) -> list[dict]:
         """Manifest records, oldest first (key, pool, task, seed, length, keyframes, files...)."""
         return list(self.storage.entries)

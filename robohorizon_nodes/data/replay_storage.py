@@ -3,8 +3,10 @@
 Layout (format version 1)::
 
     ROOT/manifest.json              the truth: layout (what the stored features depend on), feature shape,
-                                    next entry id, and one record per stored episode (id, key, pool, task, seed,
-                                    length, keyframes, content_sha256, and name + sha256 + bytes of its files)
+                                    next entry id, ``online_steps_inserted`` (online steps ever committed: only
+                                    grows, eviction does not lower it), and one record per stored episode (id, key,
+                                    pool, task, seed, length, keyframes, content_sha256, and name + sha256 + bytes
+                                    of its files)
     ROOT/chunks/00000007.feat.npy   (C, T, N, D) float16 encoder features, copy 0 = clean frame, 1.. = augmented
     ROOT/chunks/00000007.frames.npy (T, V, H, W, 3) uint8 stored views (``layout["stored_views"]`` order)
     ROOT/chunks/00000007.steps.npz  per-step arrays (T,): action (T, 4) sim units, reward, success, horizon_id,
@@ -125,7 +127,7 @@ class ReplayStorage:
                                              for k in differ))
         else:
             self.manifest = {"format_version": FORMAT_VERSION, "layout": layout, "feat_shape": None,
-                             "next_id": 0, "entries": []}
+                             "next_id": 0, "online_steps_inserted": 0, "entries": []}
             self._replace_manifest(self.manifest)
         self._by_key = {e["key"]: e for e in self.manifest["entries"]}
         for tmp in self.root.glob(f".{MANIFEST}.tmp*"):  # a manifest replace torn by a crash: the old one holds
@@ -146,6 +148,14 @@ class ReplayStorage:
     def feat_shape(self) -> tuple[int, int] | None:
         shape = self.manifest["feat_shape"]
         return None if shape is None else tuple(shape)
+
+    @property
+    def online_steps_inserted(self) -> int:
+        """Steps of online episodes ever committed here (monotonic; a manifest written before the counter existed
+        starts it at the online steps it still lists)."""
+        if "online_steps_inserted" in self.manifest:
+            return int(self.manifest["online_steps_inserted"])
+        return sum(e["length"] for e in self.entries if e["pool"] == "online")
 
     def find(self, key: str) -> dict | None:
         return self._by_key.get(key)
@@ -190,8 +200,9 @@ class ReplayStorage:
         """
         entry = self.write_files(record, feat, frames, steps)
         evicted = [e for e in self.entries if e["id"] in set(evict_ids)]
+        online = self.online_steps_inserted + (entry["length"] if entry["pool"] == "online" else 0)
         manifest = dict(self.manifest, next_id=entry["id"] + 1, feat_shape=list(feat.shape[2:]),
-                        entries=[e for e in self.entries if e["id"] not in set(evict_ids)] + [entry])
+                        online_steps_inserted=online, entries=[e for e in self.entries if e["id"] not in set(evict_ids)] + [entry])
         self._replace_manifest(manifest, pause_point="manifest")
         self.manifest = manifest
         self._by_key = {e["key"]: e for e in manifest["entries"]}

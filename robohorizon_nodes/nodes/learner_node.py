@@ -1,12 +1,10 @@
 """learner_node: the world model + actor-critic ``Learner`` (paper §3.4-3.5) trained from replay_node's batches.
 
 Loop (a 5 ms timer; nothing blocks): one ``~/sample`` request is always in flight while the learner updates on the
-previous batch (prefetch); demo-only batches for the first ``train.pretrain_updates`` updates, then one update per
-``train.train_ratio`` env steps, env steps being the growth of the replies' ``replay_steps`` since this learner's
-first reply (that one counts the demos; the base is checkpointed; a batch that arrives early waits, and a fresh one
-is asked for every ``wait_poll_s``). Limitation: replay_node's ``replay_steps`` counts stored steps, so once the
-replay evicts at capacity env steps stop growing here and so do updates -- a monotonic "online steps inserted"
-count in SampleBatch would fix it (msgs change: the lead's call). Every ``train.policy_sync_every`` updates it
+previous batch (prefetch); demo-only batches for the first ``train.pretrain_updates`` updates, then one update
+per ``train.train_ratio`` env steps, env steps being the replies' ``online_steps_inserted`` (online steps the
+replay ever committed: monotonic through eviction and restarts, demos not counted; a batch that arrives early
+waits, and a fresh one is asked for every ``wait_poll_s``). Every ``train.graph_publish_every`` updates it
 publishes ``PolicyWeights`` on ``/robohorizon/policy`` (RELIABLE + TRANSIENT_LOCAL, depth 1; version from a durable
 counter, so strictly increasing across restarts) and serves the latest through ``~/get_weights``. Every
 ``train.checkpoint_every`` updates (and on shutdown) it writes ``run_dir/learner.pt`` atomically (model,
@@ -61,7 +59,6 @@ class LearnerNode(Node):
         self.versions = DurableCounter(self.run_dir / "policy_version.json")
         self.learner: Learner | None = None
         self.env_steps = 0
-        self.replay_steps_base: int | None = None   # replay_steps of the first reply (counters, checkpointed)
         self.batch = None                # the prefetched batch waiting for its update
         self.last_reply_t = 0.0
         self.latest: PolicyWeights | None = None
@@ -74,7 +71,7 @@ class LearnerNode(Node):
         if (self.run_dir / CHECKPOINT).is_file():
             self.learner = Learner.load(self.run_dir / CHECKPOINT)
             counters = torch.load(self.run_dir / CHECKPOINT, weights_only=False)["graph"]
-            self.env_steps, self.replay_steps_base = int(counters["env_steps"]), counters["replay_steps_base"]
+            self.env_steps = int(counters["env_steps"])
             self._last_checkpoint = self.calls
             self.get_logger().info(f"resumed {self.run_dir / CHECKPOINT}: {self.calls} updates, env steps "
                                    f"{self.env_steps}, last version {self.versions.value}")
@@ -101,10 +98,8 @@ class LearnerNode(Node):
             self.last_reply_t = now
             if response.ok:
                 try:
-                    self.batch, replay_steps = response_to_batch(response)
-                    if self.replay_steps_base is None:  # the demos (and whatever came before this learner)
-                        self.replay_steps_base = replay_steps
-                    self.env_steps = max(self.env_steps, replay_steps - self.replay_steps_base)
+                    self.batch, online_steps = response_to_batch(response)
+                    self.env_steps = max(self.env_steps, online_steps)
                 except ValueError as exc:
                     self.sample.fail(f"malformed batch: {exc}")
             else:
@@ -135,7 +130,7 @@ class LearnerNode(Node):
             return
         self.stats["update_s"] += time.monotonic() - t0
         self.stats["updates"] += 1
-        if self.calls % self.train_cfg.policy_sync_every == 0:
+        if self.calls % self.train_cfg.graph_publish_every == 0:
             self.publish()
         if self.calls - self._last_checkpoint >= self.train_cfg.checkpoint_every:
             self.checkpoint()
@@ -152,8 +147,7 @@ class LearnerNode(Node):
         if self.learner is None:
             return
         state = self.learner.state_dict()
-        state["graph"] = {"env_steps": self.env_steps, "replay_steps_base": self.replay_steps_base,
-                          "version": self.versions.value}
+        state["graph"] = {"env_steps": self.env_steps, "version": self.versions.value}
         atomic_torch_save(state, self.run_dir / CHECKPOINT)
         self._last_checkpoint = self.calls
 

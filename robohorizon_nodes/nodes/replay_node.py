@@ -14,8 +14,13 @@ blocks) or the replay cannot serve the batch. ``features`` = (B, L, N, D) float1
 
 ``~/stats`` (std_srvs/Trigger): counters as JSON (also logged every ``stats_period_s``).
 
+On start, before any service exists: ``demo_store`` (an episode store from `robohorizon demos`, labelled by
+`robohorizon reward --task T --demos DIR`) puts every ``task`` demo into the demo pool, key ``demo-<seed>``, skipping
+those already there (train/session.fill_demo_pool, as the one-process trainer does); a store whose episodes carry no
+reward labels is refused (ConfigError: the node does not start). Without demos the learner cannot sample.
+
 Parameters: the ``replay`` config section (``preset`` and every ReplayConfig field, ros/params.py), and ``root`` (the
-replay directory, required), ``mae_run`` (a KMV-MAE pretraining run dir whose ``encode_front`` gives the features;
+replay directory, required), ``demo_store`` / ``task`` (above; "" = no demos), ``mae_run`` (a KMV-MAE pretraining run dir whose ``encode_front`` gives the features;
 ``random:<seed>`` = a random cpu-preset MAE, TEST ONLY), ``max_delta_m`` (the sim's action limit, for policy-unit
 actions), ``seed``, ``stats_period_s``, ``torch_threads`` (the encoder's; default 1).
 """
@@ -36,6 +41,7 @@ from robohorizon_msgs.srv import InsertChunk, SampleBatch
 from robohorizon_nodes import graph_names
 from robohorizon_nodes.config import ConfigError
 from robohorizon_nodes.data.codec import float_sequence
+from robohorizon_nodes.data.episode_store import EpisodeStoreError
 from robohorizon_nodes.data.rate_limiter import SampleToInsertRatio
 from robohorizon_nodes.data.replay import Replay
 from robohorizon_nodes.data.replay_chunks import ChunkedInserts
@@ -47,13 +53,14 @@ from robohorizon_nodes.sense.front_encoder import FrontEncoder
 from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
 from robohorizon_nodes.sim.config import SimConfig
 from robohorizon_nodes.sim.tasks import task_names
+from robohorizon_nodes.train.session import fill_demo_pool
 
 
 class ReplayNode(Node):
     def __init__(self, **kwargs):
         super().__init__("replay_node", namespace=kwargs.pop("namespace", graph_names.DEFAULT_NAMESPACE), **kwargs)
         self.cfg = declare_section(self, "replay")
-        p = declare_node_parameters(self, {"root": "", "mae_run": "", "max_delta_m": SimConfig.max_delta_m,
+        p = declare_node_parameters(self, {"root": "", "demo_store": "", "task": "", "mae_run": "", "max_delta_m": SimConfig.max_delta_m,
                                            "seed": 0, "stats_period_s": 30.0, "torch_threads": 1})
         if not p["root"]:
             raise ConfigError("replay_node: parameter root (the replay directory) is required")
@@ -64,6 +71,8 @@ class ReplayNode(Node):
                               f"replay resolution is {self.cfg.resolution}")
         self.replay = Replay(p["root"], self.cfg, self.encoder, KeyHorizonSegmenter.from_config(self.encoder.sense_cfg),
                              float(p["max_delta_m"]), seed=int(p["seed"]))
+        if p["demo_store"]:
+            self.fill_demos(p["demo_store"], p["task"])
         self.chunks = ChunkedInserts(self.replay, known_tasks=task_names())
         for ep_key, why in self.chunks.commit_errors.items():
             self.get_logger().error(f"staged episode {ep_key} could not be committed on open: {why}")
@@ -77,8 +86,21 @@ class ReplayNode(Node):
             self.create_timer(float(p["stats_period_s"]), lambda: self.get_logger().info(json.dumps(self.stats())))
         self.get_logger().info(f"replay_node ready: root={p['root']} mae_run={p['mae_run']} " + json.dumps(self.stats()))
 
+    def fill_demos(self, demo_store: str, task: str) -> None:
+        if task not in task_names():
+            raise ConfigError(f"replay_node: parameter task {task!r} (the demos' task) must be one of {task_names()}")
+        try:
+            added = fill_demo_pool(self.replay, demo_store, task, printer=self.get_logger().info)
+        except (ValueError, EpisodeStoreError) as exc:
+            raise ConfigError(f"replay_node: parameter demo_store {demo_store}: {exc}") from exc
+        self.get_logger().info(f"demo pool: {added} demos added from {demo_store}, "
+                               f"{sum(e['pool'] == 'demo' for e in self.replay.episodes)} demos "
+                               f"({self.replay.num_steps('demo')} steps) in the replay")
+
     def stats(self) -> dict:
-        return {"episodes": len(self.replay), "steps": self.replay.num_steps(), "staged_chunks": self.chunks.staged_chunks,
+        return {"episodes": len(self.replay), "steps": self.replay.num_steps(),
+                "demo_steps": self.replay.num_steps("demo"), "online_steps_inserted": self.replay.online_steps_inserted,
+                "staged_chunks": self.chunks.staged_chunks,
                 "inserts": self.counts["inserts"], "duplicates": self.counts["duplicates"],
                 "refusals": self.counts["refusals"], "samples": self.counts["samples"],
                 "sample_refusals": self.counts["sample_refusals"], "limiter_diff": round(self.limiter.diff, 1)}
@@ -106,6 +128,7 @@ class ReplayNode(Node):
     def on_sample(self, req: SampleBatch.Request, res: SampleBatch.Response) -> SampleBatch.Response:
         b, t_len = int(req.batch_size or self.cfg.batch_size), int(req.sequence_length or self.cfg.seq_len)
         res.replay_steps = self.replay.num_steps()
+        res.online_steps_inserted = self.replay.online_steps_inserted
         shape = self.replay.feat_shape or (0, 0)
         reason = self.limiter.check_sample(b, res.replay_steps)
         if reason is None and b * t_len * shape[0] * shape[1] * 2 > self.cfg.max_message_bytes:

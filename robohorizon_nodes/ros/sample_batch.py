@@ -1,8 +1,8 @@
 """Replay batches (CONTRACT.md "Replay batch") <-> ``SampleBatch`` responses: features travel as little-endian
 float16 bytes (the replay caches them as float16), the rest as typed arrays.
 
-    response = batch_to_response(replay.sample(...), response, replay_steps=n)   # replay_node
-    batch, replay_steps = response_to_batch(response)                            # learner_node; ValueError if bad
+    response = batch_to_response(replay.sample(...), response, replay_steps=n, online_steps_inserted=m)
+    batch, online_steps_inserted = response_to_batch(response)   # learner_node (its env-step clock); ValueError if bad
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ _BOOL_FIELDS = ("is_first", "is_demo", "success")
 _INT_FIELDS = ("horizon_id", "steps_to_horizon_end")
 
 
-def batch_to_response(batch: dict[str, np.ndarray], response, replay_steps: int):
+def batch_to_response(batch: dict[str, np.ndarray], response, replay_steps: int, online_steps_inserted: int = 0):
     b, t, n, d = batch["feat"].shape
     response.ok, response.message = True, ""
     response.batch_size, response.sequence_length, response.num_tokens, response.feature_dim = b, t, n, d
@@ -29,12 +29,13 @@ def batch_to_response(batch: dict[str, np.ndarray], response, replay_steps: int)
         setattr(response, key, np.asarray(batch[key], bool).ravel().tolist())
     for key in _INT_FIELDS:
         setattr(response, key, array.array("i", np.ascontiguousarray(batch[key], np.int32).tobytes()))
-    response.replay_steps = int(replay_steps)
+    response.replay_steps, response.online_steps_inserted = int(replay_steps), int(online_steps_inserted)
     return response
 
 
 def response_to_batch(response) -> tuple[dict[str, np.ndarray], int]:
-    """-> (batch with float32 ``feat``, the replay's step count); ValueError naming the field that does not fit."""
+    """-> (batch with float32 ``feat``, the replay's monotonic ``online_steps_inserted``); ValueError naming the field
+    that does not fit."""
     b, t, n, d = (int(response.batch_size), int(response.sequence_length), int(response.num_tokens),
                   int(response.feature_dim))
     if response.feature_dtype != "float16":
@@ -51,7 +52,7 @@ def response_to_batch(response) -> tuple[dict[str, np.ndarray], int]:
         batch[key] = _column(response, key, bool, (b, t))
     for key in _INT_FIELDS:
         batch[key] = _column(response, key, np.int32, (b, t))
-    return batch, int(response.replay_steps)
+    return batch, int(response.online_steps_inserted)
 
 
 def _column(response, field: str, dtype, shape: tuple[int, ...]) -> np.ndarray:

@@ -31,6 +31,8 @@ class TrainConfig:
     log_every_s: float = 5.0             # our choice: seconds between progress lines
     policy_sync_every: int = 1           # our choice: updates between copying the learner's weights to the actor
                                          # (one process: cheap, and the actor never lags)
+    graph_publish_every: int = 10        # our choice: updates between the graph learner_node's PolicyWeights messages
+                                         # (the whole actor over DDS to every actor; cpu preset: see FINDINGS.md)
     threads: int = 1                     # torch CPU threads (FINDINGS: 1 thread next to a running simulator)
     num_demos: int = 50                  # demos generated when --demos is not given (MV-MWM: 50 per task)
     mae_preset: str = "cpu"              # sense preset for pretraining when --mae is not given
@@ -48,7 +50,7 @@ class TrainConfig:
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         for name in ("train_ratio", "eval_every", "eval_episodes", "final_eval_episodes", "checkpoint_every",
-                     "policy_sync_every", "num_demos", "mae_steps", "bc_eval_every_updates"):
+                     "policy_sync_every", "graph_publish_every", "num_demos", "mae_steps", "bc_eval_every_updates"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.threads < 0:

@@ -51,10 +51,12 @@ def open_replay(root: str | os.PathLike, cfg: TrainConfig, encoder, max_delta_m:
     return Replay(Path(root), replay_cfg, encoder, segmenter, max_delta_m, seed=cfg.seed)
 
 
-def fill_demo_pool(replay, demos_dir: str | os.PathLike, task: str, program, recognize_cfg, printer=print) -> int:
-    """Every demo of ``task`` in the store into the replay's demo pool, rewards from ``program`` (key
-    "demo-<seed>"; demos already there are skipped, so a run interrupted while filling completes it on resume).
-    Returns how many were inserted."""
+def fill_demo_pool(replay, demos_dir: str | os.PathLike, task: str, program=None, recognize_cfg=None,
+                   printer=print) -> int:
+    """Every demo of ``task`` in the store into the replay's demo pool (key "demo-<seed>"; demos already there are
+    skipped, so a run interrupted while filling completes it on resume). Rewards: ``program``'s (with
+    ``recognize_cfg``), or with ``program`` None the labels `robohorizon reward` wrote into the store -- a store of
+    ``task`` episodes without them, or without any, raises ValueError. Returns how many were inserted."""
     import dataclasses  # noqa: PLC0415
     import time  # noqa: PLC0415
 
@@ -62,20 +64,35 @@ def fill_demo_pool(replay, demos_dir: str | os.PathLike, task: str, program, rec
     from robohorizon_nodes.train.rewards import with_program_rewards  # noqa: PLC0415
 
     store = EpisodeStore(demos_dir, create=False)
+    if program is None:
+        check_labelled(store, task)
     rows = [i for i in store.indices_of(task) if f"demo-{int(store.index[i]['seed'])}" not in replay]
     if not rows:
         return 0
     t0 = time.monotonic()
-    labelled = with_program_rewards([store.load(i, with_images=False) for i in rows], program, recognize_cfg)
+    states = [store.load(i, with_images=False) for i in rows]
+    labelled = states if program is None else with_program_rewards(states, program, recognize_cfg)
     for n, (i, lab) in enumerate(zip(rows, labelled)):
         episode = dataclasses.replace(store.load(i), reward=lab.reward)
         replay.insert(episode, demo=True, key=f"demo-{int(episode.seed)}")
-        if n % 10 == 0:
+        if n % 10 == 0 or n + 1 == len(rows):
             printer(f"[replay] demo {n + 1}/{len(rows)} encoded into the demo pool")
     returns = [float(d.reward.sum()) for d in labelled]
     printer(f"[replay] {len(rows)} demos in {time.monotonic() - t0:.0f} s ({replay.num_steps('demo')} demo steps); "
             f"demo returns {min(returns):.1f}..{max(returns):.1f}")
     return len(rows)
+
+
+def check_labelled(store, task: str) -> None:
+    """ValueError unless ``store`` (an EpisodeStore) holds episodes of ``task``, each with reward labels."""
+    rows = store.indices_of(task)
+    if not rows:
+        raise ValueError(f"demo store {store.root}: no episodes of task {task}")
+    unlabelled = [int(store.index[i]["seed"]) for i in rows if store.load(i, with_images=False).reward_labels is None]
+    if unlabelled:
+        raise ValueError(f"demo store {store.root}: {len(unlabelled)} of {len(rows)} {task} episodes have no reward "
+                         f"labels (seeds {unlabelled[:5]}...); label them first: robohorizon reward --task {task} "
+                         f"--demos {store.root}")
 
 
 def load_demo_store(directory: str | os.PathLike, task: str, with_images: bool = True) -> list:
