@@ -2,14 +2,17 @@
 
 Select with ``-m e2e`` or by file. Every process is stopped even when a test fails (stop_graph.sh, then any process
 still carrying the run's marker is killed, then stale Fast DDS shared-memory files removed).
-Until actor_node lands, the test itself plays the two actors against the supervised replay (InsertChunk, the acks
-kept as the actors would keep them).
+The replay test plays two actors itself against the supervised replay (InsertChunk, the acks kept as the actors
+would keep them); the full-graph tests run every node (2 real actor pairs, tiny presets, 40-step episodes) and kill
+the learner, then an actor. The 3 demos are generated and labelled once (graph/demo_inputs.py) and passed as --demos.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import re
 import signal
 import subprocess
 import time
@@ -76,6 +79,27 @@ def graph(tmp_path):
         g.close()
 
 
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory):
+    """3 labelled expert demos of phone_on_base at 64 px, as start_graph.sh prepares them."""
+    from robohorizon_nodes.graph.demo_inputs import prepare_demo_store
+
+    run = tmp_path_factory.mktemp("demos_run")
+    return prepare_demo_store("phone_on_base", None, run, RES, num_demos=3, printer=lambda _line: None)
+
+
+def manifest_checksums(replay_root):
+    """{episode key: the sha256 of each of its files}, from the manifest; each listed file's bytes re-hashed."""
+    manifest = json.loads((replay_root / "manifest.json").read_text())
+    out = {}
+    for entry in manifest["entries"]:
+        files = entry["files"]
+        for rec in files.values():
+            assert hashlib.sha256((replay_root / "chunks" / rec["name"]).read_bytes()).hexdigest() == rec["sha256"]
+        out[entry["key"]] = tuple(files[k]["sha256"] for k in sorted(files))
+    return out
+
+
 def episode(length, tag):
     """An episode of phone_on_base's state names at 64 px whose front image encodes (tag, t)."""
     b = EpisodeBuilder("phone_on_base", tag, ("x",), meta={"tag": tag})
@@ -113,9 +137,9 @@ class FakeActors:
         return json.loads(self.ros.call(self.stats_client, self.Trigger.Request(), timeout_s=30).message)
 
 
-def test_supervised_graph_status_restart_after_kill9_and_no_acked_chunk_lost(graph):
+def test_supervised_graph_status_restart_after_kill9_and_no_acked_chunk_lost(graph, demos):
     started = graph.script("start_graph.sh", "--task", "phone_on_base", "--preset", "tiny", "--actors", "2",
-                           "--run", str(graph.run_dir), "--only", "replay,sim,reward,recorder",
+                           "--run", str(graph.run_dir), "--only", "replay,sim,reward,recorder", "--demos", str(demos),
                            "--param", "replay:mae_run:=random:0", "--param", "replay:stats_period_s:=0.0")
     assert started.returncode == 0, started.stdout + started.stderr
     for name in ("config.yaml", "versions.json", "supervisord.conf", "supervisord.pid"):
@@ -136,7 +160,11 @@ def test_supervised_graph_status_restart_after_kill9_and_no_acked_chunk_lost(gra
             for actor in ("actor0", "actor1"):
                 actors.send(actor, i, episode(6 + i, tag=10 * int(actor[-1]) + i))
         before = actors.stats()
-        assert before["episodes"] == 6 and before["steps"] == 2 * (6 + 7 + 8)
+        demo_steps = before["demo_steps"]                    # the 3 demos start_graph.sh put into the demo pool
+        assert demo_steps > 0 and before["episodes"] == 3 + 6
+        assert before["steps"] - demo_steps == before["online_steps_inserted"] == 2 * (6 + 7 + 8)
+        checksums = manifest_checksums(graph.run_dir / "replay")
+        assert len(checksums) == 9 and {f"demo-{s}" for s in range(3)} <= set(checksums)
 
         old = graph.pid("replay")
         os.kill(old, signal.SIGKILL)                         # kill -9 the replay mid-run
@@ -144,6 +172,8 @@ def test_supervised_graph_status_restart_after_kill9_and_no_acked_chunk_lost(gra
         assert new != old
         after = actors.stats()                               # the restarted replay holds every acked episode
         assert (after["episodes"], after["steps"]) == (before["episodes"], before["steps"])
+        assert after["online_steps_inserted"] == before["online_steps_inserted"]
+        assert manifest_checksums(graph.run_dir / "replay") == checksums     # same bytes, demos not re-inserted
         # the actors' retries of chunks whose ack they might have lost: duplicates, nothing stored twice
         for i in range(3):
             for actor in ("actor0", "actor1"):
@@ -151,8 +181,9 @@ def test_supervised_graph_status_restart_after_kill9_and_no_acked_chunk_lost(gra
                 assert res.duplicate, (actor, i, res.message)
         actors.send("actor0", 3, episode(5, tag=3))          # and new chunks go on being accepted
         final = actors.stats()
-        assert (final["episodes"], final["steps"]) == (7, before["steps"] + 5)
+        assert (final["episodes"], final["steps"]) == (10, before["steps"] + 5)
         assert final["duplicates"] == 6
+        assert {k: v for k, v in manifest_checksums(graph.run_dir / "replay").items() if k in checksums} == checksums
 
         old_sim = graph.pid("sim_1")
         os.kill(old_sim, signal.SIGKILL)                     # a driver of pair 1 dies: supervisord restarts it
@@ -166,3 +197,117 @@ def test_supervised_graph_status_restart_after_kill9_and_no_acked_chunk_lost(gra
     assert launcher.marked_processes(graph.run_dir) == []
     assert not any(os.path.exists(f"/proc/{p}") and not launcher._is_zombie(p) for p in pids)
     assert launcher.supervisord_pid(graph.run_dir) is None
+
+
+# ---- the whole graph: 2 actor pairs, learner, replay, recorder --------------------------------------------------
+EPISODE_LINE = re.compile(r"episode (\d+): (\d+) steps, .*policy version (\d+)")
+LEARNER_LINE = re.compile(r"updates (\d+) \(.*env steps (\d+), version (\d+)")
+
+
+class PolicyListener:
+    """Every PolicyWeights message seen on /robohorizon/policy: (version, sha256 of the blob matches)."""
+
+    def __init__(self, ros):
+        import rclpy
+
+        from robohorizon_msgs.msg import PolicyWeights
+        from robohorizon_nodes.ros import qos
+
+        self.ros, self.seen = ros, []
+        node = ros.add(rclpy.create_node("policy_listener", context=ros.context))
+        node.create_subscription(PolicyWeights, "/robohorizon/policy", self.on_weights, qos.LATCHED)
+
+    def on_weights(self, msg):
+        self.seen.append((int(msg.version), hashlib.sha256(bytes(msg.blob)).hexdigest() == msg.sha256))
+
+    def latest(self):
+        return max((v for v, _ in self.seen), default=0)
+
+
+def published_version(run_dir):
+    path = run_dir / "learner" / "policy_version.json"
+    return json.loads(path.read_text())["value"] if path.exists() else 0
+
+
+def wait_for(predicate, timeout_s, what, ros=None):
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"{what}: not within {timeout_s} s")
+        if ros is not None:
+            ros.spin_for(0.2)
+        else:
+            time.sleep(0.2)
+
+
+@pytest.fixture(scope="module")
+def full_graph(tmp_path_factory, demos):
+    from tests.ros_harness import unique_domain_id
+
+    g = Graph(tmp_path_factory.mktemp("full") / "run", unique_domain_id())
+    ros = None
+    try:
+        started = g.script("start_graph.sh", "--task", "phone_on_base", "--preset", "tiny", "--actors", "2",
+                           "--run", str(g.run_dir), "--mae", "random:0", "--demos", str(demos),
+                           "--param", "sim:max_steps:=40", "--param", "replay:stats_period_s:=5.0",
+                           "--param", "learner:log_every_s:=2.0", "--param", "actor:weights_poll_s:=2.0")
+        assert started.returncode == 0, started.stdout + started.stderr
+        ros = RosHarness(domain_id=g.domain_id)
+        yield g, ros, PolicyListener(ros)
+    finally:
+        if ros is not None:
+            ros.close()
+        g.close()
+
+
+def test_full_graph_learns_and_a_kill9d_learner_resumes_with_increasing_versions(full_graph):
+    graph, ros, policy = full_graph
+    assert "demo pool: 3 demos added" in graph.log("replay")
+    learner_lines = lambda: [tuple(map(int, m)) for m in LEARNER_LINE.findall(graph.log("learner"))]  # noqa: E731
+    # past the 2 demo-only updates into the ratio phase (1 update / 8 env steps of the actors' episodes)
+    wait_for(lambda: any(u > 2 and env > 0 for u, env, _ in learner_lines()), 120, "updates in the ratio phase")
+    wait_for(lambda: (graph.run_dir / "learner" / "learner.pt").is_file(), 60, "a learner checkpoint")
+    wait_for(lambda: policy.latest() >= 2, 60, "published weights", ros)
+    assert all(ok for _, ok in policy.seen)
+    versions = [v for v, _ in policy.seen]
+    assert versions == sorted(set(versions))               # each message newer than the last
+    for updates, env_steps, _ in learner_lines():
+        assert updates <= 2 + env_steps // 8 + 1            # the ratio holds (+1: the update being logged)
+
+    checkpoint = __import__("torch").load(graph.run_dir / "learner" / "learner.pt", weights_only=False)
+    old, log_offset = graph.pid("learner"), len(graph.log("learner"))
+    before = max(published_version(graph.run_dir), policy.latest())
+    os.kill(old, signal.SIGKILL)
+    graph.wait_restarted("learner", old, timeout_s=90)
+    wait_for(lambda: "resumed" in graph.log("learner")[log_offset:], 60, "the resume line")
+    resumed = re.search(r"resumed .*: (\d+) updates, env steps (\d+), last version (\d+)",
+                        graph.log("learner")[log_offset:])
+    assert resumed, graph.log("learner")[log_offset:]
+    updates, _env, last_version = map(int, resumed.groups())
+    assert updates >= checkpoint["updates"] + checkpoint.get("skipped_updates", 0) and updates > 2
+    assert last_version >= before                           # the durable counter survived the kill
+    wait_for(lambda: policy.latest() > before, 120, "a version newer than before the kill", ros)
+    resume_version = policy.latest()                        # published on resume; then it trains on
+    wait_for(lambda: any(u > updates for u, _, _ in LEARNER_LINE and [tuple(map(int, m)) for m in
+                         LEARNER_LINE.findall(graph.log("learner")[log_offset:])]), 120, "updates after resuming")
+    wait_for(lambda: policy.latest() > resume_version, 120, "a version published by the resumed learner's updates",
+             ros)
+    after = [v for v, _ in policy.seen if v > before]
+    assert after == sorted(set(after)) and all(ok for _, ok in policy.seen)
+
+
+def test_full_graph_a_kill9d_actor_restarts_on_the_latest_weights_and_its_episodes_reach_the_replay(full_graph):
+    graph, ros, policy = full_graph
+    wait_for(lambda: len(EPISODE_LINE.findall(graph.log("actor_1"))) >= 1, 120, "an episode of actor_1")
+    old, log_offset = graph.pid("actor_1"), len(graph.log("actor_1"))
+    latest = published_version(graph.run_dir)               # what the learner had published at the kill
+    assert latest >= 1
+    os.kill(old, signal.SIGKILL)
+    graph.wait_restarted("actor_1", old, timeout_s=90)
+    wait_for(lambda: EPISODE_LINE.search(graph.log("actor_1")[log_offset:]), 120, "an episode after the restart")
+    episode_id, steps, version = map(int, EPISODE_LINE.search(graph.log("actor_1")[log_offset:]).groups())
+    assert version >= latest and steps >= 1                 # its first episode already ran on the latest weights
+    keys = lambda: {tuple(json.loads(e["key"])) for e in json.loads(  # noqa: E731
+        (graph.run_dir / "replay" / "manifest.json").read_text())["entries"] if e["pool"] == "online"}
+    wait_for(lambda: ("actor1", episode_id) in keys(), 90, f"actor1 episode {episode_id} in the replay")
+    assert {a for a, _ in keys()} == {"actor0", "actor1"}   # both actors' episodes reached the replay

@@ -36,7 +36,7 @@ class GraphSettings:
     actors: int
     run_dir: Path
     presets: dict[str, str | None]
-    mae: Path | None = None
+    mae: Path | str | None = None      # a pretraining run dir, or random:<seed> (tests)
     demos: Path | None = None
     resolution: int | None = None
     only: tuple[str, ...] = ROLES
@@ -116,6 +116,8 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
     programs: list[ProgramSpec] = []
     if "replay" in settings.only:
         replay_params = {**_section(settings, "replay"), "root": run / "replay", "seed": settings.seed}
+        if settings.demos:
+            replay_params |= {"demo_store": settings.demos, "task": settings.task}
         if settings.mae:
             replay_params |= {"mae_run": settings.mae, "resolution": settings.resolution}
         programs.append(program("replay", "replay", replay_params))
@@ -144,6 +146,7 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
             actor_params: dict[str, object] = {
                 **_section(settings, "agent"), "sim.preset": settings.presets.get("sim") or "", "actor_id": f"actor{i}",
                 "task": settings.task, "run_dir": run / "actors", "policy_seed": settings.seed + i,
+                "wait_for_weights": True,     # a (re)started actor's first episode runs on the learner's weights
                 "seed_base": 1_000_000 * (i + 1)}
             if settings.mae:
                 actor_params |= {"mae_run": settings.mae, "sim.resolution": settings.resolution}

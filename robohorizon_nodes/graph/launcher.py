@@ -4,8 +4,9 @@
     python -m robohorizon_nodes.graph.launcher status --run DIR
     python -m robohorizon_nodes.graph.launcher stop --run DIR
 
-start: writes DIR/config.yaml (every config section as run), DIR/versions.json (packages, git sha),
-DIR/supervisord.conf, then starts supervisord (daemonised; its pid in DIR/supervisord.pid, control socket
+start: prepares the expert demos (graph/demo_inputs.py: --demos DIR labelled in place if unlabelled, else
+``train.num_demos`` generated into DIR/demos; the replay_node fills its demo pool from them), writes DIR/config.yaml
+(every config section as run), DIR/versions.json (packages, git sha), DIR/supervisord.conf, then starts supervisord (daemonised; its pid in DIR/supervisord.pid, control socket
 DIR/supervisor.sock, logs in DIR/logs/<program>.log) and waits until every program is RUNNING.
 stop: SIGTERM to supervisord (it SIGINTs every node, SIGKILL after stopwaitsecs), then — should supervisord itself
 have died — SIGTERM, then SIGKILL to any process still carrying this run's marker variable
@@ -112,25 +113,44 @@ def wait_running(run_dir: Path, timeout_s: float, names: set[str] | None = None)
                        f"(logs: {SupervisorPaths(run_dir).log_dir})")
 
 
-def _mae_resolution(mae: Path) -> int:
-    from robohorizon_nodes.train.features import FrontEncoder  # noqa: PLC0415  (torch only when needed)
+def _mae_resolution(mae: Path | str) -> int:
+    from robohorizon_nodes.sense.front_encoder import FrontEncoder  # noqa: PLC0415  (torch only when needed)
 
-    return FrontEncoder.from_run(mae).resolution
+    return FrontEncoder.from_spec(mae).resolution
+
+
+def _mae_spec(text: str | None) -> Path | str | None:
+    """--mae: a `robohorizon pretrain` run directory, or ``random:<seed>`` (a random MAE: TEST ONLY)."""
+    if not text:
+        return None
+    if text.startswith("random:"):
+        return text
+    mae = Path(text).absolute()
+    if not (mae / "checkpoint.pt").is_file():
+        raise ValueError(f"--mae {mae}: no checkpoint.pt (a `robohorizon pretrain` run directory)")
+    return mae
 
 
 def build_settings(args: argparse.Namespace, run_dir: Path):
+    from robohorizon_nodes.config import load_section  # noqa: PLC0415
+    from robohorizon_nodes.graph.demo_inputs import prepare_demo_store  # noqa: PLC0415
     from robohorizon_nodes.graph.run_record import resolve_sections  # noqa: PLC0415
     from robohorizon_nodes.sim.tasks import TASKS  # noqa: PLC0415
 
     if args.task not in TASKS:
         raise ValueError(f"--task {args.task!r}: unknown; known: {', '.join(TASKS)}")
-    mae = Path(args.mae).absolute() if args.mae else None
-    if mae is not None and not (mae / "checkpoint.pt").is_file():
-        raise ValueError(f"--mae {mae}: no checkpoint.pt (a `robohorizon pretrain` run directory)")
+    mae = _mae_spec(args.mae)
     demos = Path(args.demos).absolute() if args.demos else None
     if demos is not None and not (demos / "meta" / "info.json").is_file():
         raise ValueError(f"--demos {demos}: not an episode store (no meta/info.json)")
     choices = resolve_sections(args.preset)
+    resolution = _mae_resolution(mae) if mae else None
+    only = tuple(args.only.split(",")) if args.only else ROLES
+    if "replay" in only:     # the demo pool: without it the learner never samples
+        train_cfg = load_section("train", preset=choices["train"].preset)
+        replay_res = load_section("replay", preset=choices["replay"].preset).resolution
+        demos = prepare_demo_store(args.task, demos, run_dir, resolution or replay_res, train_cfg.num_demos,
+                                   printer=lambda line: print(f"start_graph: {line}", flush=True))
     extra: dict[str, tuple[str, ...]] = {}
     for item in args.param:
         role, sep, assignment = item.partition(":")
@@ -141,15 +161,14 @@ def build_settings(args: argparse.Namespace, run_dir: Path):
         task=args.task, actors=args.actors, run_dir=run_dir, mae=mae, demos=demos,
         presets={name: c.preset for name, c in choices.items()},
         section_overrides={name: c.overrides for name, c in choices.items() if c.overrides},
-        resolution=_mae_resolution(mae) if mae else None,
-        only=tuple(args.only.split(",")) if args.only else ROLES, pair_offset=args.pair_offset,
+        resolution=resolution, only=only, pair_offset=args.pair_offset,
         image_every_n=args.image_every_n, seed=args.seed, extra_params=extra)
     return settings, choices
 
 
 def start(args: argparse.Namespace) -> int:
     from robohorizon_nodes.graph.run_record import write_run_record  # noqa: PLC0415
-    from robohorizon_nodes.train.atomic import atomic_write_text  # noqa: PLC0415
+    from robohorizon_nodes.graph.run_record import atomic_write_text  # noqa: PLC0415
 
     run_dir = Path(args.run).absolute()
     if supervisord_pid(run_dir):
@@ -253,8 +272,11 @@ def build_parser() -> argparse.ArgumentParser:
                                                    "agent and replay presets; other sections take it if they have it")
     s.add_argument("--actors", type=int, default=1, help="number of sim+reward+actor pairs (default 1)")
     s.add_argument("--run", default=DEFAULT_RUN, metavar="DIR", help=f"run directory (default {DEFAULT_RUN})")
-    s.add_argument("--mae", default=None, metavar="RUN", help="a `robohorizon pretrain` run (checkpoint.pt)")
-    s.add_argument("--demos", default=None, metavar="DIR", help="episode store of expert demos")
+    s.add_argument("--mae", default=None, metavar="RUN", help="a `robohorizon pretrain` run (checkpoint.pt); "
+                                                             "random:<seed> = a random MAE, for tests only")
+    s.add_argument("--demos", default=None, metavar="DIR",
+                   help="episode store of expert demos (`robohorizon demos`); labelled in place first if it has no "
+                        "reward labels; default: train.num_demos generated into DIR/demos")
     s.add_argument("--only", default=None, metavar="ROLES",
                    help=f"comma-separated subset of {','.join(ROLES)} (e.g. sim,reward,actor on a second host)")
     s.add_argument("--pair-offset", type=int, default=0, help="index of the first actor pair (second hosts)")

@@ -1,8 +1,7 @@
 """What a graph run directory records about itself: the resolved config, package versions and the git sha.
 
 ``resolve_sections(preset)``: one ``--preset`` name -> the preset (and overrides) each config section runs with.
-The `train` section names the presets of `agent` and `replay` (``agent_preset``, ``replay_preset``) and the
-replay's overrides, exactly as the one-process trainer reads them, so ``--preset tiny`` means the same in both;
+The `train` section names the presets of `agent` and `replay` (``agent_preset``, ``replay_preset``), exactly as the one-process trainer reads them, so ``--preset tiny`` means the same in both;
 every other section takes the preset of that name if it has one, else none (its dataclass defaults).
 ``write_run_record(run_dir, ...)`` writes ``config.yaml`` (every section, every field) and ``versions.json``
 atomically (temp + fsync + rename), so a reader never sees half a file.
@@ -22,7 +21,7 @@ from typing import Any
 import yaml
 
 from robohorizon_nodes.config import load_section, presets_of, section_names
-from robohorizon_nodes.train.atomic import atomic_write_text
+from robohorizon_nodes.data.atomic import atomic_write
 
 PACKAGES = ("torch", "numpy", "pybullet", "mcap", "mcap-ros2-support", "supervisor", "ros-jazzy-rclpy", "PyYAML")
 
@@ -40,7 +39,7 @@ def resolve_sections(preset: str) -> dict[str, SectionChoice]:
     train = load_section("train", preset=preset)
     choices = {"train": SectionChoice(preset, {}),
                "agent": SectionChoice(train.agent_preset or None, {}),
-               "replay": SectionChoice(train.replay_preset or None, dict(train.replay_overrides))}
+               "replay": SectionChoice(train.replay_preset or None, {})}
     for name in section_names():
         if name not in choices:
             choices[name] = SectionChoice(preset if preset in presets_of(name) else None, {})
@@ -95,3 +94,7 @@ def write_run_record(run_dir: Path, choices: dict[str, SectionChoice], graph: di
     atomic_write_text(run_dir / "config.yaml", yaml.safe_dump(config, sort_keys=False))
     versions = {"git_sha": git_sha(root), "packages": package_versions(), "argv": sys.argv}
     atomic_write_text(run_dir / "versions.json", json.dumps(versions, indent=1))
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    atomic_write(path, lambda f: f.write(text.encode()))
