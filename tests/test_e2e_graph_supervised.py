@@ -205,7 +205,7 @@ LEARNER_LINE = re.compile(r"updates (\d+) \(.*env steps (\d+), version (\d+)")
 
 
 class PolicyListener:
-    """Every PolicyWeights message seen on /robohorizon/policy: (version, sha256 of the blob matches)."""
+    """Every PolicyWeights message seen on /robohorizon/policy: (version, sha256 of the blob matches, publish time s)."""
 
     def __init__(self, ros):
         import rclpy
@@ -218,10 +218,14 @@ class PolicyListener:
         node.create_subscription(PolicyWeights, "/robohorizon/policy", self.on_weights, qos.LATCHED)
 
     def on_weights(self, msg):
-        self.seen.append((int(msg.version), hashlib.sha256(bytes(msg.blob)).hexdigest() == msg.sha256))
+        ok = hashlib.sha256(bytes(msg.blob)).hexdigest() == msg.sha256
+        self.seen.append((int(msg.version), ok, msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec))
 
     def latest(self):
-        return max((v for v, _ in self.seen), default=0)
+        return max((v for v, _, _ in self.seen), default=0)
+
+    def published_after(self, t_s):
+        return [v for v, _, stamp in self.seen if stamp > t_s]
 
 
 def published_version(run_dir):
@@ -262,14 +266,14 @@ def full_graph(tmp_path_factory, demos):
 
 def test_full_graph_learns_and_a_kill9d_learner_resumes_with_increasing_versions(full_graph):
     graph, ros, policy = full_graph
-    assert "demo pool: 3 demos added" in graph.log("replay")
+    wait_for(lambda: "demo pool: 3 demos added" in graph.log("replay"), 120, "the demo pool filled")
     learner_lines = lambda: [tuple(map(int, m)) for m in LEARNER_LINE.findall(graph.log("learner"))]  # noqa: E731
     # past the 2 demo-only updates into the ratio phase (1 update / 8 env steps of the actors' episodes)
     wait_for(lambda: any(u > 2 and env > 0 for u, env, _ in learner_lines()), 120, "updates in the ratio phase")
     wait_for(lambda: (graph.run_dir / "learner" / "learner.pt").is_file(), 60, "a learner checkpoint")
     wait_for(lambda: policy.latest() >= 2, 60, "published weights", ros)
-    assert all(ok for _, ok in policy.seen)
-    versions = [v for v, _ in policy.seen]
+    assert all(ok for _, ok, _ in policy.seen)
+    versions = [v for v, _, _ in policy.seen]
     assert versions == sorted(set(versions))               # each message newer than the last
     for updates, env_steps, _ in learner_lines():
         assert updates <= 2 + env_steps // 8 + 1            # the ratio holds (+1: the update being logged)
@@ -277,6 +281,7 @@ def test_full_graph_learns_and_a_kill9d_learner_resumes_with_increasing_versions
     checkpoint = __import__("torch").load(graph.run_dir / "learner" / "learner.pt", weights_only=False)
     old, log_offset = graph.pid("learner"), len(graph.log("learner"))
     before = max(published_version(graph.run_dir), policy.latest())
+    killed_at = time.time()                                 # the stamps are the learner's wall clock (same host)
     os.kill(old, signal.SIGKILL)
     graph.wait_restarted("learner", old, timeout_s=90)
     wait_for(lambda: "resumed" in graph.log("learner")[log_offset:], 60, "the resume line")
@@ -286,14 +291,15 @@ def test_full_graph_learns_and_a_kill9d_learner_resumes_with_increasing_versions
     updates, _env, last_version = map(int, resumed.groups())
     assert updates >= checkpoint["updates"] + checkpoint.get("skipped_updates", 0) and updates > 2
     assert last_version >= before                           # the durable counter survived the kill
-    wait_for(lambda: policy.latest() > before, 120, "a version newer than before the kill", ros)
-    resume_version = policy.latest()                        # published on resume; then it trains on
-    wait_for(lambda: any(u > updates for u, _, _ in LEARNER_LINE and [tuple(map(int, m)) for m in
-                         LEARNER_LINE.findall(graph.log("learner")[log_offset:])]), 120, "updates after resuming")
+    wait_for(lambda: policy.published_after(killed_at), 120, "weights from the restarted learner", ros)
+    resume_version = policy.published_after(killed_at)[0]   # published on resume; then it trains on
+    assert resume_version > before, (resume_version, before)
+    new_lines = lambda: [tuple(map(int, m)) for m in LEARNER_LINE.findall(graph.log("learner")[log_offset:])]  # noqa
+    wait_for(lambda: any(u > updates for u, _, _ in new_lines()), 120, "updates after resuming")
     wait_for(lambda: policy.latest() > resume_version, 120, "a version published by the resumed learner's updates",
              ros)
-    after = [v for v, _ in policy.seen if v > before]
-    assert after == sorted(set(after)) and all(ok for _, ok in policy.seen)
+    after = policy.published_after(killed_at)
+    assert after == sorted(set(after)) and after[0] > before and all(ok for _, ok, _ in policy.seen)
 
 
 def test_full_graph_a_kill9d_actor_restarts_on_the_latest_weights_and_its_episodes_reach_the_replay(full_graph):
