@@ -31,8 +31,12 @@ class TrainConfig:
     log_every_s: float = 5.0             # our choice: seconds between progress lines
     policy_sync_every: int = 1           # our choice: updates between copying the learner's weights to the actor
                                          # (one process: cheap, and the actor never lags)
-    graph_publish_every: int = 10        # our choice: updates between the graph learner_node's PolicyWeights messages
-                                         # (the whole actor over DDS to every actor; cpu preset: see FINDINGS.md)
+    graph_publish_every: int = 10        # our choice: updates between the graph learner_node's PolicyWeights messages.
+                                         # Measured (cpu agent preset, load ~8): a 9.2 MB blob, 30-50 ms to export
+                                         # + 5-25 ms to publish in the learner, 10-50 ms to reach 2 subscribers, vs
+                                         # ~1 s per update (FINDINGS): ~5% of learner time and 9 MB/s per actor at
+                                         # every update, while actors swap only between episodes (~10-20 s); every
+                                         # 10 updates: ~0.5%, about one version per episode
     threads: int = 1                     # torch CPU threads (FINDINGS: 1 thread next to a running simulator)
     num_demos: int = 50                  # demos generated when --demos is not given (MV-MWM: 50 per task)
     mae_preset: str = "cpu"              # sense preset for pretraining when --mae is not given
