@@ -214,3 +214,27 @@ def test_sample_batch_response_round_trip_and_bad_sizes():
     response.rewards = response.rewards[:-1]
     with pytest.raises(ValueError, match="SampleBatch.rewards"):
         response_to_batch(response)
+
+
+# ---- demos of a graph run -----------------------------------------------------------------------------------------
+def test_prepare_demo_store_labels_an_unlabelled_store_in_place_once(tmp_path):
+    from robohorizon_nodes.data.episode_store import EpisodeStore
+    from robohorizon_nodes.graph.demo_inputs import prepare_demo_store
+    from tests.graph_fixtures import expert_demo
+
+    store = EpisodeStore(tmp_path / "demos")
+    for seed in (0, 1):
+        store.append(expert_demo(seed))
+    assert all(ep.reward_labels is None for ep in store.episodes_of("phone_on_base", with_images=False))
+    lines = []
+    out = prepare_demo_store("phone_on_base", tmp_path / "demos", tmp_path / "run", 64, 3, printer=lines.append)
+    assert out == tmp_path / "demos" and (tmp_path / "run" / "reward_program.py").is_file()
+    labelled = EpisodeStore(out, create=False).episodes_of("phone_on_base", with_images=False)
+    assert all(ep.reward_labels and ep.reward_labels["program_sha256"] for ep in labelled)
+    assert all(ep.reward.max() > 0 for ep in labelled)
+    assert any("labelling" in line for line in lines)
+    lines.clear()
+    prepare_demo_store("phone_on_base", out, tmp_path / "run", 64, 3, printer=lines.append)
+    assert not any("labelling" in line for line in lines)                # labelled already: left as it is
+    with pytest.raises(ValueError, match="no episodes of lift_block"):
+        prepare_demo_store("lift_block", out, tmp_path / "run", 64, 3, printer=lines.append)
