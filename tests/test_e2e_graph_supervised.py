@@ -133,8 +133,14 @@ class FakeActors:
         self.acked[(actor_id, episode_id)] = (len(ep), res.duplicate)
         return res
 
-    def stats(self):
-        return json.loads(self.ros.call(self.stats_client, self.Trigger.Request(), timeout_s=30).message)
+    def stats(self, tries=3):
+        """The replay's counters; retried, as a request may go to a killed server's stale discovery entry."""
+        for attempt in range(tries):
+            try:
+                return json.loads(self.ros.call(self.stats_client, self.Trigger.Request(), timeout_s=20).message)
+            except TimeoutError:
+                if attempt == tries - 1:
+                    raise
 
 
 def test_supervised_graph_status_restart_after_kill9_and_no_acked_chunk_lost(graph, demos):
@@ -166,10 +172,11 @@ def test_supervised_graph_status_restart_after_kill9_and_no_acked_chunk_lost(gra
         checksums = manifest_checksums(graph.run_dir / "replay")
         assert len(checksums) == 9 and {f"demo-{s}" for s in range(3)} <= set(checksums)
 
-        old = graph.pid("replay")
+        old, log_offset = graph.pid("replay"), len(graph.log("replay"))
         os.kill(old, signal.SIGKILL)                         # kill -9 the replay mid-run
         new = graph.wait_restarted("replay", old)
         assert new != old
+        wait_for(lambda: "replay_node ready" in graph.log("replay")[log_offset:], 120, "the restarted replay serving")
         after = actors.stats()                               # the restarted replay holds every acked episode
         assert (after["episodes"], after["steps"]) == (before["episodes"], before["steps"])
         assert after["online_steps_inserted"] == before["online_steps_inserted"]
