@@ -181,7 +181,7 @@ def start(args: argparse.Namespace) -> int:
         programs = graph_programs(settings, ROOT)
         conf = render_supervisord_conf(programs, run_dir, env=env, workdir=ROOT,
                                        identifier=f"robohorizon:{run_dir.name}")
-    except ValueError as exc:
+    except (ValueError, RuntimeError) as exc:   # bad arguments; demos the expert or the reward gate could not make
         print(f"start_graph: {exc}", file=sys.stderr)
         return 2
     paths = SupervisorPaths(run_dir)
