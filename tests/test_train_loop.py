@@ -150,9 +150,9 @@ def tiny_mae(demo_store, out, steps):
 
 def _run_cli(*args, timeout=240):
     env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO))
-    return subprocess.run([sys.executable, "-m", "robohorizon_nodes.cli.main", "train", "--task", TASK,
-                           "--preset", "tiny", *args], capture_output=True, text=True, timeout=timeout, env=env,
-                          cwd=REPO)
+    return subprocess.run([sys.executable, "-m", "robohorizon_nodes.cli.main", "train", "--in-process",
+                           "--task", TASK, "--preset", "tiny", *args], capture_output=True, text=True,
+                          timeout=timeout, env=env, cwd=REPO)
 
 
 def test_cli_end_to_end_resume_and_refusing_to_clobber(demo_store, tmp_path):
@@ -206,7 +206,8 @@ def test_sigint_leaves_a_resumable_run(demo_store, tmp_path):
     mae = tiny_mae(demo_store, tmp_path / "mae", steps=1)
     out = tmp_path / "run"
     env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO))
-    cmd = [sys.executable, "-m", "robohorizon_nodes.cli.main", "train", "--task", TASK, "--preset", "tiny",
+    cmd = [sys.executable, "-m", "robohorizon_nodes.cli.main", "train", "--in-process", "--task", TASK,
+           "--preset", "tiny",
            "--mae", str(mae), "--demos", str(demo_store), "--out", str(out), "--steps", "100000"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
     try:

@@ -1,13 +1,25 @@
-"""Train the world-model agent (or the BC-alone baseline) on one task in one process, then evaluate it.
+"""Train the world-model agent on one task: the supervised actor/learner graph (default) or one process.
 
 Example:
     robohorizon train --task phone_on_base --preset cpu --mae runs/pob/kmv_mae --demos runs/pob/demos \\
-        --out runs/pob/train --steps 20000
-    robohorizon train ... --out runs/pob/train --resume              # continue after Ctrl-C or a crash
-    robohorizon train ... --agent bc --out runs/pob/bc               # the BC-alone baseline, same features
+        --out runs/pob/train --steps 20000                        # the graph, 1 actor pair
+    robohorizon train ... --out runs/pob/train --actors 2          # the graph, 2 actor pairs
+    robohorizon train ... --out runs/pob/train --resume            # continue after Ctrl-C or a crash
+    robohorizon train ... --in-process --out runs/pob/inproc       # the one-process loop
+    robohorizon train ... --in-process --agent bc --out runs/pob/bc   # the BC-alone baseline, same features
+
+Two modes, the same inputs (phase 0 below) and the same settings:
+  graph (default): starts the supervised graph (replay_node, learner_node, recorder_node, and per actor pair a
+     sim_node + reward_node + actor_node) with graph/launcher.py, the code behind launch_scripts/start_graph.sh, on
+     DIR itself (DIR/logs/<node>.log, DIR/supervisord.conf, config.yaml, versions.json, replay/, learner/,
+     actors/, recording/). Progress comes from the nodes' log lines (graph/progress.py). It runs until the actors
+     have taken --steps env steps, then stops the graph; Ctrl-C stops it too (stop_graph.sh's logic: every node
+     gets SIGINT, the learner checkpoints, actors keep unacknowledged chunks in their spools) and --resume starts
+     the graph again on DIR. No periodic/final evaluation in this mode (yet): use --in-process for eval.json.
+  --in-process: the one-process loop, phases 1-3 below, everything in this process (no ROS).
 
 Phases:
-  0. inputs: demos from --demos (else `num_demos` scripted-expert demos into DIR/demos); the frozen KMV-MAE from
+  0. inputs (both modes): demos from --demos (else `num_demos` scripted-expert demos into DIR/demos); the frozen KMV-MAE from
      --mae (else `pretrain` runs first into DIR/kmv_mae); the gated reward program (the offline plan compiler,
      gated on the demos; kept in DIR/reward_program.py); the demos, labelled by it, into the replay's demo pool
      (DIR/replay: features of the front view and its augmented copies cached once per frame).
@@ -20,11 +32,12 @@ Phases:
 Settings: config/train.yaml (presets cpu, paper, tiny; --set key=value overrides); the agent uses the `agent`
 section's preset `agent_preset`, the replay the `replay` section's `replay_preset`.
 
-Outputs in DIR: metrics.jsonl (episode / progress / eval records), tb/ (TensorBoard scalars), curve.png (return and
+Outputs in DIR (--in-process): metrics.jsonl (episode / progress / eval records), tb/ (TensorBoard scalars), curve.png (return and
 success vs env steps), eval.json (the final evaluation, per episode), checkpoint/learner.pt + loop_state.json
 (every `checkpoint_every` updates and on SIGINT/SIGTERM: Ctrl-C leaves a run that --resume continues), replay/.
 A progress line every `log_every_s` seconds: env steps, updates, return and success of the last 10 episodes,
-updates/s and env steps/s with the cost of each call. Exit status: 0 done, 130 interrupted (resumable), 2 bad input.
+updates/s and env steps/s (in-process: with the cost of each call; graph: plus the policy version each actor runs
+and the fraction of time the learner waited for data). Exit status: 0 done, 130 interrupted (resumable), 2 bad input.
 """
 
 from __future__ import annotations
@@ -52,6 +65,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="dreamer = world model + actor-critic + BC (default); bc = the BC-alone baseline")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a train config value, e.g. --set eval_episodes=10 (repeatable)")
+    parser.add_argument("--in-process", action="store_true",
+                        help="the one-process loop (with evaluations) instead of the supervised graph")
+    parser.add_argument("--actors", type=int, default=1, metavar="N", help="graph mode: actor pairs (default 1)")
+    parser.add_argument("--seed", type=int, default=0, help="graph mode: base seed of the nodes (start_graph.sh's)")
+    parser.add_argument("--param", action="append", default=[], metavar="ROLE:NAME:=VALUE",
+                        help="graph mode: extra ROS parameter for every node of ROLE (start_graph.sh's --param)")
 
 
 def _fail(message: str) -> int:
@@ -90,13 +109,16 @@ class _StopFlag:
             signal.signal(sig, handler)
 
 
-def _prepare_dir(out: Path, resume: bool, agent: str, task: str) -> dict | None:
+def _prepare_dir(out: Path, resume: bool, agent: str, task: str, mode: str) -> dict | None:
     """The run's saved inputs on --resume; refuses to clobber a non-empty DIR without it (ValueError)."""
     saved = out / "run.json"
     if resume and saved.is_file():
         run = json.loads(saved.read_text())
         if run["agent"] != agent or run["task"] != task:
             raise ValueError(f"{out} is a {run['agent']} run of {run['task']}; got --agent {agent} --task {task}")
+        if run.get("mode", "in-process") != mode:     # runs from before the graph mode are in-process ones
+            raise ValueError(f"{out} is a {run.get('mode', 'in-process')} run; resume it in that mode "
+                             f"({'without' if mode == 'in-process' else 'with'} --in-process)")
         return run
     if out.exists() and any(out.iterdir()) and not resume:
         raise ValueError(f"{out} is not empty; pass --resume to continue it or choose another --out")
@@ -134,8 +156,8 @@ def _mae_resolution(cfg, mae: str | None) -> int:
 
 def run(args: argparse.Namespace) -> int:
     from robohorizon_nodes.config import load_section, parse_override  # noqa: PLC0415
+    from robohorizon_nodes.sense.front_encoder import RANDOM_PREFIX  # noqa: PLC0415
     from robohorizon_nodes.sim.tasks import TASKS  # noqa: PLC0415
-
 
     if args.task not in TASKS:
         return _fail(f"unknown task {args.task!r}; known: {', '.join(TASKS)}")
@@ -143,14 +165,19 @@ def run(args: argparse.Namespace) -> int:
     if args.steps is not None:
         overrides["steps"] = args.steps
     cfg = load_section("train", preset=args.preset, overrides=overrides)   # ConfigError -> exit 2 in cli.main
+    mode = "in-process" if args.in_process else "graph"
+    if mode == "graph" and args.agent != "dreamer":
+        return _fail(f"--agent {args.agent}: the graph trains the dreamer agent only; add --in-process")
+    if args.actors < 1:
+        return _fail(f"--actors {args.actors}: must be >= 1")
     out = Path(args.out or f"runs/{args.task}/train_{args.agent}")
     try:
-        saved = _prepare_dir(out, args.resume, args.agent, args.task)
+        saved = _prepare_dir(out, args.resume, args.agent, args.task, mode)
     except ValueError as exc:
         return _fail(str(exc))
     mae = args.mae or (saved or {}).get("mae")
     demos = args.demos or (saved or {}).get("demos")
-    if mae and not (Path(mae) / "checkpoint.pt").is_file():
+    if mae and not mae.startswith(RANDOM_PREFIX) and not (Path(mae) / "checkpoint.pt").is_file():
         return _fail(f"--mae {mae}: no checkpoint.pt (a `robohorizon pretrain` run directory)")
     if demos and not (Path(demos) / "meta" / "info.json").is_file():
         return _fail(f"--demos {demos}: not an episode store (no meta/info.json)")
@@ -188,9 +215,15 @@ def run(args: argparse.Namespace) -> int:
         except ValueError as exc:      # e.g. a --demos store without reward labels (`robohorizon reward`)
             return _fail(str(exc))
     run_info = {"task": args.task, "agent": args.agent, "preset": args.preset, "mae": str(mae), "demos": str(demos),
-                "config": dataclasses.asdict(cfg)}
+                "mode": mode, "config": dataclasses.asdict(cfg)}
     if saved is None:
         (out / "run.json").write_text(json.dumps(run_info, indent=1))
+    if mode == "graph":
+        from robohorizon_nodes.cli.train_graph import run_graph  # noqa: PLC0415
+
+        _say(f"[start] graph on {args.task}: setup {time.monotonic() - t_start:.0f} s")
+        mae_arg = mae if str(mae).startswith(RANDOM_PREFIX) else Path(mae).absolute()
+        return run_graph(args, cfg, out, mae_arg, Path(demos).absolute(), _StopFlag())
     try:
         return _train(args, cfg, out, Path(mae), Path(demos), program, t_start)
     except ValueError as exc:

@@ -40,3 +40,8 @@ def atomic_torch_save(obj, path: str | os.PathLike) -> None:
     import torch  # torch only for the callers that save torch objects
 
     atomic_write(path, lambda f: torch.save(obj, f))
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """Replace ``path`` with ``text`` (UTF-8), durably (:func:`atomic_write`)."""
+    atomic_write(path, lambda f: f.write(text.encode("utf-8")))

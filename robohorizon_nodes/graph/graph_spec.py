@@ -122,6 +122,7 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
     if "learner" in settings.only:
         programs.append(program("learner", "learner", {
             **_section(settings, "agent"), "train.preset": settings.presets.get("train") or "",
+            **{f"train.{k}": v for k, v in settings.section_overrides.get("train", {}).items()},
             "run_dir": run / "learner"}))
     if "recorder" in settings.only:
         programs.append(program("recorder", "recorder", {

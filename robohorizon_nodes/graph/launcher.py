@@ -113,24 +113,37 @@ def wait_running(run_dir: Path, timeout_s: float, names: set[str] | None = None)
 
 
 def _mae_resolution(mae: Path) -> int:
-    from robohorizon_nodes.train.features import FrontEncoder  # noqa: PLC0415  (torch only when needed)
+    from robohorizon_nodes.sense.front_encoder import FrontEncoder  # noqa: PLC0415  (torch only when needed)
 
-    return FrontEncoder.from_run(mae).resolution
+    return FrontEncoder.from_spec(mae).resolution
+
+
+def _mae_path(mae: str | None) -> Path | None:
+    """``--mae``: a pretraining run (made absolute: the nodes run elsewhere) or ``random:<seed>`` (tests only)."""
+    from robohorizon_nodes.sense.front_encoder import RANDOM_PREFIX  # noqa: PLC0415
+
+    if not mae:
+        return None
+    if mae.startswith(RANDOM_PREFIX):
+        return Path(mae)
+    path = Path(mae).absolute()
+    if not (path / "checkpoint.pt").is_file():
+        raise ValueError(f"--mae {path}: no checkpoint.pt (a `robohorizon pretrain` run directory)")
+    return path
 
 
 def build_settings(args: argparse.Namespace, run_dir: Path):
+    from robohorizon_nodes.config import parse_override  # noqa: PLC0415
     from robohorizon_nodes.graph.run_record import resolve_sections  # noqa: PLC0415
     from robohorizon_nodes.sim.tasks import TASKS  # noqa: PLC0415
 
     if args.task not in TASKS:
         raise ValueError(f"--task {args.task!r}: unknown; known: {', '.join(TASKS)}")
-    mae = Path(args.mae).absolute() if args.mae else None
-    if mae is not None and not (mae / "checkpoint.pt").is_file():
-        raise ValueError(f"--mae {mae}: no checkpoint.pt (a `robohorizon pretrain` run directory)")
+    mae = _mae_path(args.mae)
     demos = Path(args.demos).absolute() if args.demos else None
     if demos is not None and not (demos / "meta" / "info.json").is_file():
         raise ValueError(f"--demos {demos}: not an episode store (no meta/info.json)")
-    choices = resolve_sections(args.preset)
+    choices = resolve_sections(args.preset, dict(parse_override(item) for item in args.set))
     extra: dict[str, tuple[str, ...]] = {}
     for item in args.param:
         role, sep, assignment = item.partition(":")
@@ -149,7 +162,7 @@ def build_settings(args: argparse.Namespace, run_dir: Path):
 
 def start(args: argparse.Namespace) -> int:
     from robohorizon_nodes.graph.run_record import write_run_record  # noqa: PLC0415
-    from robohorizon_nodes.train.atomic import atomic_write_text  # noqa: PLC0415
+    from robohorizon_nodes.data.atomic import atomic_write_text  # noqa: PLC0415
 
     run_dir = Path(args.run).absolute()
     if supervisord_pid(run_dir):
@@ -253,7 +266,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                    "agent and replay presets; other sections take it if they have it")
     s.add_argument("--actors", type=int, default=1, help="number of sim+reward+actor pairs (default 1)")
     s.add_argument("--run", default=DEFAULT_RUN, metavar="DIR", help=f"run directory (default {DEFAULT_RUN})")
-    s.add_argument("--mae", default=None, metavar="RUN", help="a `robohorizon pretrain` run (checkpoint.pt)")
+    s.add_argument("--mae", default=None, metavar="RUN",
+                   help="a `robohorizon pretrain` run (checkpoint.pt), or random:<seed> (tests only)")
     s.add_argument("--demos", default=None, metavar="DIR", help="episode store of expert demos")
     s.add_argument("--only", default=None, metavar="ROLES",
                    help=f"comma-separated subset of {','.join(ROLES)} (e.g. sim,reward,actor on a second host)")
@@ -261,6 +275,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--image-every-n", type=int, default=10,
                    help="the recorder keeps the images of every n-th observation (0: none; default 10)")
     s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a train-section value (as `robohorizon train --set`), e.g. train_ratio=4")
     s.add_argument("--param", action="append", default=[], metavar="ROLE:NAME:=VALUE",
                    help="extra ROS parameter for every node of ROLE, e.g. learner:train_ratio:=4 (repeatable)")
     s.add_argument("--wait-s", type=float, default=120.0, help="how long to wait for every node to be RUNNING")

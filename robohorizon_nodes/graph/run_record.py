@@ -22,7 +22,7 @@ from typing import Any
 import yaml
 
 from robohorizon_nodes.config import load_section, presets_of, section_names
-from robohorizon_nodes.train.atomic import atomic_write_text
+from robohorizon_nodes.data.atomic import atomic_write_text
 
 PACKAGES = ("torch", "numpy", "pybullet", "mcap", "mcap-ros2-support", "supervisor", "ros-jazzy-rclpy", "PyYAML")
 
@@ -35,12 +35,14 @@ class SectionChoice:
     overrides: dict[str, Any]
 
 
-def resolve_sections(preset: str) -> dict[str, SectionChoice]:
-    """Section name -> SectionChoice for ``--preset preset`` (ConfigError if `train` has no such preset)."""
-    train = load_section("train", preset=preset)
-    choices = {"train": SectionChoice(preset, {}),
+def resolve_sections(preset: str, train_overrides: dict[str, Any] | None = None) -> dict[str, SectionChoice]:
+    """Section name -> SectionChoice for ``--preset preset`` and the `train` section's ``train_overrides``
+    (``--set``); ConfigError if `train` has no such preset or field."""
+    train_overrides = dict(train_overrides or {})
+    train = load_section("train", preset=preset, overrides=train_overrides)
+    choices = {"train": SectionChoice(preset, train_overrides),
                "agent": SectionChoice(train.agent_preset or None, {}),
-               "replay": SectionChoice(train.replay_preset or None, dict(train.replay_overrides))}
+               "replay": SectionChoice(train.replay_preset or None, {})}   # resolution: the MAE's (graph_spec)
     for name in section_names():
         if name not in choices:
             choices[name] = SectionChoice(preset if preset in presets_of(name) else None, {})

@@ -1,0 +1,84 @@
+"""`robohorizon train`'s default mode: run the supervised actor/learner graph on the prepared inputs, show progress.
+
+    code = run_graph(args, cfg, out, mae, demos)   # after cli/train.py's phase 0 (demos, reward program, MAE)
+
+Starts the graph with graph/launcher.py's ``start`` (what ``launch_scripts/start_graph.sh`` runs: supervisord, one
+log per node, the run record) on the run directory ``out`` itself, then prints a progress line every
+``log_every_s`` from the nodes' log lines (graph/progress.py; no rclpy here) until the actors' env steps reach
+``steps`` or SIGINT/SIGTERM, and then stops the graph with ``launcher.stop`` (stop_graph.sh's logic: supervisord
+SIGINTs every node, so the learner checkpoints and the actors keep their spools; then any process left with the
+run's marker is killed). The run is resumable: ``--resume`` starts the graph again on the same directory.
+Not done in this mode: the periodic and final evaluations of the one-process loop (use ``--in-process``).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+
+def _say(message: str) -> None:
+    print(message, flush=True)
+
+
+def launcher_argv(args, out: Path, mae: Path | str, demos: Path) -> list[str]:
+    """The ``start_graph.sh`` arguments equivalent to this ``robohorizon train`` call."""
+    argv = ["start", "--task", args.task, "--preset", args.preset, "--actors", str(args.actors), "--run", str(out),
+            "--mae", str(mae), "--demos", str(demos), "--seed", str(args.seed)]
+    for item in args.set:
+        argv += ["--set", item]
+    for item in args.param:
+        argv += ["--param", item]
+    return argv
+
+
+def run_graph(args, cfg, out: Path, mae: Path | str, demos: Path, stop_flag) -> int:
+    """Start the graph, report progress until ``cfg.steps`` env steps or ``stop_flag()``, stop it. Exit status:
+    0 target reached, 130 interrupted (resumable), 1 the graph did not start or died, 2 one is already running."""
+    from robohorizon_nodes.graph import launcher  # noqa: PLC0415
+    from robohorizon_nodes.graph.progress import GraphProgress, format_progress  # noqa: PLC0415
+
+    out = out.absolute()
+    if launcher.supervisord_pid(out):
+        print(f"robohorizon train: a graph is already running in {out} (stop_graph.sh --run {out})", file=sys.stderr)
+        return 2
+    argv = launcher_argv(args, out, mae, demos)
+    _say(f"[graph] starting {args.actors} actor pair(s) + replay + learner + recorder under supervisord in {out} "
+         f"(= start_graph.sh {' '.join(argv[1:])}); node logs in {out / 'logs'}")
+    progress = GraphProgress(out)
+    try:
+        with stop_flag as stop:
+            code = launcher.main(argv)
+            if code != 0:
+                print(f"robohorizon train: the graph did not start (exit {code}); see {out / 'logs'}", file=sys.stderr)
+                return 1
+            return _follow(out, cfg, progress, stop, format_progress, launcher)
+    finally:
+        launcher.stop(out)
+
+
+def _follow(out: Path, cfg, progress, stop, format_progress, launcher) -> int:
+    window = (time.monotonic(), progress.poll().env_steps, progress.snapshot.learner.updates)
+    _say(f"[graph] running; {progress.snapshot.env_steps} env steps so far, target {cfg.steps}; Ctrl-C stops the "
+         f"graph and leaves a run that --resume continues")
+    while True:
+        deadline = time.monotonic() + cfg.log_every_s
+        while time.monotonic() < deadline and not stop():
+            time.sleep(min(0.2, cfg.log_every_s))
+        snap = progress.poll()
+        now = time.monotonic()
+        dt = max(now - window[0], 1e-9)
+        _say(format_progress(snap, cfg.steps, (snap.env_steps - window[1]) / dt,
+                             (snap.learner.updates - window[2]) / dt))
+        window = (now, snap.env_steps, snap.learner.updates)
+        if stop():
+            print(f"robohorizon train: stopping the graph at {snap.env_steps} env steps, {snap.learner.updates} "
+                  f"updates; continue with --resume --out {out}", file=sys.stderr, flush=True)
+            return 130
+        if snap.env_steps >= cfg.steps:
+            _say(f"[done] {snap.env_steps} env steps >= {cfg.steps}: stopping the graph")
+            return 0
+        if launcher.supervisord_pid(out) is None:
+            print(f"robohorizon train: the graph's supervisord in {out} is gone; see {out / 'logs'}", file=sys.stderr)
+            return 1
