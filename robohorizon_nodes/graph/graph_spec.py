@@ -113,6 +113,10 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
                 *_ros_args(namespace=namespace, params=params, extra=settings.extra_params.get(role, ())))
         return ProgramSpec(name=name, argv=argv, priority=_PRIORITY[role])
 
+    from robohorizon_nodes.config import load_section  # noqa: PLC0415
+
+    train = load_section("train", preset=settings.presets.get("train"), overrides=settings.section_overrides.get(
+        "train", {}))
     programs: list[ProgramSpec] = []
     if "replay" in settings.only:
         replay_params = {**_section(settings, "replay"), "root": run / "replay", "seed": settings.seed}
@@ -145,7 +149,8 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
             actor_params: dict[str, object] = {
                 **_section(settings, "agent"), "sim.preset": settings.presets.get("sim") or "", "actor_id": f"actor{i}",
                 "task": settings.task, "run_dir": run / "actors", "policy_seed": settings.seed + i,
-                "seed_base": 1_000_000 * (i + 1)}
+                "seed_base": 1_000_000 * (i + 1),
+                "max_episode_steps": train.max_episode_steps}   # the one-process loop's episode limit
             if settings.mae:
                 actor_params |= {"mae_run": settings.mae, "sim.resolution": settings.resolution}
             programs.append(program("actor", f"actor_{i}", actor_params, ns))
