@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections import deque
 from pathlib import Path
 
 
@@ -58,8 +59,11 @@ def run_graph(args, cfg, out: Path, mae: Path | str, demos: Path, stop_flag) -> 
         launcher.stop(out)
 
 
+RATE_WINDOW_S = 30.0   # our choice: rates over the last 30 s (the learner logs every 10 s, episodes end in bursts)
+
+
 def _follow(out: Path, cfg, progress, stop, format_progress, launcher) -> int:
-    window = (time.monotonic(), progress.poll().env_steps, progress.snapshot.learner.updates)
+    samples = deque([(time.monotonic(), progress.poll().env_steps, progress.snapshot.learner.updates)])
     _say(f"[graph] running; {progress.snapshot.env_steps} env steps so far, target {cfg.steps}; Ctrl-C stops the "
          f"graph and leaves a run that --resume continues")
     while True:
@@ -68,10 +72,12 @@ def _follow(out: Path, cfg, progress, stop, format_progress, launcher) -> int:
             time.sleep(min(0.2, cfg.log_every_s))
         snap = progress.poll()
         now = time.monotonic()
-        dt = max(now - window[0], 1e-9)
-        _say(format_progress(snap, cfg.steps, (snap.env_steps - window[1]) / dt,
-                             (snap.learner.updates - window[2]) / dt))
-        window = (now, snap.env_steps, snap.learner.updates)
+        samples.append((now, snap.env_steps, snap.learner.updates))
+        while len(samples) > 2 and now - samples[1][0] >= RATE_WINDOW_S:
+            samples.popleft()
+        t0, env0, upd0 = samples[0]
+        dt = max(now - t0, 1e-9)
+        _say(format_progress(snap, cfg.steps, (snap.env_steps - env0) / dt, (snap.learner.updates - upd0) / dt))
         if stop():
             print(f"robohorizon train: stopping the graph at {snap.env_steps} env steps, {snap.learner.updates} "
                   f"updates; continue with --resume --out {out}", file=sys.stderr, flush=True)

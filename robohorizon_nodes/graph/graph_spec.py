@@ -122,6 +122,8 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
         replay_params = {**_section(settings, "replay"), "root": run / "replay", "seed": settings.seed}
         if settings.mae:
             replay_params |= {"mae_run": settings.mae, "resolution": settings.resolution}
+        if settings.demos:    # the demo pool (a labelled store), filled once by replay_node at start
+            replay_params |= {"demo_store": settings.demos, "task": settings.task}
         programs.append(program("replay", "replay", replay_params))
     if "learner" in settings.only:
         programs.append(program("learner", "learner", {
