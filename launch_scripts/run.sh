@@ -2,16 +2,22 @@
 # The main job on the default task (sets up first if needed):
 #   1. Recognize: plan + staged dense reward program for the task, gated on expert demos
 #   2. Sense: KMV-MAE pretraining (cpu preset) on the task's four-view expert demos, with reconstructions
+#   3. Plan + Act: `robohorizon train` -- the supervised actor/learner graph (replay_node, learner_node, ACTORS x
+#      sim_node + reward_node + actor_node, recorder) learning the RSSM world model + actor-critic + BC on the
+#      frozen KMV-MAE features; IN_PROCESS=1 runs the one-process loop instead (it also writes eval.json: success
+#      over 50 held-out seeds, and curve.png)
 # Everything lands in runs/<task>/ (demos as an episode store + MCAP, reward program + gate report + plot,
-# KMV-MAE checkpoints, TensorBoard scalars, reconstruction PNGs).
+# KMV-MAE checkpoints, TensorBoard scalars, reconstruction PNGs, the training run in runs/<task>/train).
 #   bash launch_scripts/run.sh                       # default: phone_on_base
-#   TASK=put_item_in_drawer DEMOS=20 STEPS=1500 bash launch_scripts/run.sh
-# The world model, actor-critic and actor/learner graph (paper §3.4-3.5) are not built yet.
+#   TASK=put_item_in_drawer DEMOS=20 STEPS=1500 TRAIN_STEPS=5000 ACTORS=2 bash launch_scripts/run.sh
+# Ctrl-C during training stops the graph and leaves a run that the same command resumes.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 TASK="${TASK:-phone_on_base}"
 DEMOS="${DEMOS:-20}"
 STEPS="${STEPS:-1000}"
+TRAIN_STEPS="${TRAIN_STEPS:-20000}"
+ACTORS="${ACTORS:-1}"
 PRESET="${PRESET:-cpu}"
 OUT="${OUT:-$ROOT/runs/$TASK}"
 bash "$ROOT/launch_scripts/setup.sh"
@@ -32,4 +38,9 @@ echo "== recognize: reward program for $TASK (offline plan compiler; --backend o
 robohorizon reward --task "$TASK" --demos "$OUT/demos" --check --out "$OUT/reward_check.png" --save-dir "$OUT/reward"
 echo "== sense: KMV-MAE pretraining ($PRESET preset, $STEPS steps) -> $OUT/kmv_mae"
 robohorizon pretrain --task "$TASK" --demos "$OUT/demos" --preset "$PRESET" --out "$OUT/kmv_mae" --steps "$STEPS" --resume
+TRAIN_ARGS=(--task "$TASK" --preset "$PRESET" --mae "$OUT/kmv_mae" --demos "$OUT/demos" --out "$OUT/train"
+            --steps "$TRAIN_STEPS" --resume)   # --resume: continue a stopped run, or start fresh when there is none
+if [ "${IN_PROCESS:-0}" = "1" ]; then TRAIN_ARGS+=(--in-process); else TRAIN_ARGS+=(--actors "$ACTORS"); fi
+echo "== plan + act: robohorizon train ${TRAIN_ARGS[*]}"
+robohorizon train "${TRAIN_ARGS[@]}"
 echo "== done: $OUT"
