@@ -113,17 +113,22 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
                 *_ros_args(namespace=namespace, params=params, extra=settings.extra_params.get(role, ())))
         return ProgramSpec(name=name, argv=argv, priority=_PRIORITY[role])
 
+    from robohorizon_nodes.config import load_section  # noqa: PLC0415
+
+    train = load_section("train", preset=settings.presets.get("train"), overrides=settings.section_overrides.get(
+        "train", {}))
     programs: list[ProgramSpec] = []
     if "replay" in settings.only:
         replay_params = {**_section(settings, "replay"), "root": run / "replay", "seed": settings.seed}
-        if settings.demos:
-            replay_params |= {"demo_store": settings.demos, "task": settings.task}
         if settings.mae:
             replay_params |= {"mae_run": settings.mae, "resolution": settings.resolution}
+        if settings.demos:    # the demo pool (a labelled store), filled once by replay_node at start
+            replay_params |= {"demo_store": settings.demos, "task": settings.task}
         programs.append(program("replay", "replay", replay_params))
     if "learner" in settings.only:
         programs.append(program("learner", "learner", {
             **_section(settings, "agent"), "train.preset": settings.presets.get("train") or "",
+            **{f"train.{k}": v for k, v in settings.section_overrides.get("train", {}).items()},
             "run_dir": run / "learner"}))
     if "recorder" in settings.only:
         programs.append(program("recorder", "recorder", {
@@ -147,7 +152,8 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
                 **_section(settings, "agent"), "sim.preset": settings.presets.get("sim") or "", "actor_id": f"actor{i}",
                 "task": settings.task, "run_dir": run / "actors", "policy_seed": settings.seed + i,
                 "wait_for_weights": True,     # a (re)started actor's first episode runs on the learner's weights
-                "seed_base": 1_000_000 * (i + 1)}
+                "seed_base": 1_000_000 * (i + 1),
+                "max_episode_steps": train.max_episode_steps}   # the one-process loop's episode limit
             if settings.mae:
                 actor_params |= {"mae_run": settings.mae, "sim.resolution": settings.resolution}
             programs.append(program("actor", f"actor_{i}", actor_params, ns))

@@ -113,41 +113,43 @@ def wait_running(run_dir: Path, timeout_s: float, names: set[str] | None = None)
                        f"(logs: {SupervisorPaths(run_dir).log_dir})")
 
 
-def _mae_resolution(mae: Path | str) -> int:
+def _mae_resolution(mae: Path) -> int:
     from robohorizon_nodes.sense.front_encoder import FrontEncoder  # noqa: PLC0415  (torch only when needed)
 
     return FrontEncoder.from_spec(mae).resolution
 
 
-def _mae_spec(text: str | None) -> Path | str | None:
-    """--mae: a `robohorizon pretrain` run directory, or ``random:<seed>`` (a random MAE: TEST ONLY)."""
-    if not text:
+def _mae_path(mae: str | None) -> Path | None:
+    """``--mae``: a pretraining run (made absolute: the nodes run elsewhere) or ``random:<seed>`` (tests only)."""
+    from robohorizon_nodes.sense.front_encoder import RANDOM_PREFIX  # noqa: PLC0415
+
+    if not mae:
         return None
-    if text.startswith("random:"):
-        return text
-    mae = Path(text).absolute()
-    if not (mae / "checkpoint.pt").is_file():
-        raise ValueError(f"--mae {mae}: no checkpoint.pt (a `robohorizon pretrain` run directory)")
-    return mae
+    if mae.startswith(RANDOM_PREFIX):
+        return Path(mae)
+    path = Path(mae).absolute()
+    if not (path / "checkpoint.pt").is_file():
+        raise ValueError(f"--mae {path}: no checkpoint.pt (a `robohorizon pretrain` run directory)")
+    return path
 
 
 def build_settings(args: argparse.Namespace, run_dir: Path):
-    from robohorizon_nodes.config import load_section  # noqa: PLC0415
+    from robohorizon_nodes.config import load_section, parse_override  # noqa: PLC0415
     from robohorizon_nodes.graph.demo_inputs import prepare_demo_store  # noqa: PLC0415
     from robohorizon_nodes.graph.run_record import resolve_sections  # noqa: PLC0415
     from robohorizon_nodes.sim.tasks import TASKS  # noqa: PLC0415
 
     if args.task not in TASKS:
         raise ValueError(f"--task {args.task!r}: unknown; known: {', '.join(TASKS)}")
-    mae = _mae_spec(args.mae)
+    mae = _mae_path(args.mae)
     demos = Path(args.demos).absolute() if args.demos else None
     if demos is not None and not (demos / "meta" / "info.json").is_file():
         raise ValueError(f"--demos {demos}: not an episode store (no meta/info.json)")
-    choices = resolve_sections(args.preset)
+    choices = resolve_sections(args.preset, dict(parse_override(item) for item in args.set))
     resolution = _mae_resolution(mae) if mae else None
     only = tuple(args.only.split(",")) if args.only else ROLES
     if "replay" in only:     # the demo pool: without it the learner never samples
-        train_cfg = load_section("train", preset=choices["train"].preset)
+        train_cfg = load_section("train", preset=choices["train"].preset, overrides=choices["train"].overrides)
         replay_res = load_section("replay", preset=choices["replay"].preset).resolution
         demos = prepare_demo_store(args.task, demos, run_dir, resolution or replay_res, train_cfg.num_demos,
                                    printer=lambda line: print(f"start_graph: {line}", flush=True))
@@ -168,7 +170,7 @@ def build_settings(args: argparse.Namespace, run_dir: Path):
 
 def start(args: argparse.Namespace) -> int:
     from robohorizon_nodes.graph.run_record import write_run_record  # noqa: PLC0415
-    from robohorizon_nodes.graph.run_record import atomic_write_text  # noqa: PLC0415
+    from robohorizon_nodes.data.atomic import atomic_write_text  # noqa: PLC0415
 
     run_dir = Path(args.run).absolute()
     if supervisord_pid(run_dir):
@@ -272,8 +274,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                    "agent and replay presets; other sections take it if they have it")
     s.add_argument("--actors", type=int, default=1, help="number of sim+reward+actor pairs (default 1)")
     s.add_argument("--run", default=DEFAULT_RUN, metavar="DIR", help=f"run directory (default {DEFAULT_RUN})")
-    s.add_argument("--mae", default=None, metavar="RUN", help="a `robohorizon pretrain` run (checkpoint.pt); "
-                                                             "random:<seed> = a random MAE, for tests only")
+    s.add_argument("--mae", default=None, metavar="RUN",
+                   help="a `robohorizon pretrain` run (checkpoint.pt), or random:<seed> (tests only)")
     s.add_argument("--demos", default=None, metavar="DIR",
                    help="episode store of expert demos (`robohorizon demos`); labelled in place first if it has no "
                         "reward labels; default: train.num_demos generated into DIR/demos")
@@ -283,6 +285,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--image-every-n", type=int, default=10,
                    help="the recorder keeps the images of every n-th observation (0: none; default 10)")
     s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a train-section value (as `robohorizon train --set`), e.g. train_ratio=4")
     s.add_argument("--param", action="append", default=[], metavar="ROLE:NAME:=VALUE",
                    help="extra ROS parameter for every node of ROLE, e.g. learner:train_ratio:=4 (repeatable)")
     s.add_argument("--wait-s", type=float, default=120.0, help="how long to wait for every node to be RUNNING")

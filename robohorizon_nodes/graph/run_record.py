@@ -21,7 +21,7 @@ from typing import Any
 import yaml
 
 from robohorizon_nodes.config import load_section, presets_of, section_names
-from robohorizon_nodes.data.atomic import atomic_write
+from robohorizon_nodes.data.atomic import atomic_write_text
 
 PACKAGES = ("torch", "numpy", "pybullet", "mcap", "mcap-ros2-support", "supervisor", "ros-jazzy-rclpy", "PyYAML")
 
@@ -34,12 +34,14 @@ class SectionChoice:
     overrides: dict[str, Any]
 
 
-def resolve_sections(preset: str) -> dict[str, SectionChoice]:
-    """Section name -> SectionChoice for ``--preset preset`` (ConfigError if `train` has no such preset)."""
-    train = load_section("train", preset=preset)
-    choices = {"train": SectionChoice(preset, {}),
+def resolve_sections(preset: str, train_overrides: dict[str, Any] | None = None) -> dict[str, SectionChoice]:
+    """Section name -> SectionChoice for ``--preset preset`` and the `train` section's ``train_overrides``
+    (``--set``); ConfigError if `train` has no such preset or field."""
+    train_overrides = dict(train_overrides or {})
+    train = load_section("train", preset=preset, overrides=train_overrides)
+    choices = {"train": SectionChoice(preset, train_overrides),
                "agent": SectionChoice(train.agent_preset or None, {}),
-               "replay": SectionChoice(train.replay_preset or None, {})}
+               "replay": SectionChoice(train.replay_preset or None, {})}   # resolution: the MAE's (graph_spec)
     for name in section_names():
         if name not in choices:
             choices[name] = SectionChoice(preset if preset in presets_of(name) else None, {})
@@ -94,7 +96,3 @@ def write_run_record(run_dir: Path, choices: dict[str, SectionChoice], graph: di
     atomic_write_text(run_dir / "config.yaml", yaml.safe_dump(config, sort_keys=False))
     versions = {"git_sha": git_sha(root), "packages": package_versions(), "argv": sys.argv}
     atomic_write_text(run_dir / "versions.json", json.dumps(versions, indent=1))
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    atomic_write(path, lambda f: f.write(text.encode()))
