@@ -115,6 +115,22 @@ def test_demo_and_online_sequences_come_at_the_configured_ratio(tmp_path):
     assert only_demo["is_demo"].all()
 
 
+def test_every_step_of_short_demos_is_sampled_about_equally_often(tmp_path):
+    """Issue 10's BC baseline never grasped: DreamerV2's prioritize_ends clamp (start = min(uniform, len - seq_len))
+    on ~85-step demos with 50-step sequences sampled step 0 at 1% of the mean rate and steps 0..12 (the reach
+    towards the phone) at <= 25%. With sequences continuing into the next episode a uniform start covers every
+    step; the default config must keep it that way."""
+    replay = open_replay(tmp_path)                       # the cpu preset's defaults, seq_len 20
+    for tag in range(3):
+        replay.insert(make_episode(33, tag, seed=tag), demo=True)   # episodes ~1.6 sequences long, as the demos
+    counts = np.zeros(33)
+    for _ in range(40):
+        batch = replay.sample(batch_size=16, clean=True, demo_only=True)
+        np.add.at(counts, np.rint(batch["feat"][:, :, 0, 0]).astype(int).ravel() % 40, 1)
+    share = counts / counts.mean()
+    assert share.min() > 0.6 and share.max() < 1.4, np.round(share, 2)
+
+
 def test_sampling_without_episodes_raises(tmp_path):
     with pytest.raises(RuntimeError, match="cannot sample"):
         open_replay(tmp_path).sample()

@@ -13,8 +13,9 @@ Sampling (MV-MWM's replay, MVMWM_DEFAULTS.md): ``round(batch_size * demo_fractio
 (rows first, ``is_demo`` True: the BC loss's expert sequences) and the rest from the online pool, which also holds
 the demos (``demos_in_online_pool``, as MV-MWM inserts them into its online replay; their steps there have
 ``is_demo`` False, as MV-MWM's BC uses only the demo batch). A sequence starts in a uniformly drawn episode at a
-uniform step (``prioritize_ends``: clamped to ``length - seq_len``, DreamerV2) and, where that episode ends,
-continues at step 0 of another uniformly drawn episode of the same pool, ``is_first`` marking the boundary -- no
+uniform step (``prioritize_ends``, off by default, clamps it to ``length - seq_len`` as DreamerV2: that starves
+the first steps of short demos, replay_config.py) and, where that episode ends, continues at step 0 of another
+uniformly drawn episode of the same pool, ``is_first`` marking the boundary -- no
 padding (MV-MWM pads demos by repeating the last step; crossing boundaries needs no fake steps). One feature copy
 (clean or augmented, uniformly) per sequence; ``clean=True`` takes the clean copy only.
 
