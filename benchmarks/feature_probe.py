@@ -1,0 +1,137 @@
+"""Linear probe: do the frozen front-view features encode where the objects are?
+
+Ridge regression (NumPy) from flattened per-frame inputs to task-state coordinates (default: the phone's and the
+base's x, y from ``Episode.state_names``; the gripper's x, y as a control the robot itself moves), trained on the
+first ``--train-episodes`` demos and scored on the rest by held-out R^2 per coordinate. Inputs compared:
+
+    mae      the frozen KMV-MAE front features of ``--mae-run`` (FrontEncoder, (tokens, D) flattened)
+    random   a randomly initialised KMV-MAE (``random:<seed>``), same shape -- what the pretraining adds
+    pixels   the front image block-averaged to ``--pixels`` x ``--pixels`` x 3, in [0, 1] -- what is in the image
+
+Two frame sets: ``t0`` (each demo's first frame: where the policy must reach from) and ``all`` (every frame).
+Each input column is z-scored on the training split; ridge alpha is picked per (input, target) by 5-fold CV
+grouped by episode on the training split (our choice: a log grid 1e-3..1e5 times the number of columns).
+Run:  python benchmarks/feature_probe.py [--demos runs/pob/demos] [--mae-run runs/pob/kmv_mae]
+Last line: JSON {frames: {input: {target: heldout_r2}}, ...}; a target constant on the test frames (the gripper
+at t=0) has no R^2 (nan in the table, null in the JSON).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+DEFAULT_TARGETS = ("phone.x", "phone.y", "base.x", "base.y", "gripper.x", "gripper.y")
+ALPHA_GRID = np.logspace(-3, 5, 17)  # times the number of input columns
+
+
+def ridge_fit_predict(x_train: np.ndarray, y_train: np.ndarray, x_test: np.ndarray, alphas: np.ndarray) -> np.ndarray:
+    """(n, d), (n, k), (m, d), (a,) -> (a, m, k) predictions, one per alpha (inputs already standardised)."""
+    x_mean, y_mean = x_train.mean(0), y_train.mean(0)
+    u, s, vt = np.linalg.svd(x_train - x_mean, full_matrices=False)
+    uty = u.T @ (y_train - y_mean)  # (r, k)
+    proj = (x_test - x_mean) @ vt.T  # (m, r)
+    shrink = s[None, :] / (s[None, :] ** 2 + alphas[:, None])  # (a, r)
+    return np.einsum("mr,ar,rk->amk", proj, shrink, uty) + y_mean
+
+
+def r2(y_true: np.ndarray, y_pred: np.ndarray) -> np.ndarray:
+    """(..., m, k) -> (..., k): 1 - SSE / SS about the test mean; NaN where the target is constant (std < 1 mm)."""
+    sse = ((y_true - y_pred) ** 2).sum(-2)
+    sst = ((y_true - y_true.mean(0)) ** 2).sum(0)
+    return np.where(y_true.std(0) < 1e-3, np.nan, 1.0 - sse / np.maximum(sst, 1e-12))
+
+
+def probe(x: np.ndarray, y: np.ndarray, groups: np.ndarray, train_mask: np.ndarray, folds: int = 5) -> dict:
+    """Held-out R^2 per target column and the CV-chosen alpha, for inputs x (n, d) and targets y (n, k)."""
+    mu, sd = x[train_mask].mean(0), x[train_mask].std(0) + 1e-6
+    xs = (x - mu) / sd
+    alphas = ALPHA_GRID * x.shape[1]
+    train_groups = np.unique(groups[train_mask])
+    fold_of = {g: i % folds for i, g in enumerate(train_groups)}
+    cv_sse = np.zeros((len(alphas), y.shape[1]))
+    for f in range(folds):
+        fit = train_mask & np.array([fold_of.get(g, -1) != f for g in groups])
+        val = train_mask & ~fit
+        pred = ridge_fit_predict(xs[fit], y[fit], xs[val], alphas)
+        cv_sse += ((pred - y[val]) ** 2).sum(1)
+    best = cv_sse.argmin(0)  # (k,) alpha index per target
+    pred = ridge_fit_predict(xs[train_mask], y[train_mask], xs[~train_mask], alphas)
+    scores = r2(y[~train_mask], pred)  # (a, k)
+    k = np.arange(y.shape[1])
+    return {"r2": scores[best, k], "alpha": alphas[best]}
+
+
+def pixel_inputs(front: np.ndarray, side: int) -> np.ndarray:
+    """(n, H, W, 3) uint8 -> (n, side*side*3) block means in [0, 1]."""
+    n, h, w, _ = front.shape
+    if h % side or w % side:
+        raise ValueError(f"--pixels: {side} must divide the image size {h}x{w}")
+    blocks = front.reshape(n, side, h // side, side, w // side, 3).astype(np.float32) / 255.0
+    return blocks.mean((2, 4)).reshape(n, -1)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--demos", default="/work/main/runs/pob/demos", help="EpisodeStore of demos (read only)")
+    ap.add_argument("--mae-run", default="/work/main/runs/pob/kmv_mae", help="KMV-MAE pretraining run directory")
+    ap.add_argument("--random-seed", type=int, default=0, help="seed of the randomly initialised KMV-MAE baseline")
+    ap.add_argument("--pixels", type=int, default=16, help="side of the block-averaged pixel baseline")
+    ap.add_argument("--train-episodes", type=int, default=40, help="first N episodes train, the rest test")
+    ap.add_argument("--targets", nargs="+", default=list(DEFAULT_TARGETS), help="state_names columns to predict")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads for the encoders")
+    a = ap.parse_args()
+
+    import torch
+
+    torch.set_num_threads(a.threads)
+    from robohorizon_nodes.data.episode_store import EpisodeStore
+    from robohorizon_nodes.sense.front_encoder import FrontEncoder
+
+    t0 = time.time()
+    store = EpisodeStore(a.demos, create=False)
+    if not 0 < a.train_episodes < len(store):
+        raise ValueError(f"--train-episodes: need 0 < N < {len(store)} episodes, got {a.train_episodes}")
+    fronts, states, groups, steps = [], [], [], []
+    for i in range(len(store)):
+        ep = store.load(i)
+        fronts.append(ep.images[:, ep.view_names.index("front")])
+        states.append(np.stack([ep.state_column(name) for name in a.targets], 1))
+        groups.append(np.full(len(ep), i))
+        steps.append(np.arange(len(ep)))
+    front, y = np.concatenate(fronts), np.concatenate(states).astype(np.float64)
+    groups, steps = np.concatenate(groups), np.concatenate(steps)
+    train_mask = groups < a.train_episodes
+    print(f"{len(store)} episodes, {len(front)} frames, train {a.train_episodes} episodes "
+          f"({train_mask.sum()} frames) ({time.time() - t0:.0f}s)", flush=True)
+
+    inputs = {}
+    for name, spec in (("mae", a.mae_run), ("random", f"random:{a.random_seed}")):
+        enc = FrontEncoder.from_spec(spec)
+        inputs[name] = enc(front).reshape(len(front), -1).astype(np.float64)
+        print(f"encoded {name} {enc.feat_shape} ({time.time() - t0:.0f}s)", flush=True)
+    inputs[f"pixels{a.pixels}"] = pixel_inputs(front, a.pixels).astype(np.float64)
+
+    t0_mask = steps == 0
+    print("t=0 spread across episodes (std): "
+          + ", ".join(f"{n} {s:.3f} m" for n, s in zip(a.targets, y[t0_mask].std(0))))
+    result: dict = {}
+    for frames, mask in (("t0", t0_mask), ("all", np.ones(len(front), bool))):
+        result[frames] = {}
+        print(f"\nheld-out R^2, frames={frames} (train {int((mask & train_mask).sum())}, "
+              f"test {int((mask & ~train_mask).sum())})")
+        print(f"{'input':>10} {'dims':>5} " + " ".join(f"{n:>10}" for n in a.targets))
+        for name, x in inputs.items():
+            out = probe(x[mask], y[mask], groups[mask], train_mask[mask])
+            result[frames][name] = {n: None if np.isnan(v) else round(float(v), 3)
+                                    for n, v in zip(a.targets, out["r2"])}
+            print(f"{name:>10} {x.shape[1]:>5} " + " ".join(f"{v:>10.3f}" for v in out["r2"]), flush=True)
+    result["elapsed_s"] = round(time.time() - t0, 1)
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
