@@ -128,10 +128,21 @@ class CachedBackend:
         return answer
 
 
+def offline_backend(cfg: RecognizeConfig, spec: Any) -> RewardBackend:
+    """The backend that needs no network: the hand-written programs for ``reward_variant`` manual / sparse, else
+    the plan compiler."""
+    from robohorizon_nodes.recognize.hand_rewards import HAND_WRITTEN_VARIANTS, HandWrittenRewardBackend  # noqa: PLC0415
+
+    if cfg.reward_variant in HAND_WRITTEN_VARIANTS:
+        return HandWrittenRewardBackend(spec, cfg.reward_variant)
+    return PlanCompilerBackend(spec, cfg)
+
+
 def make_backend(cfg: RecognizeConfig, spec: Any) -> RewardBackend:
-    """The configured backend; network backends come wrapped in the response cache."""
-    if cfg.backend == "offline":
-        return PlanCompilerBackend(spec, cfg)
+    """The configured backend; network backends come wrapped in the response cache. ``reward_variant`` manual or
+    sparse means no LLM at all, whatever ``backend`` says."""
+    if cfg.backend == "offline" or cfg.reward_variant in ("manual", "sparse"):
+        return offline_backend(cfg, spec)
     if cfg.backend == "openai":
         return CachedBackend(OpenAIChatBackend(cfg), ResponseCache(cfg.cache_path))
     raise ValueError(f"unknown backend {cfg.backend!r}")

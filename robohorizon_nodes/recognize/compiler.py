@@ -45,10 +45,28 @@ def _stepwise_terms(stage: Any, entities: set[str]) -> list[str]:
     return terms
 
 
+def completed_stages_lines(spec: Any) -> list[str]:
+    """Body lines (4-space indent) of a reward program that set ``completed_stages`` by the task spec's rule."""
+    names = set(spec.state_names)
+    n = len(spec.stages)
+    out = ["    # A stage is done when one of its predicates holds or a later stage is done (plan order)."]
+    for k in range(n, 0, -1):
+        stage = spec.stages[k - 1]
+        for p in stage.done_when:
+            if p not in names:
+                raise ValueError(f"stage {stage.name!r}: predicate {p!r} is not in the task-state interface")
+        flags = " or ".join(f'state.flag("{p}")' for p in stage.done_when)
+        later = f" or done_{k + 1}" if k < n else ""
+        out.append(f"    done_{k} = {flags}{later}")
+    out.append("    completed_stages = 0")
+    for k in range(1, n + 1):
+        out += [f"    if done_{k}:", f"        completed_stages = {k}"]
+    return out
+
+
 def compile_reward_program(spec: Any, cfg: RecognizeConfig | None = None) -> str:
     """Source of ``reward(state) -> (reward, completed_stages)`` for ``spec`` (see the module docstring)."""
     cfg = loaded_unless_given("recognize", cfg)
-    names = set(spec.state_names)
     entities = set(contract.position_entities(spec.state_names))
     n = len(spec.stages)
     out = [
@@ -63,21 +81,10 @@ def compile_reward_program(spec: Any, cfg: RecognizeConfig | None = None) -> str
         "",
         "",
         "def reward(state):",
-        "    # A stage is done when one of its predicates holds or a later stage is done (plan order).",
+        *completed_stages_lines(spec),
+        "    # Stepwise reward for the stage in progress: the closer, the greater (in [0, 1]).",
+        "    stepwise = 1.0",
     ]
-    for k in range(n, 0, -1):
-        stage = spec.stages[k - 1]
-        for p in stage.done_when:
-            if p not in names:
-                raise ValueError(f"stage {stage.name!r}: predicate {p!r} is not in the task-state interface")
-        flags = " or ".join(f'state.flag("{p}")' for p in stage.done_when)
-        later = f" or done_{k + 1}" if k < n else ""
-        out.append(f"    done_{k} = {flags}{later}")
-    out.append("    completed_stages = 0")
-    for k in range(1, n + 1):
-        out += [f"    if done_{k}:", f"        completed_stages = {k}"]
-    out += ["    # Stepwise reward for the stage in progress: the closer, the greater (in [0, 1]).",
-            "    stepwise = 1.0"]
     for k, stage in enumerate(spec.stages):
         terms = _stepwise_terms(stage, entities)
         keyword = "if" if k == 0 else "elif"

@@ -14,6 +14,13 @@ from pathlib import Path
 from robohorizon_nodes.config import register_section
 
 BACKENDS = ("offline", "openai")
+# Where a run's rewards come from (the results table's reward column):
+#   staged   the backend's gated program as written: stepwise reward + a bonus per completed stage (the paper)
+#   stepwise the same gated program with its stage bonuses taken off (paper §4, "SPA-driven baselines" with the
+#            LLM's stepwise reward but no staged reward); needs the program to name its bonus STAGE_BONUS
+#   manual   rewards written by hand per task in MV-MWM's style (config/rewards/manual/<task>.py; "w/o LLM")
+#   sparse   1 when the task succeeds, else 0
+REWARD_VARIANTS = ("staged", "stepwise", "manual", "sparse")
 
 
 @register_section("recognize")
@@ -21,6 +28,7 @@ BACKENDS = ("offline", "openai")
 class RecognizeConfig:
     # "offline" (the plan compiler: deterministic, no key, no network) | "openai" (any compatible server)
     backend: str = "offline"
+    reward_variant: str = "staged"        # staged | stepwise | manual | sparse (REWARD_VARIANTS above); every one gated
     base_url: str = ""                    # OpenAI-compatible endpoint, e.g. http://127.0.0.1:8000/v1; "" = api.openai.com
     model: str = "gpt-4o"                 # chat model name sent to the endpoint; the paper found only GPT-4o reliable
     api_key_env: str = "OPENAI_API_KEY"   # env var holding the key (local servers accept any non-empty key)
@@ -56,6 +64,8 @@ class RecognizeConfig:
     def validate(self) -> None:
         if self.backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
+        if self.reward_variant not in REWARD_VARIANTS:
+            raise ValueError(f"reward_variant must be one of {REWARD_VARIANTS}, got {self.reward_variant!r}")
         for name in ("max_attempts", "cpu_seconds", "memory_mb", "max_loop_bound", "gate_demos",
                      "demo_resolution_px"):
             if getattr(self, name) < 1:

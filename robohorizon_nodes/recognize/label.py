@@ -13,7 +13,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from robohorizon_nodes.config import load_section, loaded_unless_given
-from robohorizon_nodes.recognize.backends import PlanCompilerBackend
+from robohorizon_nodes.recognize.backends import offline_backend
 from robohorizon_nodes.recognize.config import RecognizeConfig
 from robohorizon_nodes.recognize.contract import RewardProgram
 from robohorizon_nodes.recognize.sandbox import run_reward_program
@@ -80,7 +80,8 @@ def record_gate_demos(task: str, count: int, resolution_px: int, seeds: Sequence
 
 def generate_offline(task: str | Any, demos: Sequence[Any] | None = None,
                      cfg: RecognizeConfig | None = None) -> RewardGeneration:
-    """Plan compiler + gate for one task (a registered name or a TaskSpec); records demos if none are given."""
+    """Plan compiler (or, for ``reward_variant`` manual / sparse, the hand-written program) + gate for one task (a
+    registered name or a TaskSpec); records demos if none are given."""
     cfg = _cfg(cfg)
     if isinstance(task, str):
         from robohorizon_nodes.sim.tasks import make_task
@@ -90,7 +91,7 @@ def generate_offline(task: str | Any, demos: Sequence[Any] | None = None,
         spec = task
     if demos is None:
         demos = record_gate_demos(spec.name, cfg.gate_demos, cfg.demo_resolution_px)
-    return RewardService(cfg, PlanCompilerBackend(spec, cfg)).generate(spec, demos)
+    return RewardService(cfg, offline_backend(cfg, spec)).generate(spec, demos)
 
 
 def gated_offline_program(task: str | Any, demos: Sequence[Any] | None = None,
@@ -100,5 +101,6 @@ def gated_offline_program(task: str | Any, demos: Sequence[Any] | None = None,
     if not result.ok:
         last = result.report.attempts[-1] if result.report.attempts else None
         why = f"{last.check}: {last.reason}" if last else result.report.error
-        raise RewardProgramError(f"the plan compiler's program for {result.task} did not pass the gate ({why})")
+        source = "the plan compiler's" if result.report.backend == "offline" else f"the {result.report.backend}"
+        raise RewardProgramError(f"{source} program for {result.task} did not pass the gate ({why})")
     return result.program

@@ -6,7 +6,9 @@
 
 A rejected program is sent back to the model with the gate's reason (``config/prompts/reward_feedback.txt``),
 up to ``max_attempts`` programs, Eureka-style. A deterministic backend (the plan compiler) is asked once: asking
-again would give the same program.
+again would give the same program. With ``reward_variant`` stepwise the accepted program's stage bonuses are taken
+off (:mod:`.stepwise`) and the result gated again; manual and sparse programs come from
+:class:`~.hand_rewards.HandWrittenRewardBackend` (``make_backend``).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from robohorizon_nodes.config import loaded_unless_given
 from robohorizon_nodes.recognize.config import RecognizeConfig
 from robohorizon_nodes.recognize.contract import NoCodeBlockError, RewardProgram, extract_program_source
 from robohorizon_nodes.recognize.gate import RewardProgramGate
+from robohorizon_nodes.recognize.stepwise import without_stage_bonus
 
 
 @dataclasses.dataclass
@@ -109,10 +112,16 @@ class RewardService:
                                           verdict.program_sha256, llm_seconds, verdict.seconds, cached,
                                           verdict.demos, source)
                 report.attempts.append(entry)
+                if entry.accepted and self.cfg.reward_variant == "stepwise":
+                    entry = self._without_stage_bonus(gate, entry)
+                    report.attempts[-1] = entry
+                    source = entry.program or source
                 if entry.accepted:
                     report.accepted, report.accepted_attempt = True, attempt
                     program = RewardProgram(source, backend.name, backend.model)
                     return RewardGeneration(spec.name, plan, program, source, report, messages)
+                if entry.check == "stepwise":
+                    break
                 if backend.deterministic:
                     break
                 messages = messages + [{"role": "assistant", "content": answer},
@@ -120,6 +129,22 @@ class RewardService:
         except BackendError as exc:
             report.error = str(exc)
         return RewardGeneration(spec.name, plan, None, last_source, report, messages)
+
+
+    def _without_stage_bonus(self, gate: RewardProgramGate, staged: AttemptReport) -> AttemptReport:
+        """The accepted staged program's stepwise part (``reward_variant`` stepwise), checked again by the gate
+        with ``min_return_rise`` 0: a stepwise reward in [0, 1] need not rise by a whole bonus over a demo."""
+        try:
+            source = without_stage_bonus(staged.program)
+        except ValueError as exc:
+            return dataclasses.replace(staged, accepted=False, check="stepwise", reason=str(exc))
+        relaxed = RewardProgramGate(gate.state_names, gate.num_stages, gate.demos,
+                                    dataclasses.replace(self.cfg, min_return_rise=0.0))
+        verdict = relaxed.check(source)
+        reason = f"staged program {staged.program_sha256[:12]} passed; without its stage bonuses: {verdict.reason}"
+        return dataclasses.replace(staged, accepted=verdict.accepted, check=verdict.check, reason=reason,
+                                   program_sha256=verdict.program_sha256, demos=verdict.demos, program=source,
+                                   gate_seconds=staged.gate_seconds + verdict.seconds)
 
 
 def save_generation(result: RewardGeneration, directory: str | Path) -> Path:
