@@ -2,8 +2,9 @@
 posterior states with **per-start-state key-horizon lengths**, lambda-returns, and the auxiliary BC loss.
 
 Horizon: a start state at step t may imagine only the steps left in its key-horizon, ``steps_to_horizon_end``,
-capped by ``horizon_cap``. All starts imagine max(horizon) steps together; step k of start i counts only while
-k < horizon_i, and its lambda-return bootstraps from the critic at its own last state s_{horizon_i}.
+capped by ``horizon_cap`` (with ``imagination: fixed`` every start imagines ``horizon_cap`` steps, as MV-MWM).
+All starts imagine max(horizon) steps together; step k of start i counts only while k < horizon_i, and its
+lambda-return bootstraps from the critic at its own last state s_{horizon_i}.
 
 Index convention (as DreamerV3): imagined states s_0 (the posterior) .. s_H, actions a_k ~ pi(. | s_k) lead to
 s_{k+1}, whose predicted reward r_{k+1} is the reward a_k earns. The lambda-return of the paper is then
@@ -25,8 +26,11 @@ from robohorizon_nodes.plan.world_model import WorldModel
 from robohorizon_nodes.sense.kmv_mae import symexp
 
 
-def imagination_horizon(steps_to_horizon_end: torch.Tensor, cap: int) -> torch.Tensor:
-    """(B,) int steps left in each start state's key-horizon -> (B,) horizon in [1, cap]."""
+def imagination_horizon(steps_to_horizon_end: torch.Tensor, cap: int, fixed: bool = False) -> torch.Tensor:
+    """(B,) int steps left in each start state's key-horizon -> (B,) horizon in [1, cap]; with ``fixed`` (MV-MWM,
+    AgentConfig.imagination "fixed") every start's horizon is ``cap`` whatever its key-horizon."""
+    if fixed:
+        return torch.full_like(steps_to_horizon_end, int(cap), dtype=torch.long)
     return steps_to_horizon_end.long().clamp(1, cap)
 
 
@@ -118,7 +122,7 @@ class Behavior(nn.Module):
         """start: dict of (B, ...) detached posterior states, steps_to_horizon_end (B,) ->
         (actor loss, critic loss, metrics). The world model's parameters must be frozen by the caller."""
         cfg = self.cfg
-        horizon = imagination_horizon(steps_to_horizon_end, cfg.horizon_cap)
+        horizon = imagination_horizon(steps_to_horizon_end, cfg.horizon_cap, fixed=cfg.imagination == "fixed")
         steps = int(horizon.max())
         mask = horizon_mask(horizon, steps)  # (H, B)
         features, entropy = self.imagine(world_model, start, steps, generator)

@@ -12,6 +12,9 @@ from robohorizon_nodes.config import register_section
 
 ENCODERS = ("flatten", "attention")
 PRECISIONS = ("fp32", "bf16")
+# key_horizon: a start imagines the steps left in its key-horizon, capped at horizon_cap (RoboHorizon, §3.5);
+# fixed: every start imagines horizon_cap steps (MV-MWM's fixed H = 15; the "w/o key" ablation and the baselines).
+IMAGINATIONS = ("key_horizon", "fixed")
 
 
 @register_section("agent")
@@ -55,6 +58,7 @@ class AgentConfig:
     # under load) and neighbouring starts are highly correlated.
     imag_start_stride: int = 1
     horizon_cap: int = 15  # imagination horizon = steps left in the key-horizon, capped here (paper; MV-MWM 15)
+    imagination: str = "key_horizon"  # key_horizon | fixed (IMAGINATIONS above): fixed imagines horizon_cap steps
     gamma: float = 0.99
     lam: float = 0.95
     entropy_scale: float = 1e-4  # eta
@@ -89,6 +93,8 @@ class AgentConfig:
             raise ValueError(f"encoder must be one of {ENCODERS}, got {self.encoder!r}")
         if self.attention_width % self.attention_heads:
             raise ValueError(f"attention_width {self.attention_width} must divide by attention_heads")
+        if self.imagination not in IMAGINATIONS:
+            raise ValueError(f"imagination must be one of {IMAGINATIONS}, got {self.imagination!r}")
         if self.precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {PRECISIONS}, got {self.precision!r}")
         for name in ("kl_balance", "gamma", "lam", "reward_norm_momentum"):

@@ -7,6 +7,14 @@ Example:
     robohorizon train ... --out runs/pob/train --resume            # continue after Ctrl-C or a crash
     robohorizon train ... --in-process --out runs/pob/inproc       # the one-process loop
     robohorizon train ... --in-process --agent bc --out runs/pob/bc   # the BC-alone baseline, same features
+    robohorizon train --task phone_on_base --in-process --agent-config mv_mwm --out runs/pob/mv_mwm   # a baseline
+
+Agent configs (--agent-config, config/agents/*.yaml, train/variants.py): the rows of the paper's table as
+per-section overrides over the presets: robohorizon (full), robohorizon_wo_llm (manual rewards),
+robohorizon_wo_key (MV-MAE on fixed clips, fixed imagination horizon), mv_mwm (wo_key + manual rewards), mwm
+(single-view MAE), tcn_wm (time-contrastive encoder), clip_wm / mae_wm (a frozen local checkpoint given with
+--agent-set sense.pretrained_checkpoint=PATH; refused without one: the weights cannot be downloaded here). The
+graph mode passes the recognize / agent / replay overrides to its nodes; the representation is made first (phase 0).
 
 Two modes, the same inputs (phase 0 below) and the same settings:
   graph (default): starts the supervised graph (replay_node, learner_node, recorder_node, and per actor pair a
@@ -20,8 +28,9 @@ Two modes, the same inputs (phase 0 below) and the same settings:
 
 Phases:
   0. inputs (both modes): demos from --demos (else `num_demos` scripted-expert demos into DIR/demos); the frozen KMV-MAE from
-     --mae (else `pretrain` runs first into DIR/kmv_mae); the gated reward program (the offline plan compiler,
-     gated on the demos; kept in DIR/reward_program.py); the demos, labelled by it, into the replay's demo pool
+     --mae (else `pretrain` runs first into DIR/kmv_mae; DIR/tcn or DIR/pretrained for those agent configs); the
+     gated reward program (the offline plan compiler -- or the agent config's reward_variant: its stepwise part,
+     the hand-written or the sparse program -- gated on the demos; kept in DIR/reward_program.py); the demos, labelled by it, into the replay's demo pool
      (DIR/replay: features of the front view and its augmented copies cached once per frame).
   1. demo-only pretraining: `pretrain_updates` agent updates on demo batches (MV-MWM: 1,000; cpu preset: fewer).
   2. RL: env steps with exploration, one agent update per `train_ratio` env steps (MV-MWM: 16); online episodes
@@ -65,6 +74,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="dreamer = world model + actor-critic + BC (default); bc = the BC-alone baseline")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a train config value, e.g. --set eval_episodes=10 (repeatable)")
+    parser.add_argument("--agent-config", default=None, metavar="NAME|FILE",
+                        help="an agent variant of the results table: config/agents/<NAME>.yaml (robohorizon, "
+                             "robohorizon_wo_llm, robohorizon_wo_key, mv_mwm, mwm, tcn_wm, clip_wm, mae_wm) or a "
+                             "YAML file; its per-section overrides go over every preset (default: robohorizon)")
+    parser.add_argument("--agent-set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                        help="override one field of the agent config, e.g. sense.pretrained_checkpoint=/m/clip.pt")
     parser.add_argument("--in-process", action="store_true",
                         help="the one-process loop (with evaluations) instead of the supervised graph")
     parser.add_argument("--actors", type=int, default=1, metavar="N", help="graph mode: actor pairs (default 1)")
@@ -109,13 +124,16 @@ class _StopFlag:
             signal.signal(sig, handler)
 
 
-def _prepare_dir(out: Path, resume: bool, agent: str, task: str, mode: str) -> dict | None:
+def _prepare_dir(out: Path, resume: bool, agent: str, task: str, mode: str, variant: str = "robohorizon") -> dict | None:
     """The run's saved inputs on --resume; refuses to clobber a non-empty DIR without it (ValueError)."""
     saved = out / "run.json"
     if resume and saved.is_file():
         run = json.loads(saved.read_text())
         if run["agent"] != agent or run["task"] != task:
             raise ValueError(f"{out} is a {run['agent']} run of {run['task']}; got --agent {agent} --task {task}")
+        ran = run.get("agent_config", {}).get("name", "robohorizon")
+        if ran != variant:
+            raise ValueError(f"{out} is a run of agent config {ran}; got --agent-config {variant}")
         if run.get("mode", "in-process") != mode:     # runs from before the graph mode are in-process ones
             raise ValueError(f"{out} is a {run.get('mode', 'in-process')} run; resume it in that mode "
                              f"({'without' if mode == 'in-process' else 'with'} --in-process)")
@@ -128,22 +146,20 @@ def _prepare_dir(out: Path, resume: bool, agent: str, task: str, mode: str) -> d
     return None
 
 
-def _pretrain_mae(cfg, task: str, demos_dir: Path, out: Path) -> Path:
-    from robohorizon_nodes.config import load_section  # noqa: PLC0415
-    from robohorizon_nodes.sense.pretrain_data import build_pretrainer  # noqa: PLC0415
+def _pretrain_mae(cfg, task: str, demos_dir: Path, out: Path, variant) -> Path:
+    from robohorizon_nodes.sense.representation import make_representation  # noqa: PLC0415
 
-    mae_dir = out / "kmv_mae"
-    sense_cfg = load_section("sense", preset=cfg.mae_preset,
-                             overrides={"steps": cfg.mae_steps, "threads": cfg.threads})
-    trainer = build_pretrainer(sense_cfg, [str(demos_dir)], [task], mae_dir)
-    if trainer.restore():
-        _say(f"[mae] resuming pretraining at step {trainer.step}")
-    _say(f"[mae] pretraining KMV-MAE ({cfg.mae_preset} preset, {cfg.mae_steps} steps) into {mae_dir}")
-    trainer.train(cfg.mae_steps, progress=False)
-    return mae_dir
+    sense_cfg = variant.section("sense", preset=cfg.mae_preset,
+                                overrides={"steps": cfg.mae_steps, "threads": cfg.threads})
+    kind = sense_cfg.representation
+    mae_dir = out / kind
+    what = {"kmv_mae": f"pretraining {sense_cfg.masking} / {sense_cfg.segments} MAE",
+            "tcn": "training the time-contrastive encoder", "pretrained": "checking the frozen encoder"}[kind]
+    _say(f"[{kind}] {what} ({cfg.mae_preset} preset, {cfg.mae_steps} steps) into {mae_dir}")
+    return make_representation(sense_cfg, [str(demos_dir)], [task], mae_dir, printer=_say)
 
 
-def _mae_resolution(cfg, mae: str | None) -> int:
+def _mae_resolution(cfg, mae: str | None, variant) -> int:
     """Image size the demos and the env must have: the given MAE's, else the one ``pretrain`` will train."""
     if mae:
         from robohorizon_nodes.sense.front_encoder import FrontEncoder  # noqa: PLC0415
@@ -151,7 +167,7 @@ def _mae_resolution(cfg, mae: str | None) -> int:
         return FrontEncoder.from_spec(mae).resolution
     from robohorizon_nodes.config import load_section  # noqa: PLC0415
 
-    return load_section("sense", preset=cfg.mae_preset).resolution
+    return variant.section("sense", preset=cfg.mae_preset).resolution
 
 
 def run(args: argparse.Namespace) -> int:
@@ -161,10 +177,13 @@ def run(args: argparse.Namespace) -> int:
 
     if args.task not in TASKS:
         return _fail(f"unknown task {args.task!r}; known: {', '.join(TASKS)}")
+    from robohorizon_nodes.train.variants import load_variant  # noqa: PLC0415
+
+    variant = load_variant(args.agent_config, args.agent_set)     # ConfigError -> exit 2 in cli.main
     overrides = dict(parse_override(s) for s in args.set)
     if args.steps is not None:
         overrides["steps"] = args.steps
-    cfg = load_section("train", preset=args.preset, overrides=overrides)   # ConfigError -> exit 2 in cli.main
+    cfg = variant.section("train", preset=args.preset, overrides=overrides)   # ConfigError -> exit 2 in cli.main
     mode = "in-process" if args.in_process else "graph"
     if mode == "graph" and args.agent != "dreamer":
         return _fail(f"--agent {args.agent}: the graph trains the dreamer agent only; add --in-process")
@@ -172,7 +191,7 @@ def run(args: argparse.Namespace) -> int:
         return _fail(f"--actors {args.actors}: must be >= 1")
     out = Path(args.out or f"runs/{args.task}/train_{args.agent}")
     try:
-        saved = _prepare_dir(out, args.resume, args.agent, args.task, mode)
+        saved = _prepare_dir(out, args.resume, args.agent, args.task, mode, variant.name)
     except ValueError as exc:
         return _fail(str(exc))
     mae = args.mae or (saved or {}).get("mae")
@@ -196,26 +215,27 @@ def run(args: argparse.Namespace) -> int:
     if generated:
         demos = out / "demos"
         if not (demos / "meta" / "info.json").is_file() or not session.load_demo_store(demos, args.task, False):
-            res = _mae_resolution(cfg, mae)
+            res = _mae_resolution(cfg, mae, variant)
             _say(f"[demos] generating {cfg.num_demos} expert demos of {args.task} at {res} px into {demos}")
             session.generate_demos(args.task, cfg.num_demos, demos, res, printer=_say)
     try:
         demo_states = session.load_demo_store(demos, args.task, with_images=False)
-        program = run_reward_program(args.task, demo_states, out, load_section("recognize"))
+        program = run_reward_program(args.task, demo_states, out, variant.section("recognize"))
     except RewardProgramError as exc:
         print(f"robohorizon train: {exc}", file=sys.stderr)
         return 1
     except ValueError as exc:
         return _fail(str(exc))
     if generated and any(ep.reward_labels is None for ep in demo_states):
-        session.label_store(demos, args.task, program, load_section("recognize"))   # pretraining reads them
+        session.label_store(demos, args.task, program, variant.section("recognize"))   # pretraining reads them
     if not mae:
         try:
-            mae = _pretrain_mae(cfg, args.task, Path(demos), out)
+            mae = _pretrain_mae(cfg, args.task, Path(demos), out, variant)
         except ValueError as exc:      # e.g. a --demos store without reward labels (`robohorizon reward`)
             return _fail(str(exc))
     run_info = {"task": args.task, "agent": args.agent, "preset": args.preset, "mae": str(mae), "demos": str(demos),
-                "mode": mode, "config": dataclasses.asdict(cfg)}
+                "mode": mode, "config": dataclasses.asdict(cfg), "agent_config": variant.to_json(),
+                "reward_variant": variant.section("recognize").reward_variant}
     if saved is None:
         (out / "run.json").write_text(json.dumps(run_info, indent=1))
     if mode == "graph":
@@ -225,12 +245,12 @@ def run(args: argparse.Namespace) -> int:
         mae_arg = mae if str(mae).startswith(RANDOM_PREFIX) else Path(mae).absolute()
         return run_graph(args, cfg, out, mae_arg, Path(demos).absolute(), _StopFlag())
     try:
-        return _train(args, cfg, out, Path(mae), Path(demos), program, t_start)
+        return _train(args, cfg, out, Path(mae), Path(demos), program, t_start, variant)
     except ValueError as exc:
         return _fail(str(exc))
 
 
-def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float) -> int:
+def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float, variant) -> int:
     from robohorizon_nodes.config import load_section  # noqa: PLC0415
     from robohorizon_nodes.sim.env import RoboHorizonEnv  # noqa: PLC0415
     from robohorizon_nodes.train import session  # noqa: PLC0415
@@ -244,19 +264,21 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float
     encoder = FrontEncoder.from_spec(mae)
     demo_states = session.load_demo_store(demos, args.task, with_images=False)
     check_disjoint(eval_seeds(cfg.eval_seed_base, cfg.final_eval_episodes), [d.seed for d in demo_states])
-    recognize_cfg = load_section("recognize")
-    _say(f"[inputs] {len(demo_states)} demos from {demos}; KMV-MAE {mae} (features {encoder.feat_shape}, "
-         f"{encoder.resolution} px); reward program sha256 {program.sha256[:12]} ({out / 'reward_program.py'})")
+    recognize_cfg = variant.section("recognize")
+    _say(f"[inputs] agent config {variant.name} ({variant.description}); {len(demo_states)} demos from {demos}; "
+         f"encoder {mae} (features {encoder.feat_shape}, {encoder.resolution} px); {recognize_cfg.reward_variant} "
+         f"reward program sha256 {program.sha256[:12]} ({out / 'reward_program.py'})")
     sim_cfg = load_section("sim", preset="cpu", overrides={"resolution": encoder.resolution})
     env = RoboHorizonEnv(args.task, sim_cfg)
-    replay = session.open_replay(out / "replay", cfg, encoder, sim_cfg.max_delta_m)
+    replay = session.open_replay(out / "replay", cfg, encoder, sim_cfg.max_delta_m, variant.section_overrides("replay"))
     session.fill_demo_pool(replay, demos, args.task, program, recognize_cfg, printer=_say)
-    learner, policy = session.build_agent(args.agent, cfg, encoder.feat_shape, sim_cfg.max_delta_m)
+    agent_overrides = variant.section_overrides("agent")
+    learner, policy = session.build_agent(args.agent, cfg, encoder.feat_shape, sim_cfg.max_delta_m, agent_overrides)
     collector = Collector(env, encoder, policy, reward_fn=lambda ep: with_program_rewards(ep, program, recognize_cfg),
                           max_steps=cfg.max_episode_steps)
     metrics = MetricsLog(out)
     loop = TrainLoop(cfg, out, collector, learner, policy, replay, metrics, agent=args.agent, printer=_say,
-                     batch_shape=session.batch_shape(args.agent, cfg))
+                     batch_shape=session.batch_shape(args.agent, cfg, agent_overrides))
     if args.resume and loop.restore():
         s = loop.state
         _say(f"[resume] {out}: {s.env_steps} env steps, {s.updates} updates, {s.episodes} episodes")

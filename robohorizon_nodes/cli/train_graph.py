@@ -29,6 +29,10 @@ def launcher_argv(args, out: Path, mae: Path | str, demos: Path) -> list[str]:
             "--mae", str(mae), "--demos", str(demos), "--seed", str(args.seed)]
     for item in args.set:
         argv += ["--set", item]
+    if getattr(args, "agent_config", None):
+        argv += ["--agent-config", str(args.agent_config)]
+    for item in getattr(args, "agent_set", None) or ():
+        argv += ["--agent-set", item]
     for item in args.param:
         argv += ["--param", item]
     return argv

@@ -145,7 +145,10 @@ def build_settings(args: argparse.Namespace, run_dir: Path):
     demos = Path(args.demos).absolute() if args.demos else None
     if demos is not None and not (demos / "meta" / "info.json").is_file():
         raise ValueError(f"--demos {demos}: not an episode store (no meta/info.json)")
-    choices = resolve_sections(args.preset, dict(parse_override(item) for item in args.set))
+    from robohorizon_nodes.train.variants import load_variant  # noqa: PLC0415
+
+    variant = load_variant(getattr(args, "agent_config", None), getattr(args, "agent_set", None) or ())
+    choices = resolve_sections(args.preset, dict(parse_override(item) for item in args.set), variant.overrides)
     resolution = _mae_resolution(mae) if mae else None
     only = tuple(args.only.split(",")) if args.only else ROLES
     if "replay" in only:     # the demo pool: without it the learner never samples
@@ -287,6 +290,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a train-section value (as `robohorizon train --set`), e.g. train_ratio=4")
+    s.add_argument("--agent-config", default=None, metavar="NAME|FILE",
+                   help="agent variant (config/agents/<NAME>.yaml, as `robohorizon train --agent-config`): its "
+                        "recognize / agent / replay / train overrides reach the nodes as ROS parameters")
+    s.add_argument("--agent-set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override one field of the agent config (repeatable)")
     s.add_argument("--param", action="append", default=[], metavar="ROLE:NAME:=VALUE",
                    help="extra ROS parameter for every node of ROLE, e.g. learner:train_ratio:=4 (repeatable)")
     s.add_argument("--wait-s", type=float, default=120.0, help="how long to wait for every node to be RUNNING")

@@ -34,18 +34,32 @@ class SectionChoice:
     overrides: dict[str, Any]
 
 
-def resolve_sections(preset: str, train_overrides: dict[str, Any] | None = None) -> dict[str, SectionChoice]:
-    """Section name -> SectionChoice for ``--preset preset`` and the `train` section's ``train_overrides``
-    (``--set``); ConfigError if `train` has no such preset or field."""
-    train_overrides = dict(train_overrides or {})
+def resolve_sections(preset: str, train_overrides: dict[str, Any] | None = None,
+                     variant_overrides: dict[str, dict[str, Any]] | None = None) -> dict[str, SectionChoice]:
+    """Section name -> SectionChoice for ``--preset preset``, an agent variant's per-section overrides
+    (``--agent-config``, train/variants.py) and the `train` section's ``train_overrides`` (``--set``, over the
+    variant's); ConfigError if `train` has no such preset or field. Overrides come back as dotted keys (ROS names)."""
+    variant = {name: _dotted(values) for name, values in (variant_overrides or {}).items()}
+    train_overrides = {**variant.get("train", {}), **dict(train_overrides or {})}
     train = load_section("train", preset=preset, overrides=train_overrides)
     choices = {"train": SectionChoice(preset, train_overrides),
-               "agent": SectionChoice(train.agent_preset or None, {}),
-               "replay": SectionChoice(train.replay_preset or None, {})}   # resolution: the MAE's (graph_spec)
+               "agent": SectionChoice(train.agent_preset or None, variant.get("agent", {})),
+               "replay": SectionChoice(train.replay_preset or None, variant.get("replay", {}))}  # resolution: MAE's
     for name in section_names():
         if name not in choices:
-            choices[name] = SectionChoice(preset if preset in presets_of(name) else None, {})
+            choices[name] = SectionChoice(preset if preset in presets_of(name) else None, variant.get(name, {}))
     return choices
+
+
+def _dotted(values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """``{"a": {"b": 1}}`` -> ``{"a.b": 1}``."""
+    out: dict[str, Any] = {}
+    for key, value in values.items():
+        if isinstance(value, dict):
+            out.update(_dotted(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
 
 
 def resolved_config(choices: dict[str, SectionChoice]) -> dict[str, Any]:

@@ -8,6 +8,10 @@ from robohorizon_nodes.config import register_section
 
 MASKINGS = ("view_tube", "view_random", "single_view")
 SEGMENTS = ("key_horizon", "fixed_clip")
+# What gives the world model its (N tokens x D) features: kmv_mae (pretrained here, the paper), tcn (a time-contrastive
+# encoder trained here on the demos' views, sense/tcn.py: TCN+WM), pretrained (a frozen local checkpoint,
+# sense/pretrained_encoder.py: CLIP+WM / MAE+WM, whose weights cannot be downloaded here)
+REPRESENTATIONS = ("kmv_mae", "tcn", "pretrained")
 
 
 @register_section("sense")
@@ -65,6 +69,16 @@ class SenseConfig:
     checkpoint_every: int = 250
     reward_source: str = "auto"  # auto: the store's reward labels (`robohorizon reward` first) | episode
 
+    # --- the representation (REPRESENTATIONS above; the results table's encoder column) ---
+    representation: str = "kmv_mae"
+    pretrained_name: str = "pretrained"  # pretrained: what the checkpoint is (clip, mae), for the run record and tables
+    pretrained_checkpoint: str = ""  # pretrained: a local TorchScript file (none can be downloaded here)
+    # tcn: triplet margin on L2-normalised embeddings (FaceNet's and TCN's alpha = 0.2, Sermanet et al. 2018)
+    tcn_margin: float = 0.2
+    # tcn: a negative is the anchor's camera at least this many steps away (our choice: ~0.3 s at 30 Hz; TCN draws
+    # negatives from outside a "positive range" of the anchor's time)
+    tcn_negative_gap: int = 10
+
     @property
     def tokens_per_side(self) -> int:
         return self.resolution // 16
@@ -95,5 +109,10 @@ class SenseConfig:
             raise ValueError(f"threads must be >= 0 (0 = every core), got {self.threads}")
         if self.frames < 1:
             raise ValueError("frames must be >= 1")
+        if self.representation not in REPRESENTATIONS:
+            raise ValueError(f"representation must be one of {REPRESENTATIONS}, got {self.representation!r}")
+        if self.tcn_margin <= 0 or self.tcn_negative_gap < 1:
+            raise ValueError(f"tcn_margin must be > 0 and tcn_negative_gap >= 1, got {self.tcn_margin}, "
+                             f"{self.tcn_negative_gap}")
         if self.reward_source not in ("auto", "episode"):
             raise ValueError(f"reward_source must be auto or episode, got {self.reward_source!r}")

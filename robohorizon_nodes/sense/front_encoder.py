@@ -1,10 +1,11 @@
 """The frozen front-camera feature encoder as a NumPy callable (CONTRACT.md, "Feature encoder").
 
-    encoder = FrontEncoder.from_spec("runs/mae")       # a KMV-MAE pretraining run dir (sense.pretrain)
+    encoder = FrontEncoder.from_spec("runs/mae")       # a representation run dir (sense.representation: KMV-MAE,
+                                                       # TCN or a frozen pre-trained encoder)
     feat = encoder(images_uint8)                       # (n, H, W, 3) uint8 -> (n, tokens, D) float32
     encoder.sense_cfg                                  # the run's SenseConfig (keyframe thresholds, resolution)
 
-``KMVMAE.encode_front`` without gradients, in chunks of ``batch`` frames. ``spec`` ``random:<seed>`` (TEST ONLY: the
+The model's ``encode_front`` (``KMVMAE.encode_front`` for the paper's agent) without gradients, in chunks of ``batch`` frames. ``spec`` ``random:<seed>`` (TEST ONLY: the
 features carry no information, FINDINGS.md: 0% success) builds a randomly initialised KMV-MAE of the ``cpu`` sense
 preset with ``torch.manual_seed(seed)``, so node tests and smoke runs need no checkpoint; the same seed gives the
 same weights in every process.
@@ -27,7 +28,7 @@ class FrontEncoder:
     def __init__(self, model: KMVMAE, spec: str = "", batch: int = 64):
         self.model, self.spec, self.batch = model.eval(), spec, int(batch)
         self.sense_cfg = model.cfg
-        self.feat_shape = (int(model.tokens), int(model.cfg.width))
+        self.feat_shape = (int(model.tokens), int(getattr(model, "width", model.cfg.width)))
 
     @classmethod
     def from_spec(cls, spec: str | os.PathLike, batch: int = 64) -> "FrontEncoder":
@@ -41,9 +42,9 @@ class FrontEncoder:
             return cls(KMVMAE(load_section("sense", preset="cpu")), spec, batch)
         if not spec:
             raise ValueError("mae_run: empty; give a KMV-MAE pretraining run directory (or random:<seed> in tests)")
-        from robohorizon_nodes.sense.pretrain import load_pretrained  # noqa: PLC0415 (the trainer's imports)
+        from robohorizon_nodes.sense.representation import load_representation  # noqa: PLC0415
 
-        return cls(load_pretrained(spec), spec, batch)
+        return cls(load_representation(spec), spec, batch)
 
     @property
     def resolution(self) -> int:

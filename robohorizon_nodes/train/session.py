@@ -16,13 +16,15 @@ from robohorizon_nodes.train.config import TrainConfig
 AGENTS = ("dreamer", "bc")
 
 
-def build_agent(kind: str, cfg: TrainConfig, feat_shape: tuple[int, int], max_delta_m: float):
-    """(learner, policy) with CONTRACT.md's interface; the policy has random weights until ``load_weights``."""
+def build_agent(kind: str, cfg: TrainConfig, feat_shape: tuple[int, int], max_delta_m: float,
+                agent_overrides: dict | None = None):
+    """(learner, policy) with CONTRACT.md's interface; the policy has random weights until ``load_weights``.
+    ``agent_overrides``: fields of the `agent` section over its preset (an agent variant's, train/variants.py)."""
     if kind == "dreamer":
         from robohorizon_nodes.act.learner import Learner  # noqa: PLC0415
         from robohorizon_nodes.act.policy import Policy  # noqa: PLC0415
 
-        agent_cfg = load_section("agent", preset=cfg.agent_preset)
+        agent_cfg = load_section("agent", preset=cfg.agent_preset, overrides=agent_overrides)
         return (Learner(agent_cfg, feat_shape, cfg.seed),
                 Policy(agent_cfg, feat_shape, max_delta_m, seed=cfg.seed + 1))
     if kind == "bc":
@@ -33,20 +35,22 @@ def build_agent(kind: str, cfg: TrainConfig, feat_shape: tuple[int, int], max_de
     raise ValueError(f"agent must be one of {AGENTS}, got {kind!r}")
 
 
-def batch_shape(kind: str, cfg: TrainConfig) -> tuple[int, int] | None:
+def batch_shape(kind: str, cfg: TrainConfig, agent_overrides: dict | None = None) -> tuple[int, int] | None:
     """(sequences, steps) per batch: the agent config's for the world model, the replay's for BC alone."""
     if kind != "dreamer":
         return None
 
-    agent_cfg = load_section("agent", preset=cfg.agent_preset)
+    agent_cfg = load_section("agent", preset=cfg.agent_preset, overrides=agent_overrides)
     return agent_cfg.batch_size, agent_cfg.seq_len
 
 
-def open_replay(root: str | os.PathLike, cfg: TrainConfig, encoder, max_delta_m: float):
+def open_replay(root: str | os.PathLike, cfg: TrainConfig, encoder, max_delta_m: float,
+                replay_overrides: dict | None = None):
     from robohorizon_nodes.data.replay import Replay  # noqa: PLC0415
     from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter  # noqa: PLC0415
 
-    replay_cfg = load_section("replay", preset=cfg.replay_preset, overrides={"resolution": encoder.resolution})
+    replay_cfg = load_section("replay", preset=cfg.replay_preset,
+                              overrides={**(replay_overrides or {}), "resolution": encoder.resolution})
     segmenter = KeyHorizonSegmenter.from_config(load_section("sense"))
     return Replay(Path(root), replay_cfg, encoder, segmenter, max_delta_m, seed=cfg.seed)
 
