@@ -198,3 +198,16 @@ def test_the_reward_node_config_with_the_manual_variant_generates_the_hand_writt
     assert dataclasses.asdict(cfg)["reward_variant"] == "manual"
     result = RewardService(cfg).generate(task_spec("phone_on_base"), expert_demos("phone_on_base"))
     assert result.ok and result.program.source == manual_reward_source("phone_on_base")
+
+
+def test_tcn_triplets_pair_the_same_moment_across_cameras_against_the_same_camera_later():
+    from robohorizon_nodes.sense.tcn import sample_triplets
+
+    steps, views = 30, 4
+    episode = np.zeros((steps, views, 16, 16, 3), np.uint8)        # pixel (R, G) = (step, camera)
+    episode[..., 0] = np.arange(steps)[:, None, None, None]
+    episode[..., 1] = np.arange(views)[None, :, None, None]
+    anchor, positive, negative = sample_triplets([episode], 200, 10, np.random.default_rng(0))
+    step_of, cam_of = (lambda x: x[:, 0, 0, 0].astype(int)), (lambda x: x[:, 0, 0, 1].astype(int))
+    assert (step_of(positive) == step_of(anchor)).all() and (cam_of(positive) != cam_of(anchor)).all()
+    assert (cam_of(negative) == cam_of(anchor)).all() and (abs(step_of(negative) - step_of(anchor)) >= 10).all()
