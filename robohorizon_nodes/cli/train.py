@@ -200,6 +200,13 @@ def run(args: argparse.Namespace) -> int:
         return _fail(f"--mae {mae}: no checkpoint.pt (a `robohorizon pretrain` run directory)")
     if demos and not (Path(demos) / "meta" / "info.json").is_file():
         return _fail(f"--demos {demos}: not an episode store (no meta/info.json)")
+    if not mae and variant.section("sense", preset=cfg.mae_preset).representation == "pretrained":
+        from robohorizon_nodes.sense.pretrained_encoder import load_pretrained_encoder  # noqa: PLC0415
+
+        try:      # before demos and rewards are made: without local weights the run cannot start (clip_wm, mae_wm)
+            load_pretrained_encoder(variant.section("sense", preset=cfg.mae_preset))
+        except ValueError as exc:
+            return _fail(f"--agent-config {variant.name}: {exc}")
 
     import torch  # noqa: PLC0415
 

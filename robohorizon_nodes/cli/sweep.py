@@ -1,0 +1,75 @@
+"""Train and evaluate a grid of agents x tasks x seeds for the results table (sequential or --parallel, resumable).
+
+Example:
+    robohorizon sweep --agents robohorizon,mv_mwm --tasks phone_on_base,stack_wine --seeds 3 --preset cpu \\
+        --budget-minutes 20                      # 12 runs of 20 min each = 4 h on one process at a time
+
+Each grid point is `robohorizon train --in-process --agent-config AGENT --task TASK --set seed=K` in
+OUT/<task>/<agent>/seed<K>/ (log: sweep.log there), under nice. --budget-minutes M stops a run after M minutes of
+wall time (SIGINT: it checkpoints) and that checkpoint is evaluated; 0 runs the preset's whole schedule. Run the
+same command again to resume: finished runs (their sweep.json) are skipped, interrupted ones continue (--resume),
+and runs with a result JSON are not evaluated again. Then every finished run is evaluated on --episodes held-out
+seeds from --eval-seed-base (`robohorizon eval`'s evaluate_run), each result written to RESULTS/<task>__<agent>__
+seed<K>.json as it lands, and RESULTS/TABLE.md is rebuilt. Agents: config/agents/*.yaml (train/variants.py).
+Exit status: 0 every run finished and evaluated, 1 some run failed (the others are kept), 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--agents", required=True, help="comma-separated agent configs, e.g. robohorizon,mv_mwm")
+    parser.add_argument("--tasks", required=True, help="comma-separated tasks (see `robohorizon tasks`)")
+    parser.add_argument("--seeds", type=int, default=3, help="training seeds per cell (default 3; the paper 5)")
+    parser.add_argument("--preset", default="cpu", help="train preset of every run (cpu, paper, tiny)")
+    parser.add_argument("--budget-minutes", type=float, default=0.0, metavar="M",
+                        help="wall-clock budget of each run (0 = the preset's full schedule)")
+    parser.add_argument("--parallel", type=int, default=1, metavar="P", help="runs at once (default 1)")
+    parser.add_argument("--out", default="runs/sweep", metavar="DIR", help="root of the run directories")
+    parser.add_argument("--results", default="benchmarks/results", metavar="DIR",
+                        help="where the per-run result JSONs and TABLE.md go")
+    parser.add_argument("--episodes", type=int, default=50, help="evaluation episodes per run (default 50)")
+    parser.add_argument("--eval-seed-base", type=int, default=10_000, help="first evaluation seed (default 10000)")
+    parser.add_argument("--no-eval", action="store_true", help="train only")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="a train override passed to every run (repeatable)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from robohorizon_nodes.sim.tasks import TASKS  # noqa: PLC0415
+    from robohorizon_nodes.train.sweep import Sweep, plan_grid  # noqa: PLC0415
+    from robohorizon_nodes.train.variants import load_variant  # noqa: PLC0415
+
+    agents = [a for a in args.agents.split(",") if a]
+    tasks = [t for t in args.tasks.split(",") if t]
+    unknown = [t for t in tasks if t not in TASKS]
+    if unknown:
+        print(f"robohorizon sweep: unknown task(s) {unknown}; known: {', '.join(TASKS)}", file=sys.stderr)
+        return 2
+    for agent in agents:
+        load_variant(agent)                    # ConfigError (exit 2) for an unknown or broken agent config
+    try:
+        grid = plan_grid(agents, tasks, args.seeds, Path(args.out))
+        sweep = Sweep(grid, args.preset, args.budget_minutes, args.parallel, Path(args.results),
+                      tuple(x for item in args.set for x in ("--set", item)),
+                      printer=lambda line: print(line, flush=True))
+    except ValueError as exc:
+        print(f"robohorizon sweep: {exc}", file=sys.stderr)
+        return 2
+    sweep.train_all()
+    failed = sweep.pending()
+    if not args.no_eval:
+        from robohorizon_nodes.train.results_table import write_table  # noqa: PLC0415  (robohorizon eval's)
+        from robohorizon_nodes.train.run_eval import evaluate_run  # noqa: PLC0415
+
+        sweep.evaluate_all(evaluate_run, args.episodes, args.eval_seed_base)
+        print(f"[sweep] table: {write_table(Path(args.results))}", flush=True)
+    if failed:
+        print(f"robohorizon sweep: {len(failed)} run(s) did not finish: {', '.join(p.name for p in failed)}; "
+              "run the same command again to resume them", file=sys.stderr)
+        return 1
+    return 0

@@ -1,0 +1,100 @@
+"""`robohorizon sweep`'s grid runner: one directory per (task, agent, seed), finished runs skipped, crashed ones
+resumed, the wall-clock budget stops a run by SIGINT and counts it finished, evaluations written as they land.
+The trainer is a stand-in script here (the real one is tested in test_train_loop / test_agent_variants)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from robohorizon_nodes.train.sweep import Sweep, plan_grid
+
+# Writes run.json, then: exit with the code in CODE_FILE (default 0), or wait for SIGINT and exit 130 ("sleep").
+FAKE_TRAIN = r'''
+import json, signal, sys, time
+from pathlib import Path
+signal.signal(signal.SIGINT, lambda *a: sys.exit(130))     # as the trainer: SIGINT -> checkpoint, exit 130
+run, code_file = Path(sys.argv[1]), Path(sys.argv[2])
+(run / "run.json").write_text(json.dumps({"argv": sys.argv[3:]}))
+(run / "checkpoint").mkdir(exist_ok=True)
+(run / "checkpoint" / "learner.pt").write_text("stand-in")
+with open(run / "starts.txt", "a") as f:
+    f.write(" ".join(sys.argv[3:]) + "\n")
+code = code_file.read_text().strip() if code_file.is_file() else "0"
+if code == "sleep":
+    time.sleep(60)
+sys.exit(int(code))
+'''
+
+
+class FakeTrainerSweep(Sweep):
+    def __init__(self, *args, code_file: Path, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.code_file = code_file
+
+    def train_argv(self, point):
+        real = super().train_argv(point)          # what the real sweep would run, kept for the assertions
+        return [sys.executable, "-c", FAKE_TRAIN, str(point.run_dir), str(self.code_file), *real[3:]]
+
+
+def _starts(point) -> list[str]:
+    path = point.run_dir / "starts.txt"
+    return path.read_text().splitlines() if path.is_file() else []
+
+
+def test_grid_has_one_directory_per_task_agent_seed_seed_major(tmp_path):
+    grid = plan_grid(["robohorizon", "mv_mwm"], ["phone_on_base", "stack_wine"], 2, tmp_path)
+    assert len(grid) == 8 and len({p.run_dir for p in grid}) == 8
+    assert [p.seed for p in grid] == [0] * 4 + [1] * 4
+    assert grid[0].run_dir == tmp_path / "phone_on_base" / "robohorizon" / "seed0"
+
+
+def test_sweep_skips_finished_runs_resumes_crashed_ones_and_reuses_the_first_seeds_demos(tmp_path):
+    grid = plan_grid(["mv_mwm"], ["phone_on_base"], 2, tmp_path / "runs")
+    code = tmp_path / "code"
+    sweep = FakeTrainerSweep(grid, preset="tiny", results_dir=tmp_path / "res", code_file=code, printer=lambda _: None)
+    code.write_text("1")                              # every run crashes
+    sweep.train_all()
+    assert all(p.marker() is None for p in grid) and len(sweep.pending()) == 2
+    (grid[0].run_dir / "demos" / "meta").mkdir(parents=True)
+    (grid[0].run_dir / "demos" / "meta" / "info.json").write_text("{}")
+    code.write_text("0")
+    sweep.train_all()                                 # both resumed, now finished
+    for point in grid:
+        first, second = _starts(point)
+        assert "--resume" not in first and second.endswith("--resume")
+        assert "--agent-config mv_mwm" in second and f"seed={point.seed}" in second and "--in-process" in second
+        assert point.marker()["status"] == "done"
+    assert f"--demos {grid[0].run_dir / 'demos'}" in _starts(grid[1])[1]
+    sweep.train_all()                                 # nothing left to do: no new start
+    assert [len(_starts(p)) for p in grid] == [2, 2]
+
+
+def test_the_budget_stops_a_run_by_sigint_and_counts_it_finished(tmp_path):
+    grid = plan_grid(["robohorizon"], ["phone_on_base"], 1, tmp_path / "runs")
+    code = tmp_path / "code"
+    code.write_text("sleep")
+    sweep = FakeTrainerSweep(grid, budget_minutes=6 / 60, results_dir=tmp_path / "res", code_file=code,
+                             printer=lambda _: None)
+    sweep.train_all()
+    assert grid[0].marker()["status"] == "budget" and grid[0].marker()["budget_minutes"] == 6 / 60
+
+
+def test_evaluations_are_written_per_run_and_not_repeated(tmp_path):
+    grid = plan_grid(["robohorizon", "mv_mwm"], ["phone_on_base"], 1, tmp_path / "runs")
+    code = tmp_path / "code"
+    sweep = FakeTrainerSweep(grid, results_dir=tmp_path / "res", code_file=code, printer=lambda _: None)
+    sweep.train_all()
+    calls = []
+
+    def evaluate(run_dir, episodes, seed_base, agent):
+        calls.append((Path(run_dir).name, episodes, seed_base, agent))
+        return {"run_dir": str(run_dir), "agent": agent, "eval": {"success_rate": 0.25}}
+
+    written = sweep.evaluate_all(evaluate, episodes=7, seed_base=20_000)
+    assert sorted(p.name for p in written) == ["phone_on_base__mv_mwm__seed0.json",
+                                               "phone_on_base__robohorizon__seed0.json"]
+    assert json.loads(written[0].read_text())["eval"]["success_rate"] == 0.25
+    assert sorted(calls) == [("seed0", 7, 20_000, "mv_mwm"), ("seed0", 7, 20_000, "robohorizon")]
+    assert sweep.evaluate_all(evaluate, episodes=7, seed_base=20_000) == [] and len(calls) == 2
