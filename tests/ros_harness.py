@@ -20,7 +20,7 @@ from typing import Any, Callable
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 
 ROOT = Path(__file__).resolve().parent.parent
 _domain_counter = itertools.count()
@@ -32,11 +32,14 @@ def unique_domain_id() -> int:
 
 
 class RosHarness:
-    def __init__(self, domain_id: int | None = None):
+    def __init__(self, domain_id: int | None = None, threads: int = 1):
+        """threads > 1: a MultiThreadedExecutor (still spun from the test thread; its callbacks run on its pool), as
+        run_node gives a node whose callback groups may run side by side."""
         self.domain_id = unique_domain_id() if domain_id is None else domain_id
         self.context = Context()
         rclpy.init(context=self.context, domain_id=self.domain_id)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = (SingleThreadedExecutor(context=self.context) if threads <= 1
+                         else MultiThreadedExecutor(num_threads=threads, context=self.context))
         self.nodes: list[Any] = []
 
     def add(self, node):

@@ -107,6 +107,38 @@ def test_chunks_of_a_real_episode_are_sampled_as_the_encoder_and_the_episode_say
     assert not batch["is_demo"].any() and (batch["steps_to_horizon_end"] >= 1).all()
 
 
+def test_a_sample_is_served_while_a_chunk_is_being_encoded(tmp_path, episode):
+    """Issue 11: the learner waited for data 58-65% of its time while replay_node, on one thread, encoded actors'
+    chunks. On run_node's two-thread executor a sample must come back while a slow insert is still encoding."""
+    from tests.ros_harness import RosHarness
+
+    harness = RosHarness(threads=2)
+    try:
+        node, insert, sample, _ = make_node(harness, tmp_path)
+        for i in range(3):
+            assert call_insert(harness, insert, chunk_msg(episode, i)).ok
+        fast, encoding = node.replay.encoder, {"started": 0.0}
+
+        def slow_encoder(images):
+            encoding["started"] = time.monotonic()
+            time.sleep(3.0)
+            return fast(images)
+
+        node.replay.encoder = slow_encoder
+        harness.spin_until(lambda: insert.service_is_ready(), 5.0, "insert service")
+        pending = insert.call_async(InsertChunk.Request(chunk=chunk_msg(episode, 0, episode_id=4)))
+        harness.spin_until(lambda: encoding["started"] > 0, 10.0, "the slow insert to start encoding")
+        res = harness.call(sample, SampleBatch.Request(batch_size=4, sequence_length=6, seed=1), timeout_s=10.0)
+        served_after_s = time.monotonic() - encoding["started"]
+        assert res.ok, res.message
+        assert not pending.done() and served_after_s < 2.0, \
+            f"the sample waited {served_after_s:.1f} s behind an encoding insert"
+        harness.spin_until(pending.done, 20.0, "the slow insert")
+        assert pending.result().ok, pending.result().message
+    finally:
+        harness.close()
+
+
 def test_duplicates_are_acknowledged_and_store_nothing_twice(ros, tmp_path, episode):
     node, insert, _, stats = make_node(ros, tmp_path)
     first = call_insert(ros, insert, chunk_msg(episode, 0))

@@ -20,6 +20,11 @@ padding (MV-MWM pads demos by repeating the last step; crossing boundaries needs
 (clean or augmented, uniformly) per sequence; ``clean=True`` takes the clean copy only.
 
 Alignment: ``batch["action"][:, t] = to_policy(episode.action[t - 1])``, zeros where ``is_first``.
+
+Threads: one inserting thread and any number of sampling threads may share a Replay (replay_node serves ``~/insert``
+and ``~/sample`` on two executor threads, so a chunk being encoded never delays a batch). The in-memory index
+changes only inside a short lock around the commit (manifest replace + loading the new episode's arrays); the
+encoder runs outside it, and sampling holds it while it copies its rows.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import threading
 from typing import Any, Callable, Hashable
 
 import numpy as np
@@ -98,6 +104,7 @@ class Replay:
                   "augment_seed": cfg.augment_seed}
         self.storage = ReplayStorage(root, layout, verify=cfg.verify_on_open)
         self._loaded: dict[int, dict[str, Any]] = {}
+        self._lock = threading.Lock()  # guards _loaded and the storage's entries against a concurrent commit
         for entry in self.storage.entries:
             self._load(entry)
 
@@ -171,11 +178,12 @@ class Replay:
                   "length": len(episode), "keyframes": [int(k) for k in keyframes], "content_sha256": content}
         if chunk_sha256 is not None:
             record["chunk_sha256"] = list(chunk_sha256)
-        entry = self.storage.append(record, feat, episode.images[:, views], steps,
-                                    evict_ids=self._eviction(len(episode)))
-        for gone in set(self._loaded) - {e["id"] for e in self.storage.entries}:
-            del self._loaded[gone]
-        self._load(entry)
+        with self._lock:
+            entry = self.storage.append(record, feat, episode.images[:, views], steps,
+                                        evict_ids=self._eviction(len(episode)))
+            for gone in set(self._loaded) - {e["id"] for e in self.storage.entries}:
+                del self._loaded[gone]
+            self._load(entry)
         return key
 
     def check_episode(self, episode: Episode) -> None:
@@ -253,9 +261,12 @@ class Replay:
         demo_only: every sequence from the demo pool (MV-MWM's demo-only pretraining). clean: the clean feature
         copy only (evaluation, tests). Raises RuntimeError when the pools needed hold no episode.
         """
-        b = batch_size or self.cfg.batch_size
-        t_len = seq_len or self.cfg.seq_len
-        rng = rng or self._rng
+        with self._lock:
+            return self._sample(batch_size or self.cfg.batch_size, seq_len or self.cfg.seq_len, clean, demo_only,
+                                rng or self._rng, feat_dtype)
+
+    def _sample(self, b: int, t_len: int, clean: bool, demo_only: bool, rng: np.random.Generator,
+                feat_dtype: type) -> dict[str, np.ndarray]:
         demo_ids = [i for i, x in self._loaded.items() if x["demo"]]
         online_ids = [i for i, x in self._loaded.items() if not x["demo"] or self.cfg.demos_in_online_pool]
         if demo_only or not online_ids:

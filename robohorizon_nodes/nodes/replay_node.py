@@ -14,6 +14,12 @@ blocks) or the replay cannot serve the batch. ``features`` = (B, L, N, D) float1
 
 ``~/stats`` (std_srvs/Trigger): counters as JSON (also logged every ``stats_period_s``).
 
+Threads: ``~/insert`` runs in one callback group and ``~/sample`` / ``~/stats`` / the stats timer in another, on a
+two-thread executor, so the learner's batch is served while a chunk is being encoded (issue 11: with one thread
+the learner waited for data 58-65% of its time behind the encoder). The Replay guards its own index (data/replay.py);
+the limiter has a lock here. In-process tests may still spin the node on a SingleThreadedExecutor (then the groups
+simply take turns).
+
 On start, before any service exists: ``demo_store`` (an episode store from `robohorizon demos`, labelled by
 `robohorizon reward --task T --demos DIR`) puts every ``task`` demo into the demo pool, key ``demo-<seed>``, skipping
 those already there (train/session.fill_demo_pool, as the one-process trainer does); a store whose episodes carry no
@@ -30,10 +36,12 @@ from __future__ import annotations
 import array
 import json
 import sys
+import threading
 from collections import Counter
 
 import numpy as np
 import torch
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
@@ -78,12 +86,16 @@ class ReplayNode(Node):
             self.get_logger().error(f"staged episode {ep_key} could not be committed on open: {why}")
         self.limiter = SampleToInsertRatio.resumed(self.cfg.samples_per_insert, self.cfg.min_size_to_sample,
                                                    self.cfg.error_buffer, self.replay.num_steps())
+        self.staged_chunks = self.chunks.staged_chunks  # refreshed by the insert thread (stats run on the other)
+        self.limiter_lock = threading.Lock()  # the insert and sample threads both move the limiter
         self.counts: Counter = Counter()
-        self.create_service(InsertChunk, graph_names.REPLAY_INSERT_SERVICE, self.on_insert)
-        self.create_service(SampleBatch, graph_names.REPLAY_SAMPLE_SERVICE, self.on_sample)
-        self.create_service(Trigger, graph_names.REPLAY_STATS_SERVICE, self.on_stats)
+        inserts, samples = MutuallyExclusiveCallbackGroup(), MutuallyExclusiveCallbackGroup()
+        self.create_service(InsertChunk, graph_names.REPLAY_INSERT_SERVICE, self.on_insert, callback_group=inserts)
+        self.create_service(SampleBatch, graph_names.REPLAY_SAMPLE_SERVICE, self.on_sample, callback_group=samples)
+        self.create_service(Trigger, graph_names.REPLAY_STATS_SERVICE, self.on_stats, callback_group=samples)
         if p["stats_period_s"] > 0:
-            self.create_timer(float(p["stats_period_s"]), lambda: self.get_logger().info(json.dumps(self.stats())))
+            self.create_timer(float(p["stats_period_s"]), lambda: self.get_logger().info(json.dumps(self.stats())),
+                              callback_group=samples)
         self.get_logger().info(f"replay_node ready: root={p['root']} mae_run={p['mae_run']} " + json.dumps(self.stats()))
 
     def fill_demos(self, demo_store: str, task: str) -> None:
@@ -100,7 +112,7 @@ class ReplayNode(Node):
     def stats(self) -> dict:
         return {"episodes": len(self.replay), "steps": self.replay.num_steps(),
                 "demo_steps": self.replay.num_steps("demo"), "online_steps_inserted": self.replay.online_steps_inserted,
-                "staged_chunks": self.chunks.staged_chunks,
+                "staged_chunks": self.staged_chunks,
                 "inserts": self.counts["inserts"], "duplicates": self.counts["duplicates"],
                 "refusals": self.counts["refusals"], "samples": self.counts["samples"],
                 "sample_refusals": self.counts["sample_refusals"], "limiter_diff": round(self.limiter.diff, 1)}
@@ -109,7 +121,8 @@ class ReplayNode(Node):
         msg = req.chunk
         try:
             chunk = chunk_to_episode(msg)
-            limited = self.cfg.rate_limit_inserts and self.limiter.check_insert(len(chunk), self.replay.num_steps())
+            with self.limiter_lock:
+                limited = self.cfg.rate_limit_inserts and self.limiter.check_insert(len(chunk), self.replay.num_steps())
             if limited:
                 raise ValueError(limited)
             result = self.chunks.insert(chunk, actor_id=msg.actor_id, episode_id=msg.episode_id,
@@ -120,8 +133,10 @@ class ReplayNode(Node):
             res.ok, res.message = False, str(exc)
         else:
             self.counts["duplicates" if result.duplicate else "inserts"] += 1
-            self.limiter.record_insert(result.committed_steps)
+            with self.limiter_lock:
+                self.limiter.record_insert(result.committed_steps)
             res.ok, res.duplicate, res.message = True, result.duplicate, result.message
+        self.staged_chunks = self.chunks.staged_chunks
         res.episodes, res.steps = len(self.replay), self.replay.num_steps()
         return res
 
@@ -130,7 +145,8 @@ class ReplayNode(Node):
         res.replay_steps = self.replay.num_steps()
         res.online_steps_inserted = self.replay.online_steps_inserted
         shape = self.replay.feat_shape or (0, 0)
-        reason = self.limiter.check_sample(b, res.replay_steps)
+        with self.limiter_lock:
+            reason = self.limiter.check_sample(b, res.replay_steps)
         if reason is None and b * t_len * shape[0] * shape[1] * 2 > self.cfg.max_message_bytes:
             reason = f"batch of {b} x {t_len} features exceeds max_message_bytes {self.cfg.max_message_bytes}"
         if reason is None:
@@ -144,7 +160,8 @@ class ReplayNode(Node):
             self.counts["sample_refusals"] += 1
             res.ok, res.message = False, reason
             return res
-        self.limiter.record_sample(b)
+        with self.limiter_lock:
+            self.limiter.record_sample(b)
         self.counts["samples"] += 1
         res.ok, res.message = True, f"{b} x {t_len} from {len(self.replay)} episodes"
         res.batch_size, res.sequence_length = b, t_len
@@ -165,7 +182,7 @@ class ReplayNode(Node):
 
 
 def main(argv=None) -> int:
-    return run_node(ReplayNode, argv)
+    return run_node(ReplayNode, argv, threads=2)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
 """Start-up and shutdown shared by every node process.
 
 ``run_node(MyNode, argv)``: checks that discovery is pinned to this host (refusing with one clear line
-otherwise), initialises rclpy, spins one SingleThreadedExecutor, and on SIGINT/SIGTERM lets the node finish
+otherwise), initialises rclpy, spins one SingleThreadedExecutor (``threads`` > 1: a MultiThreadedExecutor with that
+many threads, for a node whose callback groups may run side by side, as replay_node's insert and sample), and on SIGINT/SIGTERM lets the node finish
 (``node.close()`` if it has one: flush files, finalise recordings) before destroying it and shutting down.
 """
 
@@ -12,7 +13,7 @@ import sys
 from typing import Callable
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
 
 from robohorizon_nodes.ros.discovery_guard import discovery_problem
@@ -26,7 +27,7 @@ def init_ros(args: list[str] | None = None, context=None) -> None:
     rclpy.init(args=args, context=context)
 
 
-def run_node(factory: Callable[..., Node], argv: list[str] | None = None) -> int:
+def run_node(factory: Callable[..., Node], argv: list[str] | None = None, threads: int = 1) -> int:
     argv = list(sys.argv if argv is None else argv)
     problem = discovery_problem()
     if problem:
@@ -44,7 +45,7 @@ def run_node(factory: Callable[..., Node], argv: list[str] | None = None) -> int
     rc = 0
     try:
         node = factory()
-        executor = SingleThreadedExecutor()
+        executor = SingleThreadedExecutor() if threads <= 1 else MultiThreadedExecutor(num_threads=threads)
         executor.add_node(node)
         while rclpy.ok() and not stopping["flag"]:
             executor.spin_once(timeout_sec=0.1)
