@@ -167,6 +167,20 @@ def test_a_torn_staging_file_is_removed_on_reopen(tmp_path):
 
 
 # ---- the samples-per-insert rate limiter (Reverb's SampleToInsertRatio) ----------------------------------------
+def test_limiter_insert_error_buffer_narrows_only_the_insert_side():
+    lim = SampleToInsertRatio(samples_per_insert=1.0, min_size_to_sample=4, error_buffer=100.0,
+                              insert_error_buffer=3.0)
+    assert (lim.min_diff, lim.max_diff) == (4.0 - 100.0, 4.0 + 3.0)
+    lim.record_insert(4)
+    lim.record_insert(3)  # 3 steps ahead of the ratio: the next insert would pass the narrow upper band
+    assert "wait for the learner" in lim.check_insert(1, size=7)
+    for _ in range(50):   # the learner may still run far ahead below
+        assert lim.check_sample(1, size=7) is None
+        lim.record_sample(1)
+    with pytest.raises(ValueError, match="insert_error_buffer"):
+        SampleToInsertRatio(samples_per_insert=2.0, min_size_to_sample=1, error_buffer=10.0, insert_error_buffer=1.0)
+
+
 def test_limiter_refuses_samples_below_min_size_to_sample():
     lim = SampleToInsertRatio(samples_per_insert=2.0, min_size_to_sample=10, error_buffer=5.0)
     lim.record_insert(9)

@@ -33,7 +33,8 @@ MAX_DELTA_M = 0.02
 BOUNDS = (0, 4, 8, 12)  # three chunks of four steps
 NODE_PARAMS = {"mae_run": "random:0", "stored_views": ["front"], "augmented_copies": 1, "batch_size": 4,
                "seq_len": 6, "min_size_to_sample": 1, "samples_per_insert": 1.0, "error_buffer": 1000.0,
-               "max_message_bytes": 300_000, "stats_period_s": 0.0}
+               "max_message_bytes": 300_000, "stats_period_s": 0.0,
+               "rate_limit_inserts": False, "insert_error_buffer": 0.0}  # (the cpu preset's are on; tests opt in)
 
 
 @pytest.fixture(scope="module")
@@ -313,6 +314,20 @@ def test_with_rate_limit_inserts_an_actor_ahead_of_the_learner_is_refused_until_
     assert not ahead.ok and "wait for the learner to sample" in ahead.message, ahead.message
     assert all(ros.call(sample, SampleBatch.Request(batch_size=2, sequence_length=4)).ok for _ in range(4))
     assert call_insert(ros, insert, chunk_msg(episode, 0, episode_id=4)).ok  # 8 sequences drawn: within the buffer
+
+
+def test_demo_only_batches_neither_need_nor_move_the_rate_limiter(ros, tmp_path, episode):
+    """200 demo-only pretraining updates counted as samples would let actors lead the ratio by thousands of steps."""
+    store = demo_store(tmp_path / "demos", episode, labelled=True)
+    node, insert, sample, stats = make_node(ros, tmp_path / "replay", demo_store=str(store), task="phone_on_base",
+                                            rate_limit_inserts=True, min_size_to_sample=4, samples_per_insert=1.0,
+                                            error_buffer=1000.0, insert_error_buffer=4.0)
+    before = json.loads(ros.call(stats, Trigger.Request()).message)["limiter_diff"]
+    for _ in range(5):
+        assert ros.call(sample, SampleBatch.Request(batch_size=4, sequence_length=6, demo_only=True)).ok
+    assert json.loads(ros.call(stats, Trigger.Request()).message)["limiter_diff"] == before
+    assert ros.call(sample, SampleBatch.Request(batch_size=4, sequence_length=6)).ok
+    assert json.loads(ros.call(stats, Trigger.Request()).message)["limiter_diff"] == before - 4
 
 
 def test_bad_parameters_fail_start_up_with_the_field_named(ros, tmp_path):

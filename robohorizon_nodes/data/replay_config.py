@@ -45,8 +45,11 @@ class ReplayConfig:
     min_size_to_sample: int = 50  # our choice: one sequence length of steps (MV-MWM has no random prefill)
     error_buffer: float = 48_000.0  # our choice: 1,000 updates x 48 sequences of slack, the size of MV-MWM's
     #                                 demo-only agent pretraining (1,000 updates) before the first online step
-    rate_limit_inserts: bool = False  # our choice: never refuse actors' inserts (a refused actor spools and
-    #                                   stalls); the learner paces itself at its update ratio, the limiter caps it
+    rate_limit_inserts: bool = False  # True: refuse actors' inserts beyond the band above; a refused actor keeps the
+    #                    chunk in its spool, retries, and starts no new episode until the replay accepts again
+    #                    (Reverb's blocking insert, as back-pressure: ros/chunk_sender.py, nodes/actor_node.py)
+    insert_error_buffer: float = 0.0  # the insert side of the band alone (Reverb's (min, max) error_buffer pair);
+    #                    0 = error_buffer (symmetric, Reverb's default)
 
     def validate(self) -> None:
         if self.capacity_steps < 1:
@@ -70,5 +73,8 @@ class ReplayConfig:
         if self.error_buffer < max(1.0, self.samples_per_insert):
             raise ValueError(f"error_buffer must be >= max(1, samples_per_insert) (Reverb: a smaller one can "
                              f"deadlock), got {self.error_buffer}")
+        if self.insert_error_buffer and self.insert_error_buffer < max(1.0, self.samples_per_insert):
+            raise ValueError(f"insert_error_buffer must be 0 (= error_buffer) or >= max(1, samples_per_insert), "
+                             f"got {self.insert_error_buffer}")
         if self.brightness_delta < 0 or not 0 <= self.contrast_range < 1:
             raise ValueError("brightness_delta must be >= 0 and contrast_range in [0, 1)")

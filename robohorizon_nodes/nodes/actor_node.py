@@ -6,7 +6,9 @@ driver's ``reset`` service (seed ``seed_base + episode_id``, episode ids from a 
 actor never reuses one) and ends when the driver says ``done`` (or after ``max_episode_steps``); it then waits up to
 ``reward_wait_s`` for the last rewards, is cut into ``chunk_steps``-step chunks, spooled to disk and sent to
 ``/robohorizon/replay_node/insert`` (ros/chunk_sender.py: acked chunks leave the spool, the rest are retried with
-backoff, also after a restart). All names above are relative: a pair runs under ``/robohorizon/pair<i>``.
+backoff, also after a restart). While the replay's rate limiter refuses its inserts (``replay.rate_limit_inserts``)
+the actor starts no new episode: the actors then run at the learner's update ratio instead of ahead of it.
+All names above are relative: a pair runs under ``/robohorizon/pair<i>``.
 
 Weights: ``/robohorizon/policy`` (TRANSIENT_LOCAL) plus a ``/robohorizon/learner_node/get_weights`` poll every
 ``weights_poll_s``; loaded between episodes (or every ``swap_every_steps`` steps), only if the sha256 and the agent
@@ -102,6 +104,8 @@ class ActorNode(Node):
         if self.state == "reset" and self.reset_call.idle and self.reset_call.ready():
             if self.p["wait_for_weights"] and self.weights.version == 0 and self.weights.pending is None:
                 return
+            if self.sender is not None and self.sender.backpressure:
+                return  # the replay's rate limiter: no new episode until it accepts again (chunk_sender.py)
             self.weights.swap()
             eid = self.episode_ids.next()
             seed = self.p["seed_base"] + eid

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import sys
 import time
-from pathlib import Path
 
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message

@@ -10,7 +10,11 @@ action width, over ``max_message_bytes``; or the same key with other content; no
 
 ``~/sample`` (SampleBatch): ``batch_size`` / ``sequence_length`` 0 = the config's, ``seed`` -1 = the node's generator;
 ``ok`` false with the reason when the samples-per-insert limiter refuses (the learner retries later; the call never
-blocks) or the replay cannot serve the batch. ``features`` = (B, L, N, D) float16 little-endian bytes.
+blocks) or the replay cannot serve the batch. ``demo_only`` batches (the learner's demo-only pretraining, MV-MWM's
+before any online step) neither need nor move the limiter: the ratio is between online inserts and the samples
+that train on them, and counting 200 pretraining updates would hand the actors thousands of steps of lead.
+With ``rate_limit_inserts`` a refused insert's message starts with "rate limited": the actor keeps the chunk and
+waits (ros/chunk_sender.py). ``features`` = (B, L, N, D) float16 little-endian bytes.
 
 ``~/stats`` (std_srvs/Trigger): counters as JSON (also logged every ``stats_period_s``).
 
@@ -85,7 +89,8 @@ class ReplayNode(Node):
         for ep_key, why in self.chunks.commit_errors.items():
             self.get_logger().error(f"staged episode {ep_key} could not be committed on open: {why}")
         self.limiter = SampleToInsertRatio.resumed(self.cfg.samples_per_insert, self.cfg.min_size_to_sample,
-                                                   self.cfg.error_buffer, self.replay.num_steps())
+                                                   self.cfg.error_buffer, self.replay.num_steps(),
+                                                   self.cfg.insert_error_buffer or None)
         self.staged_chunks = self.chunks.staged_chunks  # refreshed by the insert thread (stats run on the other)
         self.limiter_lock = threading.Lock()  # the insert and sample threads both move the limiter
         self.counts: Counter = Counter()
@@ -145,8 +150,8 @@ class ReplayNode(Node):
         res.replay_steps = self.replay.num_steps()
         res.online_steps_inserted = self.replay.online_steps_inserted
         shape = self.replay.feat_shape or (0, 0)
-        with self.limiter_lock:
-            reason = self.limiter.check_sample(b, res.replay_steps)
+        with self.limiter_lock:  # demo-only batches (pretraining on the fixed demo pool) are outside the ratio
+            reason = None if req.demo_only else self.limiter.check_sample(b, res.replay_steps)
         if reason is None and b * t_len * shape[0] * shape[1] * 2 > self.cfg.max_message_bytes:
             reason = f"batch of {b} x {t_len} features exceeds max_message_bytes {self.cfg.max_message_bytes}"
         if reason is None:
@@ -161,7 +166,8 @@ class ReplayNode(Node):
             res.ok, res.message = False, reason
             return res
         with self.limiter_lock:
-            self.limiter.record_sample(b)
+            if not req.demo_only:
+                self.limiter.record_sample(b)
         self.counts["samples"] += 1
         res.ok, res.message = True, f"{b} x {t_len} from {len(self.replay)} episodes"
         res.batch_size, res.sequence_length = b, t_len

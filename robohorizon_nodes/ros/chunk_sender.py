@@ -6,9 +6,12 @@
     sender.pump()                      # from a timer: sends the oldest unacknowledged chunk, one at a time
 
 A chunk leaves the spool only when the replay acknowledged it (after its own fsync) or when the spool is full
-(oldest dropped, logged). A call that times out or finds no server is retried after a backoff; a refusal
-(``ok = false``) is retried ``max_refusals`` times (a rate limiter may refuse for a while), then the chunk is
-dropped with the replay's reason -- a malformed chunk would never be accepted. The spool holds serialized
+(oldest dropped, logged). A call that times out or finds no server is retried after a backoff. A refusal by the
+replay's rate limiter (message "rate limited: ...") is back-pressure, not an error: the chunk stays, is retried
+after the backoff for as long as it takes, and ``backpressure`` is True until the next acknowledgement (the actor
+starts no new episode meanwhile: Reverb's blocking insert). Any other refusal (``ok = false``) is retried
+``max_refusals`` times, then the chunk is dropped with the replay's reason -- a malformed chunk would never be
+accepted. The spool holds serialized
 ``EpisodeChunk`` messages, so a restarted actor re-sends exactly the bytes it spooled.
 """
 
@@ -26,6 +29,9 @@ from robohorizon_nodes.ros.convert import episode_to_chunk
 from robohorizon_nodes.ros.service_call import DeadlineCall
 
 
+RATE_LIMITED = "rate limited"   # data/rate_limiter.py's reasons start so
+
+
 class ChunkSender:
     def __init__(self, node: Node, spool: ChunkSpool, actor_id: str, chunk_steps: int, deadline_s: float,
                  max_refusals: int = 3, service: str = graph_names.REPLAY_INSERT):
@@ -34,7 +40,8 @@ class ChunkSender:
         self.insert = DeadlineCall(node, InsertChunk, service, deadline_s)
         self._in_flight: str | None = None
         self._refusals: dict[str, int] = {}
-        self.acked = self.refused = 0
+        self.acked = self.refused = self.rate_limited = 0
+        self.backpressure = False   # the replay's rate limiter refused the last insert; cleared by the next ack
         self.replay_episodes = self.replay_steps = 0   # what the replay reported with the last ack
         for problem in spool.problems:
             node.get_logger().warning(f"spool: {problem}")
@@ -61,7 +68,15 @@ class ChunkSender:
                 self.spool.ack(key)
                 self._refusals.pop(key, None)
                 self.acked += 1
+                self.backpressure = False
                 self.replay_episodes, self.replay_steps = int(response.episodes), int(response.steps)
+            elif response.message.startswith(RATE_LIMITED):
+                self.rate_limited += 1
+                if not self.backpressure:
+                    self.node.get_logger().info(f"replay is rate limiting inserts ({response.message}); holding "
+                                                f"chunk {key} and pausing new episodes until it is accepted")
+                self.backpressure = True
+                self.insert.fail(f"rate limited {key}")
             else:
                 self._refusals[key] = self._refusals.get(key, 0) + 1
                 if self._refusals[key] >= self.max_refusals:

@@ -1,0 +1,59 @@
+"""ChunkSender against a scripted replay service: a rate-limited refusal is back-pressure (kept, retried, no new
+episode) and never drops a chunk; any other refusal is retried max_refusals times, then dropped with its reason."""
+
+from __future__ import annotations
+
+from rclpy.node import Node
+
+from robohorizon_msgs.srv import InsertChunk
+from robohorizon_nodes import graph_names
+from robohorizon_nodes.graph.chunk_spool import ChunkSpool
+from robohorizon_nodes.ros.chunk_sender import ChunkSender
+from tests.test_data_replay import make_episode
+
+SERVICE = "/robohorizon/test_replay/insert"
+
+
+class ScriptedReplay(Node):
+    """Answers inserts with the scripted (ok, message) replies in order, then ok; records every key it saw."""
+
+    def __init__(self, context, replies):
+        super().__init__("test_replay", namespace=graph_names.DEFAULT_NAMESPACE, context=context)
+        self.replies, self.seen = list(replies), []
+        self.create_service(InsertChunk, SERVICE, self.on_insert)
+
+    def on_insert(self, req, res):
+        self.seen.append((req.chunk.episode_id, req.chunk.chunk_index))
+        res.ok, res.message = self.replies.pop(0) if self.replies else (True, "stored")
+        return res
+
+
+def make_sender(ros, tmp_path, replies):
+    replay = ros.add(ScriptedReplay(ros.context, replies))
+    actor = ros.add(Node("test_actor", namespace=graph_names.DEFAULT_NAMESPACE, context=ros.context))
+    sender = ChunkSender(actor, ChunkSpool(tmp_path / "spool", 1 << 26, 100), "pair0", chunk_steps=4,
+                         deadline_s=5.0, service=SERVICE)
+    sender.insert.backoff.initial_s = sender.insert.backoff.max_s = 0.05  # fast retries in the test
+    return replay, sender
+
+
+def pump_until(ros, sender, predicate, timeout_s=20.0, what="condition"):
+    ros.spin_until(lambda: (sender.pump(), predicate())[1], timeout_s, what)
+
+
+def test_rate_limited_chunks_are_held_and_signalled_never_dropped(ros, tmp_path):
+    limited = [(False, "rate limited: 12 inserts for 0 samples; 4 more would exceed the error buffer")] * 6
+    replay, sender = make_sender(ros, tmp_path, limited)
+    sender.ship(make_episode(8, tag=1), episode_id=7)  # two chunks
+    pump_until(ros, sender, lambda: sender.backpressure, what="back-pressure")
+    assert len(sender.spool) == 2
+    pump_until(ros, sender, lambda: sender.acked == 2, what="both chunks acknowledged")
+    assert not sender.backpressure and sender.refused == 0 and sender.rate_limited == 6
+    assert replay.seen[-2:] == [(7, 0), (7, 1)] and len(sender.spool) == 0
+
+
+def test_other_refusals_drop_the_chunk_after_max_refusals(ros, tmp_path):
+    replay, sender = make_sender(ros, tmp_path, [(False, "Episode.reward: holds NaN or inf")] * 3)
+    sender.ship(make_episode(4, tag=1), episode_id=3)
+    pump_until(ros, sender, lambda: sender.refused == 1, what="the chunk dropped")
+    assert len(sender.spool) == 0 and sender.acked == 0 and not sender.backpressure
