@@ -17,6 +17,7 @@ VERBS = {
     "reward": "reward",
     "pretrain": "pretrain",
     "train": "train",
+    "curves": "curves",
 }
 
 
