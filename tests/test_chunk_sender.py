@@ -3,6 +3,9 @@ episode) and never drops a chunk; any other refusal is retried max_refusals time
 
 from __future__ import annotations
 
+import time
+
+import numpy as np
 from rclpy.node import Node
 
 from robohorizon_msgs.srv import InsertChunk
@@ -19,21 +22,22 @@ class ScriptedReplay(Node):
 
     def __init__(self, context, replies):
         super().__init__("test_replay", namespace=graph_names.DEFAULT_NAMESPACE, context=context)
-        self.replies, self.seen = list(replies), []
+        self.replies, self.seen, self.times = list(replies), [], []
         self.create_service(InsertChunk, SERVICE, self.on_insert)
 
     def on_insert(self, req, res):
         self.seen.append((req.chunk.episode_id, req.chunk.chunk_index))
+        self.times.append(time.monotonic())
         res.ok, res.message = self.replies.pop(0) if self.replies else (True, "stored")
         return res
 
 
-def make_sender(ros, tmp_path, replies):
+def make_sender(ros, tmp_path, replies, initial_s=0.05, max_s=0.05):
     replay = ros.add(ScriptedReplay(ros.context, replies))
     actor = ros.add(Node("test_actor", namespace=graph_names.DEFAULT_NAMESPACE, context=ros.context))
     sender = ChunkSender(actor, ChunkSpool(tmp_path / "spool", 1 << 26, 100), "pair0", chunk_steps=4,
                          deadline_s=5.0, service=SERVICE)
-    sender.insert.backoff.initial_s = sender.insert.backoff.max_s = 0.05  # fast retries in the test
+    sender.insert.backoff.initial_s, sender.insert.backoff.max_s = initial_s, max_s  # fast retries in the test
     return replay, sender
 
 
@@ -50,6 +54,17 @@ def test_rate_limited_chunks_are_held_and_signalled_never_dropped(ros, tmp_path)
     pump_until(ros, sender, lambda: sender.acked == 2, what="both chunks acknowledged")
     assert not sender.backpressure and sender.refused == 0 and sender.rate_limited == 6
     assert replay.seen[-2:] == [(7, 0), (7, 1)] and len(sender.spool) == 0
+
+
+def test_rate_limited_retries_back_off_further_each_time(ros, tmp_path):
+    """A waiting actor must not resend its multi-MB chunk at the initial delay (measured: 5 resends/s per actor
+    when every refusal restarted the backoff)."""
+    limited = [(False, "rate limited: 12 inserts for 0 samples")] * 5
+    replay, sender = make_sender(ros, tmp_path, limited, initial_s=0.05, max_s=0.8)
+    sender.ship(make_episode(4, tag=1), episode_id=1)
+    pump_until(ros, sender, lambda: sender.acked == 1, what="the chunk acknowledged")
+    gaps = np.diff(replay.times)  # after refusals 1..5: ~0.05, 0.1, 0.2, 0.4, 0.8 s (x 0.75-1 jitter)
+    assert len(gaps) == 5 and gaps[-1] > 4 * gaps[0] and gaps[-1] >= 0.5, gaps
 
 
 def test_other_refusals_drop_the_chunk_after_max_refusals(ros, tmp_path):

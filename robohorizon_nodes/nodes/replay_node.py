@@ -119,7 +119,8 @@ class ReplayNode(Node):
                 "demo_steps": self.replay.num_steps("demo"), "online_steps_inserted": self.replay.online_steps_inserted,
                 "staged_chunks": self.staged_chunks,
                 "inserts": self.counts["inserts"], "duplicates": self.counts["duplicates"],
-                "refusals": self.counts["refusals"], "samples": self.counts["samples"],
+                "refusals": self.counts["refusals"], "rate_limited": self.counts["rate_limited"],
+                "samples": self.counts["samples"],
                 "sample_refusals": self.counts["sample_refusals"], "limiter_diff": round(self.limiter.diff, 1)}
 
     def on_insert(self, req: InsertChunk.Request, res: InsertChunk.Response) -> InsertChunk.Response:
@@ -129,7 +130,7 @@ class ReplayNode(Node):
             with self.limiter_lock:
                 limited = self.cfg.rate_limit_inserts and self.limiter.check_insert(len(chunk), self.replay.num_steps())
             if limited:
-                raise ValueError(limited)
+                return self.rate_limited(res, limited)
             result = self.chunks.insert(chunk, actor_id=msg.actor_id, episode_id=msg.episode_id,
                                         chunk_index=msg.chunk_index, last_chunk=msg.last_chunk, demo=msg.demo)
         except (ValueError, OSError, ReplayStorageError) as exc:  # malformed, conflicting or unwritable: refused
@@ -138,10 +139,21 @@ class ReplayNode(Node):
             res.ok, res.message = False, str(exc)
         else:
             self.counts["duplicates" if result.duplicate else "inserts"] += 1
+            self.counts["rate_limited_streak"] = 0
             with self.limiter_lock:
                 self.limiter.record_insert(result.committed_steps)
             res.ok, res.duplicate, res.message = True, result.duplicate, result.message
         self.staged_chunks = self.chunks.staged_chunks
+        res.episodes, res.steps = len(self.replay), self.replay.num_steps()
+        return res
+
+    def rate_limited(self, res: InsertChunk.Response, reason: str) -> InsertChunk.Response:
+        """Back-pressure, not an error: counted apart, logged once per streak (actors retry with a growing backoff)."""
+        if not self.counts["rate_limited_streak"]:
+            self.get_logger().info(f"rate limiting inserts until the learner samples: {reason}")
+        self.counts["rate_limited"] += 1
+        self.counts["rate_limited_streak"] += 1
+        res.ok, res.message = False, reason
         res.episodes, res.steps = len(self.replay), self.replay.num_steps()
         return res
 

@@ -72,11 +72,9 @@ class ChunkSender:
                 self.replay_episodes, self.replay_steps = int(response.episodes), int(response.steps)
             elif response.message.startswith(RATE_LIMITED):
                 self.rate_limited += 1
-                if not self.backpressure:
-                    self.node.get_logger().info(f"replay is rate limiting inserts ({response.message}); holding "
-                                                f"chunk {key} and pausing new episodes until it is accepted")
                 self.backpressure = True
-                self.insert.fail(f"rate limited {key}")
+                self.insert.refused(f"replay rate limiting inserts ({response.message}); holding chunk {key} and "
+                                    "pausing new episodes")
             else:
                 self._refusals[key] = self._refusals.get(key, 0) + 1
                 if self._refusals[key] >= self.max_refusals:

@@ -7,6 +7,7 @@ ros2/rclpy#367): every call has a deadline, a failed or late call is retried aft
         insert.send(request)
     response = insert.poll()               # the response once it arrived, else None (a late one is abandoned)
     if response is not None and not response.ok: insert.fail("refused: ...")   # the caller's own verdict
+    if response is not None and busy(response): insert.refused("rate limited")  # a peer asking to wait
 
 Non-blocking by design: nodes call ``poll`` from a timer on the node's own executor (never
 ``spin_until_future_complete``, FINDINGS.md), so one executor can run a whole graph in a test.
@@ -31,6 +32,8 @@ class DeadlineCall:
         self._future = None
         self._sent_at = 0.0
         self.calls = self.timeouts = 0
+        self._failures_before_reply = 0   # the backoff's count when the last reply arrived (refused() resumes it)
+        self._refusing = False            # the last reply was refused(): its success is not an outage's end
 
     @property
     def idle(self) -> bool:
@@ -58,8 +61,10 @@ class DeadlineCall:
             if future.exception() is not None:
                 self.fail(f"call raised {future.exception()!r}")
                 return None
-            if self.backoff.success():
+            self._failures_before_reply = self.backoff.failures
+            if self.backoff.success() and not self._refusing:
                 self.node.get_logger().info(f"{self.name}: answering again")
+            self._refusing = False
             return future.result()
         if time.monotonic() - self._sent_at > self.deadline_s:
             self.client.remove_pending_request(self._future)
@@ -73,6 +78,18 @@ class DeadlineCall:
         if self.backoff.failure(time.monotonic()):
             self.node.get_logger().warning(f"{self.name}: {why}; retrying with backoff (up to "
                                            f"{self.backoff.max_s:.0f} s), logged once until it answers")
+
+    def refused(self, why: str) -> None:
+        """The peer answered "not now" (e.g. a rate limiter): back off further than after the previous refusal
+        (up to the backoff's max_s, so a waiting client does not resend at the initial delay), logged once per run
+        of refusals."""
+        first = self._failures_before_reply == 0
+        self.backoff.failures = self._failures_before_reply
+        self.backoff.failure(time.monotonic())
+        self._refusing = True
+        if first:
+            self.node.get_logger().info(f"{self.name}: {why}; retrying with backoff (up to "
+                                        f"{self.backoff.max_s:.0f} s) until it accepts, logged once")
 
     def cancel(self) -> None:
         if self._future is not None:
