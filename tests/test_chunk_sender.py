@@ -51,6 +51,8 @@ def test_rate_limited_chunks_are_held_and_signalled_never_dropped(ros, tmp_path)
     sender.ship(make_episode(8, tag=1), episode_id=7)  # two chunks
     pump_until(ros, sender, lambda: sender.backpressure, what="back-pressure")
     assert len(sender.spool) == 2
+    pump_until(ros, sender, lambda: sender.acked == 1, what="the first chunk acknowledged")
+    assert sender.backpressure, "released while a chunk of the episode is still waiting in the spool"
     pump_until(ros, sender, lambda: sender.acked == 2, what="both chunks acknowledged")
     assert not sender.backpressure and sender.refused == 0 and sender.rate_limited == 6
     assert replay.seen[-2:] == [(7, 0), (7, 1)] and len(sender.spool) == 0

@@ -8,8 +8,9 @@
 A chunk leaves the spool only when the replay acknowledged it (after its own fsync) or when the spool is full
 (oldest dropped, logged). A call that times out or finds no server is retried after a backoff. A refusal by the
 replay's rate limiter (message "rate limited: ...") is back-pressure, not an error: the chunk stays, is retried
-after the backoff for as long as it takes, and ``backpressure`` is True until the next acknowledgement (the actor
-starts no new episode meanwhile: Reverb's blocking insert). Any other refusal (``ok = false``) is retried
+after the backoff for as long as it takes, and ``backpressure`` is True from then until the spool is empty (the
+actor starts no new episode meanwhile: Reverb's blocking insert; releasing it at the first acknowledgement let an
+actor start an episode per accepted chunk, and its spool grew by a chunk an episode -- measured, 27 chunks). Any other refusal (``ok = false``) is retried
 ``max_refusals`` times, then the chunk is dropped with the replay's reason -- a malformed chunk would never be
 accepted. The spool holds serialized
 ``EpisodeChunk`` messages, so a restarted actor re-sends exactly the bytes it spooled.
@@ -41,7 +42,7 @@ class ChunkSender:
         self._in_flight: str | None = None
         self._refusals: dict[str, int] = {}
         self.acked = self.refused = self.rate_limited = 0
-        self.backpressure = False   # the replay's rate limiter refused the last insert; cleared by the next ack
+        self.backpressure = False   # the replay's rate limiter refused an insert; cleared when the spool is empty
         self.replay_episodes = self.replay_steps = 0   # what the replay reported with the last ack
         for problem in spool.problems:
             node.get_logger().warning(f"spool: {problem}")
@@ -68,7 +69,7 @@ class ChunkSender:
                 self.spool.ack(key)
                 self._refusals.pop(key, None)
                 self.acked += 1
-                self.backpressure = False
+                self.backpressure = self.backpressure and len(self.spool) > 0  # held until the spool is drained
                 self.replay_episodes, self.replay_steps = int(response.episodes), int(response.steps)
             elif response.message.startswith(RATE_LIMITED):
                 self.rate_limited += 1
