@@ -5,7 +5,8 @@ SingleThreadedExecutor spun from the test thread (FINDINGS: ~1 ms per lock-step;
 slows down when called repeatedly, so we poll ``spin_once``).
 
 Processes: ``NodeProcess`` starts a launch script in its own process group, and ``stop()`` always ends that group
-(SIGINT, then SIGTERM, then SIGKILL) and removes Fast DDS shared-memory files it left that no live process maps.
+(SIGINT, then SIGTERM, then SIGKILL) and removes Fast DDS shared-memory files it left that no live process maps
+or holds open.
 """
 
 from __future__ import annotations
@@ -100,8 +101,12 @@ def _shm_files() -> set[str]:
         return set()
 
 
-def _mapped_shm_files() -> set[str]:
-    mapped: set[str] = set()
+def _shm_files_in_use() -> set[str]:
+    """Shm files some live process maps or holds open: Fast DDS keeps its ``*_el`` port lock files open (flock),
+    never mapped. Deleting those of a live participant (this harness did, for files created while a test ran)
+    lets the next participant take the live port for a zombie and reset it: a graph running beside the tests
+    then lost every service reply to its restarted actors (measured 2026-12-15)."""
+    used: set[str] = set()
     for pid in os.listdir("/proc"):
         if not pid.isdigit():
             continue
@@ -109,10 +114,29 @@ def _mapped_shm_files() -> set[str]:
             with open(f"/proc/{pid}/maps") as f:
                 for line in f:
                     if "/dev/shm/" in line:
-                        mapped.add(line.rsplit("/dev/shm/", 1)[1].strip())
+                        used.add(line.rsplit("/dev/shm/", 1)[1].strip())
+        except OSError:
+            pass
+        try:
+            for fd in os.listdir(f"/proc/{pid}/fd"):
+                target = os.readlink(f"/proc/{pid}/fd/{fd}")
+                if target.startswith("/dev/shm/"):
+                    used.add(target[len("/dev/shm/"):])
         except OSError:
             continue
-    return mapped
+    return used
+
+
+def remove_stale_shm(before: set[str]) -> list[str]:
+    """Remove Fast DDS shm files that appeared since ``before`` (a ``_shm_files()`` snapshot) and that no live
+    process still maps or holds open; returns their names."""
+    stale = sorted((_shm_files() - before) - _shm_files_in_use())
+    for name in stale:
+        try:
+            os.unlink(f"/dev/shm/{name}")
+        except OSError:
+            pass
+    return stale
 
 
 class NodeProcess:
@@ -162,11 +186,4 @@ class NodeProcess:
         return self.proc.returncode
 
     def clean_shm(self) -> list[str]:
-        """Remove Fast DDS shm files created while this process ran that no live process still maps."""
-        stale = sorted((_shm_files() - self.shm_before) - _mapped_shm_files())
-        for name in stale:
-            try:
-                os.unlink(f"/dev/shm/{name}")
-            except OSError:
-                pass
-        return stale
+        return remove_stale_shm(self.shm_before)

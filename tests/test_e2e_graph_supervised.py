@@ -22,7 +22,7 @@ import pytest
 
 from robohorizon_nodes.data.episode import EpisodeBuilder
 from robohorizon_nodes.graph import launcher
-from tests.ros_harness import ROOT, RosHarness, _mapped_shm_files, _shm_files
+from tests.ros_harness import ROOT, RosHarness, _shm_files, remove_stale_shm
 
 pytestmark = pytest.mark.e2e
 RES = 64       # the replay's cpu preset resolution (= the random test MAE's)
@@ -60,11 +60,7 @@ class Graph:
         done = self.script("stop_graph.sh", "--run", str(self.run_dir), timeout_s=90)
         for pid in launcher.marked_processes(self.run_dir):      # belt and braces: nothing of ours outlives us
             os.kill(pid, signal.SIGKILL)
-        for name in sorted((_shm_files() - self.shm_before) - _mapped_shm_files()):
-            try:
-                os.unlink(f"/dev/shm/{name}")
-            except OSError:
-                pass
+        remove_stale_shm(self.shm_before)
         return done
 
 

@@ -19,7 +19,7 @@ import pytest
 
 from robohorizon_nodes.graph import launcher
 from robohorizon_nodes.graph.progress import GraphProgress, format_progress
-from tests.ros_harness import ROOT, _mapped_shm_files, _shm_files, unique_domain_id
+from tests.ros_harness import ROOT, _shm_files, remove_stale_shm, unique_domain_id
 
 ACTOR_LINE = ("[INFO] [1797289323.61] [robohorizon.pair0.actor_node]: episode {id}: {steps} steps, return {ret}, "
               "success {ok}, policy version {v}, spool 3\n")
@@ -122,8 +122,4 @@ def test_default_mode_starts_the_graph_prints_progress_and_sigint_stops_it(tmp_p
         launcher.stop(out)
         for pid in launcher.marked_processes(out):
             os.kill(pid, signal.SIGKILL)
-        for name in sorted((_shm_files() - shm_before) - _mapped_shm_files()):
-            try:
-                os.unlink(f"/dev/shm/{name}")
-            except OSError:
-                pass
+        remove_stale_shm(shm_before)
