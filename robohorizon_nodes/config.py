@@ -39,6 +39,7 @@ SECTIONS: dict[str, str] = {
     "agent": "robohorizon_nodes.act.config:AgentConfig",
     "replay": "robohorizon_nodes.data.replay_config:ReplayConfig",
     "train": "robohorizon_nodes.train.config:TrainConfig",
+    "franka": "robohorizon_nodes.hardware.config:FrankaConfig",
 }
 
 
