@@ -237,13 +237,12 @@ def test_a_lost_connection_stops_and_the_next_home_reconnects():
 def test_the_fake_turns_a_motion_beyond_frankas_limits_into_a_reflex():
     """The fake is strict enough to catch an unlimited trajectory (so the limiter tests mean something)."""
     fake = FakeFranka()
-    arm = _arm(fake, max_speed_m_s=5.0, max_acceleration_m_s2=6.0)
+    arm = _arm(fake)
     arm.connect()
     arm.go_home()
-    arm.target = arm.target.copy()
-    arm.target[0, 3] -= 0.2            # let the planned step be 0.2 m long
+    arm.limits = CartesianLimits(100.0, 1000.0, 100.0, 1000.0, 0.001)   # what the config would never allow
     with pytest.raises(ArmFault, match="limits_violation"):
-        arm.step([0.0, 0.0, 0.0], 0.0, True)
+        arm.step([0.0, 0.0, 0.02], 0.0, True)
 
 
 def test_probe_refuses_an_address_that_does_not_answer():
