@@ -202,3 +202,49 @@ class FakeGripper:
         self.fake.commands.append(("gripper_grasp", width, True))
         self.fake.width = max(width, 0.0)
         return True
+
+
+class FakeCameras:
+    """Publishes the four camera topics (``topics`` in VIEW_NAMES order) from a thread at ``rate_hz``, stamped
+    now, 48x64 ``bgr8`` (not square, not rgb: the driver must convert and crop); ``pause()`` stops them so frames
+    go stale."""
+
+    def __init__(self, node, topics, rate_hz: float = 50.0):
+        import threading
+
+        from rclpy.qos import qos_profile_sensor_data
+        from sensor_msgs.msg import Image
+
+        self._image_class = Image
+        self.pubs = [node.create_publisher(Image, t, qos_profile_sensor_data) for t in topics]
+        self.period_s = 1.0 / rate_hz
+        self.running = threading.Event()
+        self.running.set()
+        self._stop = threading.Event()
+        self.frame = np.zeros((48, 64, 3), np.uint8)
+        self.frame[:, 8:56, 0] = 200                     # the centre square, blue channel in bgr8
+        self.thread = threading.Thread(target=self._loop, daemon=True)
+        self.thread.start()
+
+    def _loop(self) -> None:
+        import time
+
+        while not self._stop.is_set():
+            if self.running.is_set():
+                now = time.time_ns()
+                for pub in self.pubs:
+                    msg = self._image_class(height=48, width=64, encoding="bgr8", step=64 * 3,
+                                            data=self.frame.tobytes())
+                    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now, 1_000_000_000)
+                    pub.publish(msg)
+            time.sleep(self.period_s)
+
+    def pause(self) -> None:
+        self.running.clear()
+
+    def resume(self) -> None:
+        self.running.set()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.thread.join(timeout=2.0)

@@ -40,7 +40,34 @@ def make_playback_node(context, recording):
         Parameter("recording", Parameter.Type.STRING, str(recording))]), "phone_on_base"
 
 
-DRIVERS = {"sim_node": lambda ctx, _rec: make_sim_node(ctx), "playback_node": make_playback_node}
+def make_franka_driver_node(context, _recording):
+    """The Franka driver against the fake pylibfranka Robot / Gripper and fake camera topics."""
+    from rclpy.node import Node
+
+    from robohorizon_nodes.nodes.franka_driver_node import FrankaDriverNode
+    from tests.fake_franka import FakeCameras, FakeFranka
+    from rclpy.parameter import Parameter
+
+    fake = FakeFranka()
+    node = FrankaDriverNode(robot_factory=fake.robot_factory, gripper_factory=fake.gripper_factory, context=context,
+                            parameter_overrides=[Parameter("franka.robot_ip", Parameter.Type.STRING, "fake-robot"),
+                                                 Parameter("resolution", Parameter.Type.INTEGER, 16)])
+    cameras_node = Node("fake_cameras", namespace="/robohorizon", context=context)
+    node.fake, node.fake_cameras = fake, FakeCameras(cameras_node, node.cfg.camera_topics)
+    close = node.close
+
+    def close_all():
+        node.fake_cameras.stop()
+        close()
+        cameras_node.destroy_node()
+    node.close = close_all
+    return node, "phone_on_base"
+
+
+DRIVERS = {"sim_node": lambda ctx, _rec: make_sim_node(ctx), "playback_node": make_playback_node,
+           "franka_driver_node": make_franka_driver_node}
+# Drivers that publish the privileged task state (a hardware driver publishes none: DRIVER_CONTRACT.md).
+WITH_TASK_STATE = {"sim_node", "playback_node"}
 
 
 @pytest.fixture(params=sorted(DRIVERS))
@@ -48,6 +75,7 @@ def driver(request, ros):
     recording = request.getfixturevalue("recorded_demo") if request.param == "playback_node" else None
     node, task = DRIVERS[request.param](ros.context, recording)
     ros.add(node)
+    node.contract_name = request.param
     actor = Actor(ros)
     ros.spin_until(lambda: actor.reset_client.service_is_ready() and actor.pub.get_subscription_count() > 0
                    and actor.node.count_publishers("/robohorizon/observation") > 0, what="the driver")
@@ -64,7 +92,7 @@ def test_driver_advertises_the_contract_names_and_types(driver):
 
 
 def test_observation_fields_follow_the_contract(driver):
-    _, actor, task = driver
+    node, actor, task = driver
     response = actor.reset(task=task, seed=0)
     assert response.ok, response.message
     msg: MultiViewObservation = actor.observations[-1]
@@ -79,7 +107,8 @@ def test_observation_fields_follow_the_contract(driver):
         assert k[0, 0] > 0 and k[1, 1] > 0 and k[2, 2] == 1.0 and (info.height, info.width) == (h, w)
     js = msg.joint_state
     assert len(js.name) == len(js.position) == len(js.velocity) == 9
-    assert len(msg.state_names) == len(msg.state_values) > 0
+    assert len(msg.state_names) == len(msg.state_values)
+    assert (len(msg.state_names) > 0) == (node.contract_name in WITH_TASK_STATE)
     assert msg.header.stamp.sec > 0
 
 

@@ -37,8 +37,9 @@ class LockstepDriverNode(Node):
         (unpublished) and a human-readable summary. Raise ValueError for a bad task."""
         raise NotImplementedError
 
-    def apply_action(self, action: np.ndarray, yaw_delta_rad: float) -> MultiViewObservation:
-        """Apply an accepted (dx_m, dy_m, dz_m, gripper_open) action; return the next message (unpublished)."""
+    def apply_action(self, action: np.ndarray, yaw_delta_rad: float) -> MultiViewObservation | None:
+        """Apply an accepted (dx_m, dy_m, dz_m, gripper_open) action; return the next message (unpublished), or
+        None when the driver finishes the step later with :meth:`finish_step` (hardware: waiting for frames)."""
         raise NotImplementedError
 
     # ---- shared behaviour -----------------------------------------------------------------------------------
@@ -62,16 +63,31 @@ class LockstepDriverNode(Node):
     def validate_reset(self, task: str) -> None:
         """Raise ValueError if ``task`` cannot be reset to (before the episode counter moves)."""
 
+    def extra_rejection(self, delta_m: tuple[float, float, float], yaw_delta_rad: float) -> str | None:
+        """A driver's own reason to reject an action the contract's checks passed (hardware: workspace, cameras,
+        a late action), or None. Called only for actions that passed the lock-step gate."""
+        return None
+
+    def reject(self, reason: str) -> None:
+        self.get_logger().warning(f"rejected action: {reason}")
+        if self.last_msg is not None:  # answer the actor so it never waits forever; state unchanged
+            self.last_msg.status = f"rejected: {reason}"
+            self.obs_pub.publish(self.last_msg)
+
     def on_action(self, msg: Action) -> None:
         delta = (msg.ee_delta_m.x, msg.ee_delta_m.y, msg.ee_delta_m.z)
         reason = self.gate.check(msg.episode_id, msg.step_id, delta, msg.yaw_delta_rad)
+        if not reason:
+            reason = self.extra_rejection(delta, msg.yaw_delta_rad)
+            self.gate.rejected += int(bool(reason))
         if reason:
-            self.get_logger().warning(f"rejected action: {reason}")
-            if self.last_msg is not None:  # answer the actor so it never waits forever; state unchanged
-                self.last_msg.status = f"rejected: {reason}"
-                self.obs_pub.publish(self.last_msg)
+            self.reject(reason)
             return
         action = np.array([*delta, 1.0 if msg.gripper_open else 0.0])
         out = self.apply_action(action, msg.yaw_delta_rad)
+        if out is not None:        # None: the driver publishes the step later, through finish_step
+            self.finish_step(out)
+
+    def finish_step(self, out: MultiViewObservation) -> None:
         self.gate.advance(out.done)
         self.publish_observation(out)
