@@ -37,9 +37,8 @@ class LockstepDriverNode(Node):
         (unpublished) and a human-readable summary. Raise ValueError for a bad task."""
         raise NotImplementedError
 
-    def apply_action(self, action: np.ndarray, yaw_delta_rad: float) -> MultiViewObservation | None:
-        """Apply an accepted (dx_m, dy_m, dz_m, gripper_open) action; return the next message (unpublished), or
-        None when the driver finishes the step later with :meth:`finish_step` (hardware: waiting for frames)."""
+    def apply_action(self, action: np.ndarray, yaw_delta_rad: float) -> MultiViewObservation:
+        """Apply an accepted (dx_m, dy_m, dz_m, gripper_open) action; return the next message (unpublished)."""
         raise NotImplementedError
 
     # ---- shared behaviour -----------------------------------------------------------------------------------
@@ -85,9 +84,5 @@ class LockstepDriverNode(Node):
             return
         action = np.array([*delta, 1.0 if msg.gripper_open else 0.0])
         out = self.apply_action(action, msg.yaw_delta_rad)
-        if out is not None:        # None: the driver publishes the step later, through finish_step
-            self.finish_step(out)
-
-    def finish_step(self, out: MultiViewObservation) -> None:
         self.gate.advance(out.done)
         self.publish_observation(out)
