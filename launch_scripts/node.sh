@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Start one RoboHorizon node process:  bash launch_scripts/node.sh NODE [--ros-args ...]
-#   NODE: sim_node | playback_node | recorder_node | reward_node | keyframe_node | replay_node | actor_node | learner_node
+#   NODE: sim_node | playback_node | franka_driver_node | recorder_node | reward_node | keyframe_node | replay_node | actor_node | learner_node
 # Example: bash launch_scripts/node.sh sim_node --ros-args -p task:=stack_wine -p resolution:=96
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

@@ -43,12 +43,21 @@ EXPECTED: dict[str, tuple[list[str], set[str], set[str]]] = {
                         {"/robohorizon/learner_node/get_weights"}),
 }
 
+# script -> (ROS arguments, what its output must say): nodes that cannot run here and must refuse clearly instead.
+# franka_driver_node needs a robot: with a loopback address nothing answers on, it must exit non-zero, naming why.
+REFUSES: dict[str, tuple[list[str], str]] = {
+    "franka_driver_node.sh": (["-p", "franka.robot_ip:=127.0.0.1", "-p", "franka.connect_timeout_s:=1.0"],
+                              "robot 127.0.0.1 does not answer on the FCI port 1000"),
+}
+
 START_TIMEOUT_S = 90.0  # pybullet + torch imports on a loaded 2-core machine
 
 
 def test_every_node_script_has_an_entry():
     assert NODE_SCRIPTS, "no launch_scripts/*_node.sh found"
-    assert set(NODE_SCRIPTS) == set(EXPECTED), "add the new script's minimal arguments and graph names to EXPECTED"
+    assert set(NODE_SCRIPTS) == set(EXPECTED) | set(REFUSES), \
+        "add the new script's minimal arguments and graph names to EXPECTED (or its refusal to REFUSES)"
+    assert not set(EXPECTED) & set(REFUSES)
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +92,18 @@ def wait_for_graph(peer: Node, harness: RosHarness, proc, topics: set[str], serv
                 f"{sorted(missing[1])}; output:\n{proc.log_text()}")
 
 
-@pytest.mark.parametrize("script", NODE_SCRIPTS)
+@pytest.mark.parametrize("script", sorted(REFUSES))
+def test_node_script_that_cannot_run_here_refuses_with_its_reason(script, node_processes):
+    args, reason = REFUSES[script]
+    proc = node_processes(script, "--ros-args", *args)
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while proc.alive() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not proc.alive(), f"{script} kept running instead of refusing:\n{proc.log_text()}"
+    assert proc.proc.returncode != 0 and reason in proc.log_text(), proc.log_text()
+
+
+@pytest.mark.parametrize("script", sorted(EXPECTED))
 def test_node_script_starts_appears_in_the_graph_and_stops_cleanly(script, node_processes, tmp_path, recording):
     args, topics, services = EXPECTED[script]
     ros_args = [a.format(tmp=tmp_path, recording=recording) for a in args]

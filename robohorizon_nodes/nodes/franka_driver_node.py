@@ -193,7 +193,11 @@ class FrankaDriverNode(LockstepDriverNode):
 
 
 def main(argv=None) -> int:
-    return run_node(FrankaDriverNode, argv)
+    try:
+        return run_node(FrankaDriverNode, argv)
+    except (ValueError, ConnectionError, ArmFault) as exc:   # no robot address, no answer, libfranka refused
+        print(f"franka_driver_node: refusing to start: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":
