@@ -134,3 +134,34 @@ def test_a_restarted_recorder_never_overwrites_a_recording(tmp_path):
     assert second == tmp_path / "graph.1.mcap"
     second.write_bytes(b"x")
     assert fresh_path(first) == tmp_path / "graph.2.mcap" and first.read_bytes() == b"old"
+
+
+def test_driver_flag_swaps_only_the_pair_driver(tmp_path):
+    """--driver franka|playback changes the driver program and nothing else the graph runs."""
+    sim = {p.name: p for p in graph_programs(settings(tmp_path, actors=1), ROOT)}
+    franka = {p.name: p for p in graph_programs(settings(tmp_path, actors=1, driver="franka", robot_ip="172.16.0.2",
+                                                         camera_topics=("a", "b", "c", "d")), ROOT)}
+    assert set(sim) - set(franka) == {"sim_0"} and set(franka) - set(sim) == {"franka_0"}
+    argv = franka["franka_0"].argv
+    assert argv[1] == str(ROOT / "launch_scripts" / "franka_driver_node.sh")
+    assert "franka.robot_ip:=172.16.0.2" in argv and "franka.camera_topics:=[a,b,c,d]" in argv
+    assert "resolution:=64" in argv and argv[argv.index("-r") + 1] == "__ns:=/robohorizon/pair0"
+    for name in ("replay", "learner", "recorder", "actor_0"):
+        assert franka[name].argv == sim[name].argv
+    assert "success_key:=true" in franka["reward_0"].argv and "success_key:=false" in sim["reward_0"].argv
+    rec = tmp_path / "demo.mcap"
+    playback = {p.name: p for p in graph_programs(settings(tmp_path, actors=2, driver="playback", recording=rec), ROOT)}
+    assert f"recording:={rec}" in playback["playback_1"].argv and "sim_0" not in playback
+
+
+@pytest.mark.parametrize("kw,match", [
+    (dict(driver="franka"), "needs --robot-ip"),
+    (dict(driver="franka", robot_ip="172.16.0.2", actors=2), "one arm"),
+    (dict(driver="franka", robot_ip="172.16.0.2", actors=1, camera_topics=("a", "b")), "four"),
+    (dict(driver="playback"), "needs --recording"),
+    (dict(robot_ip="172.16.0.2"), "for --driver franka"),
+    (dict(driver="mujoco"), "choose from sim, franka, playback"),
+])
+def test_driver_settings_that_cannot_work_are_refused(tmp_path, kw, match):
+    with pytest.raises(ValueError, match=match):
+        settings(tmp_path, **kw)

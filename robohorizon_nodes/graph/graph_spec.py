@@ -8,6 +8,10 @@ The graph (ARCHITECTURE.md "The graph"): one ``replay`` and one ``learner`` (glo
 (graph_names.pair_namespace). ``only`` picks a subset of the roles, e.g. ``("sim", "reward", "actor")`` on a second
 machine that adds actor pairs (``pair_offset`` keeps their names and actor ids distinct) to a graph elsewhere.
 Every node is started through its launch script (``launch_scripts/<node>.sh``), which sources env.sh.
+
+The ``sim`` role is the robot driver of a pair, chosen by ``driver`` (nothing else in the graph knows which):
+``sim`` (sim_node, PyBullet), ``franka`` (franka_driver_node on ``robot_ip`` with ``camera_topics``; one arm, so
+one pair; its reward_node gets the human success key) or ``playback`` (playback_node replaying ``recording``).
 """
 
 from __future__ import annotations
@@ -23,6 +27,9 @@ PAIR_ROLES = ("sim", "reward", "actor")
 
 # Start order (supervisord priority, lower first): storage before its clients, drivers before actors.
 _PRIORITY = {"replay": 10, "learner": 20, "recorder": 30, "sim": 40, "reward": 50, "actor": 60}
+# --driver -> the launch script (launch_scripts/<script>.sh) and program-name prefix of the pair's driver
+DRIVERS = {"sim": ("sim_node", "sim"), "franka": ("franka_driver_node", "franka"),
+           "playback": ("playback_node", "playback")}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,8 +52,27 @@ class GraphSettings:
     seed: int = 0
     extra_params: dict[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)
     section_overrides: dict[str, dict[str, object]] = dataclasses.field(default_factory=dict)
+    driver: str = "sim"                     # sim | franka | playback (DRIVERS)
+    robot_ip: str | None = None             # franka: the arm's FCI address
+    camera_topics: tuple[str, ...] | None = None   # franka: four sensor_msgs/Image topics (front, left, right, wrist)
+    recording: Path | None = None           # playback: the MCAP to replay
 
     def __post_init__(self):
+        if self.driver not in DRIVERS:
+            raise ValueError(f"driver {self.driver!r}: choose from {', '.join(DRIVERS)}")
+        if self.driver == "franka":
+            if not self.robot_ip:
+                raise ValueError("--driver franka needs --robot-ip (the arm's FCI address)")
+            if "sim" in self.only and self.actors != 1:
+                raise ValueError(f"--driver franka drives one arm: --actors must be 1, got {self.actors}")
+        elif self.robot_ip or self.camera_topics:
+            raise ValueError(f"--robot-ip / --camera-topics are for --driver franka, not {self.driver}")
+        if self.camera_topics is not None and len(self.camera_topics) != 4:
+            raise ValueError(f"--camera-topics needs four comma-separated topics (front,left_shoulder,"
+                             f"right_shoulder,wrist), got {list(self.camera_topics)}")
+        if (self.driver == "playback") != (self.recording is not None):
+            raise ValueError("--driver playback needs --recording FILE.mcap" if self.driver == "playback"
+                             else f"--recording is for --driver playback, not {self.driver}")
         if self.actors < 0:
             raise ValueError(f"actors must be >= 0, got {self.actors}")
         if self.pair_offset < 0:
@@ -137,15 +163,11 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
     for i in settings.pair_indices:
         ns = graph_names.pair_namespace(i)
         if "sim" in settings.only:
-            sim_params: dict[str, object] = {**_section(settings, "sim"), "task": settings.task,
-                                             "seed": settings.seed + 1000 * (i + 1)}
-            if settings.resolution:
-                sim_params["resolution"] = settings.resolution
-            programs.append(program("sim", f"sim_{i}", sim_params, ns))
+            programs.append(_driver_program(settings, i, ns, scripts))
         if "reward" in settings.only:
             programs.append(program("reward", f"reward_{i}", {
                 **_section(settings, "recognize"), "task": settings.task, "generate_on_start": True,
-                "run_dir": run / "reward" / f"pair{i}",
+                "run_dir": run / "reward" / f"pair{i}", "success_key": settings.driver == "franka",
                 **({"demo_store": settings.demos} if settings.demos else {})}, ns))
         if "actor" in settings.only:
             actor_params: dict[str, object] = {
@@ -158,3 +180,22 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
                 actor_params |= {"mae_run": settings.mae, "sim.resolution": settings.resolution}
             programs.append(program("actor", f"actor_{i}", actor_params, ns))
     return programs
+
+
+def _driver_program(settings: GraphSettings, i: int, namespace: str, scripts: Path) -> ProgramSpec:
+    """Pair ``i``'s robot driver: the same contract topics whichever ``settings.driver`` names."""
+    script, prefix = DRIVERS[settings.driver]
+    params: dict[str, object] = {**_section(settings, "sim")}    # every driver takes the sim limits and resolution
+    if settings.resolution:
+        params["resolution"] = settings.resolution
+    if settings.driver == "sim":
+        params |= {"task": settings.task, "seed": settings.seed + 1000 * (i + 1)}
+    elif settings.driver == "franka":
+        params |= {"task": settings.task, "franka.robot_ip": settings.robot_ip}
+        if settings.camera_topics:
+            params["franka.camera_topics"] = list(settings.camera_topics)
+    else:
+        params["recording"] = Path(settings.recording).absolute()
+    argv = ("bash", str(scripts / f"{script}.sh"),
+            *_ros_args(namespace=namespace, params=params, extra=settings.extra_params.get("sim", ())))
+    return ProgramSpec(name=f"{prefix}_{i}", argv=argv, priority=_PRIORITY["sim"])

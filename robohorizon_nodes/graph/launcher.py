@@ -145,6 +145,8 @@ def build_settings(args: argparse.Namespace, run_dir: Path):
     demos = Path(args.demos).absolute() if args.demos else None
     if demos is not None and not (demos / "meta" / "info.json").is_file():
         raise ValueError(f"--demos {demos}: not an episode store (no meta/info.json)")
+    if args.recording and not Path(args.recording).is_file():
+        raise ValueError(f"--recording {Path(args.recording).absolute()}: no such file")
     choices = resolve_sections(args.preset, dict(parse_override(item) for item in args.set))
     resolution = _mae_resolution(mae) if mae else None
     only = tuple(args.only.split(",")) if args.only else ROLES
@@ -164,7 +166,9 @@ def build_settings(args: argparse.Namespace, run_dir: Path):
         presets={name: c.preset for name, c in choices.items()},
         section_overrides={name: c.overrides for name, c in choices.items() if c.overrides},
         resolution=resolution, only=only, pair_offset=args.pair_offset,
-        image_every_n=args.image_every_n, seed=args.seed, extra_params=extra)
+        image_every_n=args.image_every_n, seed=args.seed, extra_params=extra, driver=args.driver,
+        robot_ip=args.robot_ip, recording=Path(args.recording).absolute() if args.recording else None,
+        camera_topics=tuple(t for t in args.camera_topics.split(",")) if args.camera_topics else None)
     return settings, choices
 
 
@@ -289,6 +293,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a train-section value (as `robohorizon train --set`), e.g. train_ratio=4")
     s.add_argument("--param", action="append", default=[], metavar="ROLE:NAME:=VALUE",
                    help="extra ROS parameter for every node of ROLE, e.g. learner:train_ratio:=4 (repeatable)")
+    s.add_argument("--driver", choices=("sim", "franka", "playback"), default="sim",
+                   help="the pairs' robot driver: sim (PyBullet sim_node), franka (a real arm, franka_driver_node; "
+                        "README 'Running on a real Franka'), playback (replay --recording through the contract)")
+    s.add_argument("--robot-ip", default=None, metavar="ADDR", help="--driver franka: the arm's FCI address")
+    s.add_argument("--camera-topics", default=None, metavar="T1,T2,T3,T4",
+                   help="--driver franka: four sensor_msgs/Image topics for front,left_shoulder,right_shoulder,wrist "
+                        "(default: cameras/<view>/image_raw in the pair's namespace)")
+    s.add_argument("--recording", default=None, metavar="FILE.mcap", help="--driver playback: the MCAP to replay")
     s.add_argument("--wait-s", type=float, default=120.0, help="how long to wait for every node to be RUNNING")
     for name in ("status", "stop"):
         p = sub.add_parser(name)
