@@ -116,3 +116,42 @@ def test_reward_node_process_generates_on_start_and_rates_observations(node_proc
         ros.close()
     assert proc.stop() == 0, proc.log_text()
     assert json.loads((run_dir / TASK / "gate_report.json").read_text())["accepted"]
+
+
+def _hardware_observation(episode_id: int, step_id: int) -> MultiViewObservation:
+    """What franka_driver_node publishes: no task state."""
+    images = {v: np.zeros((16, 16, 3), np.uint8) for v in VIEW_NAMES}
+    return convert.observation_to_msg(images=images, joint_names=["j"], joint_pos=np.zeros(1), joint_vel=np.zeros(1),
+                                      gripper_opening_m=0.08, gripper_open=True, state={}, episode_id=episode_id,
+                                      step_id=step_id, task=TASK)
+
+
+@pytest.mark.parametrize("success_key", [False, True])
+def test_without_task_state_the_node_says_what_a_hardware_run_needs_and_the_success_key_rates_steps(
+        ros, tmp_path, success_key, caplog):
+    from std_srvs.srv import Trigger
+
+    node = ros.add(RewardNode(context=ros.context, parameter_overrides=[
+        Parameter("run_dir", value=str(tmp_path / "run")), Parameter("success_key", value=success_key)]))
+    peer = ros.add(Node("test_peer", namespace=graph_names.DEFAULT_NAMESPACE, context=ros.context))
+    rewards: list[StepReward] = []
+    peer.create_subscription(StepReward, graph_names.REWARD_TOPIC, rewards.append, qos.LOCKSTEP)
+    obs_pub = peer.create_publisher(MultiViewObservation, graph_names.OBSERVATION_TOPIC, qos.LOCKSTEP)
+    key = peer.create_client(Trigger, "/robohorizon/reward_node/success")
+    ros.spin_until(lambda: obs_pub.get_subscription_count() > 0 and node.reward_pub.get_subscription_count() > 0,
+                   what="discovery")
+    for step in range(2):
+        obs_pub.publish(_hardware_observation(3, step))
+    ros.spin_for(0.3)
+    assert node.warned_no_state
+    pressed = ros.call(key, Trigger.Request())
+    obs_pub.publish(_hardware_observation(3, 2))
+    obs_pub.publish(_hardware_observation(4, 0))          # the next episode starts unrated again
+    ros.spin_for(0.3)
+    if not success_key:
+        assert not pressed.success and "success_key:=true" in pressed.message and rewards == []
+        return
+    assert pressed.success and "episode 3 marked a success at step 1" in pressed.message
+    assert [(r.episode_id, r.step_id, r.reward, r.stage, r.num_stages) for r in rewards] == [
+        (3, 0, 0.0, 0, 1), (3, 1, 0.0, 0, 1), (3, 2, 1.0, 1, 1), (4, 0, 0.0, 0, 1)]
+    assert {r.program_sha256 for r in rewards} == {"human_success_key"}
