@@ -173,6 +173,14 @@ def _arm(fake: FakeFranka, **overrides) -> FrankaArm:
     return FrankaArm(cfg, fake.robot_factory, fake.gripper_factory)
 
 
+def _homed_arm() -> tuple[FakeFranka, FrankaArm]:
+    fake = FakeFranka()
+    arm = _arm(fake)
+    arm.connect()
+    arm.go_home()
+    return fake, arm
+
+
 def test_go_home_moves_in_joint_space_and_opens_the_gripper():
     fake = FakeFranka()
     arm = _arm(fake)
@@ -185,10 +193,7 @@ def test_go_home_moves_in_joint_space_and_opens_the_gripper():
 
 
 def test_a_step_streams_a_limited_motion_to_the_world_frame_target_and_closes_the_gripper():
-    fake = FakeFranka()
-    arm = _arm(fake)
-    arm.connect()
-    arm.go_home()
+    fake, arm = _homed_arm()
     n = len(fake.commands)
     arm.step([0.02, 0.0, -0.01], 0.0, gripper_open=False)
     moves = fake.commands[n:]
@@ -199,10 +204,7 @@ def test_a_step_streams_a_limited_motion_to_the_world_frame_target_and_closes_th
 
 
 def test_a_reflex_stops_the_motion_and_only_configured_recovery_clears_it():
-    fake = FakeFranka()
-    arm = _arm(fake)
-    arm.connect()
-    arm.go_home()
+    fake, arm = _homed_arm()
     fake.inject_reflex(after_ticks=20)
     with pytest.raises(ArmFault, match="reflex") as info:
         arm.step([0.02, 0.0, 0.0], 0.0, True)
@@ -219,10 +221,7 @@ def test_a_reflex_stops_the_motion_and_only_configured_recovery_clears_it():
 
 
 def test_a_lost_connection_stops_and_the_next_home_reconnects():
-    fake = FakeFranka()
-    arm = _arm(fake)
-    arm.connect()
-    arm.go_home()
+    fake, arm = _homed_arm()
     fake.inject_disconnect(after_ticks=5)
     with pytest.raises(ArmFault, match="network"):
         arm.step([0.01, 0.0, 0.0], 0.0, True)
@@ -236,10 +235,7 @@ def test_a_lost_connection_stops_and_the_next_home_reconnects():
 
 def test_the_fake_turns_a_motion_beyond_frankas_limits_into_a_reflex():
     """The fake is strict enough to catch an unlimited trajectory (so the limiter tests mean something)."""
-    fake = FakeFranka()
-    arm = _arm(fake)
-    arm.connect()
-    arm.go_home()
+    fake, arm = _homed_arm()
     arm.limits = CartesianLimits(100.0, 1000.0, 100.0, 1000.0, 0.001)   # what the config would never allow
     with pytest.raises(ArmFault, match="limits_violation"):
         arm.step([0.0, 0.0, 0.02], 0.0, True)

@@ -37,16 +37,22 @@ def reward_graph(ros, tmp_path):
     store = EpisodeStore(tmp_path / "demos")
     for ep in expert_demos(TASK):
         store.append(ep)
+    node, peer, obs_pub, rewards = _reward_node_and_peer(ros, tmp_path, demo_store=str(tmp_path / "demos"))
+    client = peer.create_client(GenerateReward, "/robohorizon/reward_node/generate")
+    return node, client, obs_pub, rewards, tmp_path
+
+
+def _reward_node_and_peer(ros, tmp_path, **params):
+    """A reward_node with ``params`` and a peer publishing observations to it and collecting its rewards."""
     node = ros.add(RewardNode(context=ros.context, parameter_overrides=[
-        Parameter("run_dir", value=str(tmp_path / "run")), Parameter("demo_store", value=str(tmp_path / "demos"))]))
+        Parameter("run_dir", value=str(tmp_path / "run")), *(Parameter(k, value=v) for k, v in params.items())]))
     peer = ros.add(Node("test_peer", namespace=graph_names.DEFAULT_NAMESPACE, context=ros.context))
     rewards: list[StepReward] = []
     peer.create_subscription(StepReward, graph_names.REWARD_TOPIC, rewards.append, qos.LOCKSTEP)
     obs_pub = peer.create_publisher(MultiViewObservation, graph_names.OBSERVATION_TOPIC, qos.LOCKSTEP)
-    client = peer.create_client(GenerateReward, "/robohorizon/reward_node/generate")
     ros.spin_until(lambda: obs_pub.get_subscription_count() > 0 and node.reward_pub.get_subscription_count() > 0,
                    what="discovery between reward_node and the test peer")
-    return node, client, obs_pub, rewards, tmp_path
+    return node, peer, obs_pub, rewards
 
 
 def test_generate_then_rewards_follow_observations_step_by_step(ros, reward_graph):
@@ -128,18 +134,11 @@ def _hardware_observation(episode_id: int, step_id: int) -> MultiViewObservation
 
 @pytest.mark.parametrize("success_key", [False, True])
 def test_without_task_state_the_node_says_what_a_hardware_run_needs_and_the_success_key_rates_steps(
-        ros, tmp_path, success_key, caplog):
+        ros, tmp_path, success_key):
     from std_srvs.srv import Trigger
 
-    node = ros.add(RewardNode(context=ros.context, parameter_overrides=[
-        Parameter("run_dir", value=str(tmp_path / "run")), Parameter("success_key", value=success_key)]))
-    peer = ros.add(Node("test_peer", namespace=graph_names.DEFAULT_NAMESPACE, context=ros.context))
-    rewards: list[StepReward] = []
-    peer.create_subscription(StepReward, graph_names.REWARD_TOPIC, rewards.append, qos.LOCKSTEP)
-    obs_pub = peer.create_publisher(MultiViewObservation, graph_names.OBSERVATION_TOPIC, qos.LOCKSTEP)
+    node, peer, obs_pub, rewards = _reward_node_and_peer(ros, tmp_path, success_key=success_key)
     key = peer.create_client(Trigger, "/robohorizon/reward_node/success")
-    ros.spin_until(lambda: obs_pub.get_subscription_count() > 0 and node.reward_pub.get_subscription_count() > 0,
-                   what="discovery")
     for step in range(2):
         obs_pub.publish(_hardware_observation(3, step))
     ros.spin_for(0.3)
