@@ -149,6 +149,7 @@ def test_driver_flag_swaps_only_the_pair_driver(tmp_path):
     for name in ("replay", "learner", "recorder", "actor_0"):
         assert franka[name].argv == sim[name].argv
     assert "success_key:=true" in franka["reward_0"].argv and "success_key:=false" in sim["reward_0"].argv
+    assert "generate_on_start:=false" in franka["reward_0"].argv and "generate_on_start:=true" in sim["reward_0"].argv
     rec = tmp_path / "demo.mcap"
     playback = {p.name: p for p in graph_programs(settings(tmp_path, actors=2, driver="playback", recording=rec), ROOT)}
     assert f"recording:={rec}" in playback["playback_1"].argv and "sim_0" not in playback

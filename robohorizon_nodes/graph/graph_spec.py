@@ -166,8 +166,10 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
             programs.append(_driver_program(settings, i, ns, scripts))
         if "reward" in settings.only:
             programs.append(program("reward", f"reward_{i}", {
-                **_section(settings, "recognize"), "task": settings.task, "generate_on_start": True,
-                "run_dir": run / "reward" / f"pair{i}", "success_key": settings.driver == "franka",
+                # on a real arm no program can rate an observation (no task state): the success key instead
+                **_section(settings, "recognize"), "task": settings.task,
+                "generate_on_start": settings.driver != "franka", "success_key": settings.driver == "franka",
+                "run_dir": run / "reward" / f"pair{i}",
                 **({"demo_store": settings.demos} if settings.demos else {})}, ns))
         if "actor" in settings.only:
             actor_params: dict[str, object] = {
