@@ -6,7 +6,8 @@ every commanded motion (``fake.commands``: (kind, pose-or-q, motion_finished)), 
 Cartesian limits (1.7 m/s, 13 m/s^2: a violation raises ControlException as libfranka's reflex would), and
 injects faults: ``inject_reflex(after_ticks)`` raises ``pylibfranka.ControlException`` on that write and keeps the
 robot in reflex until ``automatic_error_recovery()``; ``inject_disconnect(after_ticks)`` raises
-``NetworkException`` there and on every later call of that connection. The exceptions are pylibfranka's own.
+``NetworkException`` there and on every later call of that connection, and leaves the arm in reflex (as a
+controller that stops hearing from libfranka does). The exceptions are pylibfranka's own.
 """
 
 from __future__ import annotations
@@ -105,7 +106,8 @@ class FakeFranka:
             raise pylibfranka.ControlException("libfranka: Move command aborted: motion aborted by reflex! (fake)")
         self.ticks += 1
         if self.disconnect_at is not None and self.ticks >= self.disconnect_at:
-            self.disconnect_at, self.dead_connection = None, control.connection
+            # the arm stops with a communication reflex when its controller stops hearing from us
+            self.disconnect_at, self.dead_connection, self.in_reflex = None, control.connection, True
             raise pylibfranka.NetworkException("libfranka: UDP receive: Timeout (fake)")
         if self.reflex_at is not None and self.ticks >= self.reflex_at:
             self.reflex_at, self.in_reflex = None, True

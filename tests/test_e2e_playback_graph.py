@@ -49,7 +49,8 @@ def spooled_episodes(spool_dir):
 
 def test_a_recorded_sim_run_replays_through_the_graph_with_byte_identical_images(tmp_path, sim_recording):
     from robohorizon_nodes.data.episode import VIEW_NAMES
-    from robohorizon_nodes.data.mcap_io import read_observations
+    from robohorizon_nodes.data.codec import decode_observation
+    from robohorizon_nodes.data.mcap_io import read_messages
     from robohorizon_nodes.driver.playback import RecordedEpisodes
     from tests.ros_harness import unique_domain_id
 
@@ -72,11 +73,13 @@ def test_a_recorded_sim_run_replays_through_the_graph_with_byte_identical_images
     source = RecordedEpisodes.from_mcap(sim_recording).episodes
     source_images = [np.stack([o["images_array"] for o in steps]) for steps in source]   # (T, V, H, W, 3)
     recorded = defaultdict(dict)                                    # driver episode -> step -> (V, H, W, 3)
-    for path in sorted((graph.run_dir / "recording").glob("*.mcap")):
-        for obs in read_observations(path):
+    recordings = sorted((graph.run_dir / "recording").glob("*.mcap"))
+    for path in recordings:
+        for _topic, _t, msg in read_messages(path, ["/robohorizon/pair0/observation"]):
+            obs = decode_observation(msg)
             if not obs["status"]:                                   # the accepted steps, not re-sent rejections
                 recorded[obs["episode_id"]][obs["step_id"]] = obs["images_array"]
-    assert recorded, "the recorder saw no observations"
+    assert recorded, f"the recorder saw no observations in {[(p.name, p.stat().st_size) for p in recordings]}"
 
     matched = 0
     for view_names, ep in spooled_episodes(spool):

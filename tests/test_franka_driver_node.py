@@ -148,7 +148,7 @@ def test_configured_recovery_lets_reset_bring_the_arm_back_after_a_reflex(make_d
 
 
 def test_a_lost_connection_stops_the_motion_is_reported_and_reset_reconnects(make_driver):
-    node, fake, _, actor, statuses = make_driver()
+    node, fake, _, actor, statuses = make_driver(automatic_error_recovery=True)   # the arm is left in reflex
     actor.reset(seed=0)
     fake.inject_disconnect(after_ticks=10)
     obs = actor.send([0.02, 0.0, 0.0, 1.0])
@@ -160,7 +160,7 @@ def test_a_lost_connection_stops_the_motion_is_reported_and_reset_reconnects(mak
     assert not refused.ok and "network" in refused.message
     fake.refuse_connections = False
     response = actor.reset(seed=0)
-    assert response.ok and "reconnected" in response.message
+    assert response.ok and "reconnected, recovered" in response.message
     assert actor.send([0.01, 0.0, 0.0, 1.0]).step_id == 1
 
 

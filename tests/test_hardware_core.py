@@ -173,9 +173,9 @@ def _arm(fake: FakeFranka, **overrides) -> FrankaArm:
     return FrankaArm(cfg, fake.robot_factory, fake.gripper_factory)
 
 
-def _homed_arm() -> tuple[FakeFranka, FrankaArm]:
+def _homed_arm(**overrides) -> tuple[FakeFranka, FrankaArm]:
     fake = FakeFranka()
-    arm = _arm(fake)
+    arm = _arm(fake, **overrides)
     arm.connect()
     arm.go_home()
     return fake, arm
@@ -220,17 +220,25 @@ def test_a_reflex_stops_the_motion_and_only_configured_recovery_clears_it():
     recovering.step([0.01, 0.0, 0.0], 0.0, True)
 
 
-def test_a_lost_connection_stops_and_the_next_home_reconnects():
+def test_a_lost_connection_stops_and_the_next_home_reconnects_and_recovers_only_if_configured():
     fake, arm = _homed_arm()
     fake.inject_disconnect(after_ticks=5)
     with pytest.raises(ArmFault, match="network"):
         arm.step([0.01, 0.0, 0.0], 0.0, True)
     assert arm.robot is None
+    with pytest.raises(ArmFault, match="reflex"):       # reconnected, but the arm stopped in a reflex
+        arm.go_home()
+    assert fake.in_reflex and "automatic_error_recovery" not in fake.calls
+
+    fake, arm = _homed_arm(automatic_error_recovery=True)
+    fake.inject_disconnect(after_ticks=5)
+    with pytest.raises(ArmFault, match="network"):
+        arm.step([0.01, 0.0, 0.0], 0.0, True)
     fake.refuse_connections = True
     with pytest.raises(ArmFault, match="network"):
         arm.go_home()
     fake.refuse_connections = False
-    assert "reconnected" in arm.go_home() and fake.connection == 2      # the refused try made none
+    assert "reconnected, recovered" in arm.go_home() and fake.connection == 2   # the refused try made none
 
 
 def test_the_fake_turns_a_motion_beyond_frankas_limits_into_a_reflex():

@@ -177,7 +177,11 @@ class FrankaArm:
             if self.robot is None:                         # lost network: a fresh connection
                 self.connect()
                 summary.append("reconnected")
-            if previous.kind != "network":
+            if previous.kind == "network" and self.cfg.automatic_error_recovery:
+                # a lost connection usually leaves the arm in a communication reflex: clear it as configured
+                self._guard("automatic_error_recovery", self.robot.automatic_error_recovery)
+                summary.append("recovered")
+            elif previous.kind != "network":
                 if not self.cfg.automatic_error_recovery:
                     raise ArmFault(previous.kind, f"{previous}; the arm stays stopped: recover it (Desk / pilot "
                                    "buttons) or set franka.automatic_error_recovery:=true, then Reset again")
