@@ -105,9 +105,9 @@ def test_a_stale_camera_frame_rejects_the_step_until_frames_are_fresh(make_drive
 
 
 def test_a_late_action_is_rejected_and_answered_with_a_fresh_observation(make_driver):
-    _, fake, _, actor, _ = make_driver(action_timeout_s=0.3)
+    _, fake, _, actor, _ = make_driver(action_timeout_s=1.0)
     reset = actor.reset(seed=0).observation
-    actor.ros.spin_for(0.6)
+    actor.ros.spin_for(1.5)
     obs = actor.send([0.01, 0.0, 0.0, 1.0])
     assert obs.step_id == 0 and "rejected: late action" in obs.status
     assert (obs.header.stamp.sec, obs.header.stamp.nanosec) > (reset.header.stamp.sec, reset.header.stamp.nanosec)
