@@ -4,7 +4,12 @@ import os
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROBOHORIZON_NETWORK_DISCOVERY", None)
-os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+# Always a test domain, never the shell's: a graph a user (or a colleague) runs beside the tests, e.g. on the
+# launch scripts' default 42, must not receive the tests' nodes (measured: a shell's ROS_DOMAIN_ID=77 kept by
+# setdefault put a test session into a running 77 graph). tests/ros_harness.py: TEST_DOMAINS.
+from tests.ros_harness import TEST_DOMAINS  # noqa: E402
+
+os.environ["ROS_DOMAIN_ID"] = str(TEST_DOMAINS[os.getpid() % len(TEST_DOMAINS)])
 
 import pytest  # noqa: E402
 

@@ -25,11 +25,14 @@ from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 
 ROOT = Path(__file__).resolve().parent.parent
 _domain_counter = itertools.count()
+# Domains the tests use: outside 0..100, where people run graphs (the launch scripts default to 42), and below 171
+# so a graph that must run beside a test session has 171..232 (Fast DDS's last valid id) to itself.
+TEST_DOMAINS = range(101, 171)
 
 
 def unique_domain_id() -> int:
-    """A domain id unique within this pytest process, spread by pid across parallel runs (range 1..100)."""
-    return 1 + (os.getpid() * 7 + next(_domain_counter)) % 100
+    """A domain id unique within this pytest process, spread by pid across parallel runs (TEST_DOMAINS)."""
+    return TEST_DOMAINS[(os.getpid() * 7 + next(_domain_counter)) % len(TEST_DOMAINS)]
 
 
 class RosHarness:
