@@ -33,7 +33,8 @@ MAX_DELTA_M = 0.02
 BOUNDS = (0, 4, 8, 12)  # three chunks of four steps
 NODE_PARAMS = {"mae_run": "random:0", "stored_views": ["front"], "augmented_copies": 1, "batch_size": 4,
                "seq_len": 6, "min_size_to_sample": 1, "samples_per_insert": 1.0, "error_buffer": 1000.0,
-               "max_message_bytes": 300_000, "stats_period_s": 0.0}
+               "max_message_bytes": 300_000, "stats_period_s": 0.0,
+               "rate_limit_inserts": False, "insert_error_buffer": 0.0}  # (the cpu preset's are on; tests opt in)
 
 
 @pytest.fixture(scope="module")
@@ -105,6 +106,38 @@ def test_chunks_of_a_real_episode_are_sampled_as_the_encoder_and_the_episode_say
         np.testing.assert_array_equal(batch["is_first"][row], np.asarray(steps) == 0)
         assert batch["horizon_id"][row].tolist() == [sum(k <= s for k in entry["keyframes"]) for s in steps]
     assert not batch["is_demo"].any() and (batch["steps_to_horizon_end"] >= 1).all()
+
+
+def test_a_sample_is_served_while_a_chunk_is_being_encoded(tmp_path, episode):
+    """Issue 11: the learner waited for data 58-65% of its time while replay_node, on one thread, encoded actors'
+    chunks. On run_node's two-thread executor a sample must come back while a slow insert is still encoding."""
+    from tests.ros_harness import RosHarness
+
+    harness = RosHarness(threads=2)
+    try:
+        node, insert, sample, _ = make_node(harness, tmp_path)
+        for i in range(3):
+            assert call_insert(harness, insert, chunk_msg(episode, i)).ok
+        fast, encoding = node.replay.encoder, {"started": 0.0}
+
+        def slow_encoder(images):
+            encoding["started"] = time.monotonic()
+            time.sleep(3.0)
+            return fast(images)
+
+        node.replay.encoder = slow_encoder
+        harness.spin_until(lambda: insert.service_is_ready(), 5.0, "insert service")
+        pending = insert.call_async(InsertChunk.Request(chunk=chunk_msg(episode, 0, episode_id=4)))
+        harness.spin_until(lambda: encoding["started"] > 0, 10.0, "the slow insert to start encoding")
+        res = harness.call(sample, SampleBatch.Request(batch_size=4, sequence_length=6, seed=1), timeout_s=10.0)
+        served_after_s = time.monotonic() - encoding["started"]
+        assert res.ok, res.message
+        assert not pending.done() and served_after_s < 2.0, \
+            f"the sample waited {served_after_s:.1f} s behind an encoding insert"
+        harness.spin_until(pending.done, 20.0, "the slow insert")
+        assert pending.result().ok, pending.result().message
+    finally:
+        harness.close()
 
 
 def test_duplicates_are_acknowledged_and_store_nothing_twice(ros, tmp_path, episode):
@@ -281,6 +314,20 @@ def test_with_rate_limit_inserts_an_actor_ahead_of_the_learner_is_refused_until_
     assert not ahead.ok and "wait for the learner to sample" in ahead.message, ahead.message
     assert all(ros.call(sample, SampleBatch.Request(batch_size=2, sequence_length=4)).ok for _ in range(4))
     assert call_insert(ros, insert, chunk_msg(episode, 0, episode_id=4)).ok  # 8 sequences drawn: within the buffer
+
+
+def test_demo_only_batches_neither_need_nor_move_the_rate_limiter(ros, tmp_path, episode):
+    """200 demo-only pretraining updates counted as samples would let actors lead the ratio by thousands of steps."""
+    store = demo_store(tmp_path / "demos", episode, labelled=True)
+    node, insert, sample, stats = make_node(ros, tmp_path / "replay", demo_store=str(store), task="phone_on_base",
+                                            rate_limit_inserts=True, min_size_to_sample=4, samples_per_insert=1.0,
+                                            error_buffer=1000.0, insert_error_buffer=4.0)
+    before = json.loads(ros.call(stats, Trigger.Request()).message)["limiter_diff"]
+    for _ in range(5):
+        assert ros.call(sample, SampleBatch.Request(batch_size=4, sequence_length=6, demo_only=True)).ok
+    assert json.loads(ros.call(stats, Trigger.Request()).message)["limiter_diff"] == before
+    assert ros.call(sample, SampleBatch.Request(batch_size=4, sequence_length=6)).ok
+    assert json.loads(ros.call(stats, Trigger.Request()).message)["limiter_diff"] == before - 4
 
 
 def test_bad_parameters_fail_start_up_with_the_field_named(ros, tmp_path):
