@@ -165,13 +165,11 @@ def _mae_resolution(cfg, mae: str | None, variant) -> int:
         from robohorizon_nodes.sense.front_encoder import FrontEncoder  # noqa: PLC0415
 
         return FrontEncoder.from_spec(mae).resolution
-    from robohorizon_nodes.config import load_section  # noqa: PLC0415
-
     return variant.section("sense", preset=cfg.mae_preset).resolution
 
 
 def run(args: argparse.Namespace) -> int:
-    from robohorizon_nodes.config import load_section, parse_override  # noqa: PLC0415
+    from robohorizon_nodes.config import parse_override  # noqa: PLC0415
     from robohorizon_nodes.sense.front_encoder import RANDOM_PREFIX  # noqa: PLC0415
     from robohorizon_nodes.sim.tasks import TASKS  # noqa: PLC0415
 
