@@ -161,6 +161,7 @@ class Scene:
         self.robot.apply_command(delta, gripper_open, yaw)
         for _ in range(self.cfg.substeps):
             self.pb.stepSimulation()
+        self.task.after_physics(self)
         self.step_id += 1
         return self.observe(render)
 

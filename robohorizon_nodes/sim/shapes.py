@@ -67,6 +67,19 @@ def _shape_args(pb, part: Part) -> dict:
     raise ValueError(f"unknown part kind {part.kind!r}")
 
 
+def part_shapes(pb, parts: Sequence[Part]) -> tuple[list[int], list[int]]:
+    """(collision shape ids, visual shape ids) of ``parts`` in client ``pb``; -1 where a part does not collide."""
+    col, vis = [], []
+    for part in parts:
+        args = _shape_args(pb, part)
+        col_args = dict(args)
+        if part.kind == "cylinder":  # PyBullet names the cylinder length "height" for collision shapes only
+            col_args["height"] = col_args.pop("length")
+        col.append(pb.createCollisionShape(**col_args) if part.collide else -1)
+        vis.append(pb.createVisualShape(rgbaColor=list(part.rgba), **args))
+    return col, vis
+
+
 def create_body(pb, parts: Sequence[Part], mass_kg: float, pos_m, yaw_rad: float = 0.0,
                 lateral_friction: float = 1.0) -> int:
     """Create one rigid body from ``parts`` in client ``pb`` (a BulletClient); mass 0 makes it static.
@@ -78,14 +91,7 @@ def create_body(pb, parts: Sequence[Part], mass_kg: float, pos_m, yaw_rad: float
         raise ValueError("a body needs at least one part")
     volumes = np.array([p.volume_m3() for p in parts])
     masses = mass_kg * volumes / volumes.sum()
-    col, vis = [], []
-    for part in parts:
-        args = _shape_args(pb, part)
-        col_args = dict(args)
-        if part.kind == "cylinder":  # PyBullet names the cylinder length "height" for collision shapes only
-            col_args["height"] = col_args.pop("length")
-        col.append(pb.createCollisionShape(**col_args) if part.collide else -1)
-        vis.append(pb.createVisualShape(rgbaColor=list(part.rgba), **args))
+    col, vis = part_shapes(pb, parts)
     base = parts[0]
     if any(base.pos_m) or any(base.euler_rad):
         raise ValueError("the first part is the body frame: give it pos_m = euler_rad = 0")

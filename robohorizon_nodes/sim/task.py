@@ -144,6 +144,10 @@ class Task:
         """World position (3,) m and yaw (rad) of every entity in ``spec.objects`` (default: its body base)."""
         return {name: body_pose(scene.pb, self.bodies[name]) for name in self.spec.objects}
 
+    def after_physics(self, scene: TaskScene) -> None:
+        """Called by ``Scene.step`` after each control step's physics, before the observation: where a task
+        changes the physics by what the physics did (a thread engages a part pressed into it). Default: no-op."""
+
     def joint_values(self, scene: TaskScene) -> dict[str, float]:
         """Articulated joint values named ``<joint>.q`` (for tasks with drawers, lids, doors)."""
         return {}

@@ -1,13 +1,14 @@
 """The task registry: name -> Task subclass. Add a task by importing its class here and adding it to TASKS.
 
 Short tasks (paper horizon 2): phone_on_base, take_umbrella_out_of_stand, put_rubbish_in_bin, stack_wine.
-The long-horizon tasks are registered below by their owner.
+The long-horizon tasks are registered below by their owner; then the three furniture-assembly tasks.
 """
 
 from __future__ import annotations
 
 from robohorizon_nodes.sim.task import Task
 from robohorizon_nodes.sim.tasks.empty_container import EmptyContainer
+from robohorizon_nodes.sim.tasks.lamp import Lamp
 from robohorizon_nodes.sim.tasks.phone_on_base import PhoneOnBase
 from robohorizon_nodes.sim.tasks.put_books_on_bookshelf import PutBooksOnBookshelf
 from robohorizon_nodes.sim.tasks.put_item_in_drawer import PutItemInDrawer
@@ -29,6 +30,8 @@ TASKS: dict[str, type[Task]] = {
     "put_books_on_bookshelf": PutBooksOnBookshelf,
     "put_item_in_drawer": PutItemInDrawer,
     "slide_cabinet_open_and_place_cups": SlideCabinetOpenAndPlaceCups,
+    # The paper's FurnitureBench assembly tasks (Appendix "FurnitureBench Tasks"), PyBullet analogues.
+    "lamp": Lamp,
 }
 
 
