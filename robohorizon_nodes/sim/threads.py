@@ -32,7 +32,7 @@ from typing import Sequence
 
 import numpy as np
 
-from robohorizon_nodes.sim.shapes import Part, part_shapes
+from robohorizon_nodes.sim.shapes import Part, box, part_shapes
 
 SEATED_SLACK_M = 0.002
 
@@ -56,6 +56,31 @@ class ThreadSpec:
     @property
     def rad_per_m(self) -> float:
         return 2.0 * math.pi * self.turns / self.travel_m
+
+
+def collar_parts(bore_m: float, wall_m: float, height_m: float, z0_m: float, rgba, staves: int = 8,
+                 lead_in_m: float = 0.005) -> list[Part]:
+    """A socket's collar as box staves round a bore of radius ``bore_m`` (inner faces on it), bottoms at
+    ``z0_m``, with a 45-degree lead-in of ``lead_in_m`` on top (a funnel: a part held a few mm off the axis, or
+    tilted a few hundredths of a radian in the grasp, is guided in; measured: seed 14 of the lamp, tilted 0.046
+    rad, sat on a plain collar's rim). Links of one body do not collide, so the staves may overlap."""
+    parts = []
+    half_t = (bore_m + wall_m) * math.tan(math.pi / staves) + 0.0005
+    s45 = c45 = math.sqrt(0.5)
+    lead_half_t = (bore_m + lead_in_m * s45 + wall_m) * math.tan(math.pi / staves) + 0.0005
+    top = z0_m + height_m
+    for k in range(staves):
+        a = 2 * math.pi * k / staves
+        c, s = math.cos(a), math.sin(a)
+        r = bore_m + wall_m / 2
+        parts.append(box((wall_m / 2, half_t, height_m / 2), pos_m=(r * c, r * s, z0_m + height_m / 2),
+                         rgba=rgba, euler_rad=(0.0, 0.0, a)))
+        # Lead-in stave: inner face from (bore, top) rising outwards at 45 degrees.
+        lr = bore_m + lead_in_m / 2 * s45 + wall_m / 2 * c45
+        lz = top + lead_in_m / 2 * c45 - wall_m / 2 * s45
+        parts.append(box((wall_m / 2, lead_half_t, lead_in_m / 2), pos_m=(lr * c, lr * s, lz), rgba=rgba,
+                         euler_rad=(0.0, math.pi / 4, a)))
+    return parts
 
 
 def create_socket_body(pb, parts: Sequence[Part], spec: ThreadSpec, pos_m, yaw_rad: float = 0.0,

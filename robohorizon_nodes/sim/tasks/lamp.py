@@ -27,7 +27,7 @@ from robohorizon_nodes.sim.shapes import box, body_pose, create_body, cylinder, 
 from robohorizon_nodes.sim.task import (Task, Waypoint, gripper_interface, object_interface, position,
                                         predicate_interface)
 from robohorizon_nodes.sim.task_spec import Stage, TaskSpec
-from robohorizon_nodes.sim.threads import ThreadSpec, create_socket_body
+from robohorizon_nodes.sim.threads import ThreadSpec, collar_parts, create_socket_body
 from robohorizon_nodes.sim.waypoints import lift, over, pick
 
 # Lamp base (static), in its frame (the disk's centre).
@@ -38,7 +38,7 @@ THREAD = ThreadSpec(entry_z_m=COLLAR_TOP_Z_M - 0.008, travel_m=0.02, turns=1.0, 
 SCREWED_RAD = 2.0 * math.pi * THREAD.turns
 # Bulb, in its frame (the screw base's centre): brass cylinder, glass sphere above.
 SCREW_RADIUS_M, SCREW_HALF_M = 0.013, 0.015
-GLASS_RADIUS_M, GLASS_Z_M = 0.024, 0.033
+GLASS_RADIUS_M, GLASS_Z_M = 0.024, 0.035
 BULB_MASS_KG = 0.05
 GLASS_FRICTION = 0.1
 BULB_TIP_M = (0.0, 0.0, -SCREW_HALF_M)
@@ -61,15 +61,6 @@ HOOD_ALIGN_ABOVE_M = 0.04
 PALM_ABOVE_GRASP_M = 0.037
 PRESS_OVERSHOOT_M = 0.004
 PRESS_SPEED_M = 0.002             # per control step: slow enough for the compliant gear to keep up
-
-
-def collar_staves(bore_m: float, wall_m: float, height_m: float, z0_m: float, n: int, rgba) -> list:
-    """``n`` boxes standing round a bore of radius ``bore_m`` (their inner faces touch it), bottoms at ``z0_m``."""
-    half_tangent = (bore_m + wall_m) * math.tan(math.pi / n) + 0.0005
-    r = bore_m + wall_m / 2
-    return [box((wall_m / 2, half_tangent, height_m / 2),
-                pos_m=(r * math.cos(a), r * math.sin(a), z0_m + height_m / 2), rgba=rgba, euler_rad=(0, 0, a))
-            for a in (2 * math.pi * k / n for k in range(n))]
 
 
 class Lamp(Task):
@@ -139,8 +130,8 @@ class Lamp(Task):
         hood_xy = (rng.uniform(-0.05, 0.10), -side * rng.uniform(0.17, 0.24))
         yaws = rng.uniform(-np.pi, np.pi, size=3)
         dark, brass = (0.20, 0.22, 0.25, 1.0), (0.80, 0.62, 0.25, 1.0)
-        base_parts = [cylinder(BASE_RADIUS_M, 2 * BASE_HALF_Z_M, rgba=dark)] + collar_staves(
-            BORE_RADIUS_M, COLLAR_WALL_M, COLLAR_HEIGHT_M, BASE_HALF_Z_M, 8, (0.55, 0.55, 0.6, 1.0))
+        base_parts = [cylinder(BASE_RADIUS_M, 2 * BASE_HALF_Z_M, rgba=dark)] + collar_parts(
+            BORE_RADIUS_M, COLLAR_WALL_M, COLLAR_HEIGHT_M, BASE_HALF_Z_M, (0.55, 0.55, 0.6, 1.0))
         self.bodies["lamp_base"], self.thread = create_socket_body(
             pb, base_parts, THREAD, (*base_xy, top + BASE_HALF_Z_M), yaw_rad=float(yaws[0]))
         self.bodies["bulb"] = create_body(pb, [
