@@ -5,6 +5,7 @@
     place(release, above_z)              held: over the release point, down to it, open, back up
     pick_and_place(grasp, release, z)    pick -> lift to z -> carry at z -> place, all moves between places at z
     straight_line(start, end, step)      many short waypoints along a segment (pulling a drawer, sliding a door)
+    press_in(align, engage, press_z, z)  held part into a push-screw socket: align, engage, let go, palm-press
 
 Every sequence moves vertically onto the object and away from it: the expert clips each axis of its step
 separately, so a diagonal approach would sweep the open fingers sideways through neighbours and walls.
@@ -74,3 +75,22 @@ def straight_line(start_m: Sequence[float], end_m: Sequence[float], step_m: floa
     inner = {k: v for k, v in waypoint_kwargs.items() if k not in ("tolerance_m", "pause")}
     points = [start + (end - start) * (i / n) for i in range(1, n + 1)]
     return [Waypoint(tuple(pt), **(last if i == n - 1 else inner)) for i, pt in enumerate(points)]
+
+
+def press_in(align_m: Sequence[float], engage_m: Sequence[float], press_z_m: float, retreat_z_m: float, *,
+             insert_speed_m: float = 0.004, press_speed_m: float = 0.002, press: bool = True) -> list[Waypoint]:
+    """Screw a held part into a push-screw socket (``sim/threads.py``): stop with it over the socket at
+    ``align_m`` (a stage end), lower it slowly to ``engage_m`` (its tip on the thread plate: the thread
+    engages), let go, back up 5 cm, then press down on its top with the palm (the open fingers either side) to
+    grasp-point height ``press_z_m`` (a stage end) and go up to ``retreat_z_m``. ``press=False`` leaves the
+    part engaged but unscrewed (a deliberate fault, for tests)."""
+    engage = tuple(engage_m)
+    clear = over(engage, engage[2] + 0.05)
+    out = [Waypoint(tuple(align_m), gripper_open=False, tolerance_m=0.004, speed_m=0.01, pause=True),
+           Waypoint(engage, gripper_open=False, tolerance_m=0.004, speed_m=insert_speed_m),
+           Waypoint(engage, gripper_open=True),
+           Waypoint(clear, gripper_open=True, tolerance_m=0.008)]
+    if press:
+        out.append(Waypoint(over(engage, press_z_m), gripper_open=True, speed_m=press_speed_m, tolerance_m=0.003,
+                            pause=True))
+    return out + [Waypoint(over(engage, retreat_z_m), gripper_open=True, tolerance_m=0.01)]

@@ -13,6 +13,7 @@ from robohorizon_nodes.sim.tasks.phone_on_base import PhoneOnBase
 from robohorizon_nodes.sim.tasks.put_books_on_bookshelf import PutBooksOnBookshelf
 from robohorizon_nodes.sim.tasks.put_item_in_drawer import PutItemInDrawer
 from robohorizon_nodes.sim.tasks.put_rubbish_in_bin import PutRubbishInBin
+from robohorizon_nodes.sim.tasks.round_table import RoundTable
 from robohorizon_nodes.sim.tasks.put_shoes_in_box import PutShoesInBox
 from robohorizon_nodes.sim.tasks.slide_cabinet_open_and_place_cups import SlideCabinetOpenAndPlaceCups
 from robohorizon_nodes.sim.tasks.stack_wine import StackWine
@@ -32,6 +33,7 @@ TASKS: dict[str, type[Task]] = {
     "slide_cabinet_open_and_place_cups": SlideCabinetOpenAndPlaceCups,
     # The paper's FurnitureBench assembly tasks (Appendix "FurnitureBench Tasks"), PyBullet analogues.
     "lamp": Lamp,
+    "round_table": RoundTable,
 }
 
 

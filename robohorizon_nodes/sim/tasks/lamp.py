@@ -28,11 +28,11 @@ from robohorizon_nodes.sim.task import (Task, Waypoint, gripper_interface, objec
                                         predicate_interface)
 from robohorizon_nodes.sim.task_spec import Stage, TaskSpec
 from robohorizon_nodes.sim.threads import ThreadSpec, collar_parts, create_socket_body
-from robohorizon_nodes.sim.waypoints import lift, over, pick
+from robohorizon_nodes.sim.waypoints import lift, over, pick, press_in
 
 # Lamp base (static), in its frame (the disk's centre).
 BASE_RADIUS_M, BASE_HALF_Z_M = 0.06, 0.01
-BORE_RADIUS_M, COLLAR_WALL_M, COLLAR_HEIGHT_M = 0.0155, 0.004, 0.035
+BORE_RADIUS_M, COLLAR_WALL_M, COLLAR_HEIGHT_M = 0.017, 0.004, 0.035
 COLLAR_TOP_Z_M = BASE_HALF_Z_M + COLLAR_HEIGHT_M
 THREAD = ThreadSpec(entry_z_m=COLLAR_TOP_Z_M - 0.008, travel_m=0.02, turns=1.0, bore_radius_m=BORE_RADIUS_M)
 SCREWED_RAD = 2.0 * math.pi * THREAD.turns
@@ -120,7 +120,9 @@ class Lamp(Task):
                               ("on.hood.lamp", "the hood rests on the lamp over the screwed-in bulb, released")),
     )
     success_when = ("screwed.bulb", "on.hood.lamp")
-    insert_offset_m: tuple[float, float] = (0.0, 0.0)   # the expert's aim off the socket axis (tests only)
+    # Deliberate expert faults, for the tests: aim off the socket's axis; leave the bulb unpressed.
+    insert_offset_m: tuple[float, float] = (0.0, 0.0)
+    skip_press: bool = False
 
     def build(self, scene, rng: np.random.Generator) -> None:
         pb, top = scene.pb, scene.cfg.table_top_z_m
@@ -226,15 +228,9 @@ class Lamp(Task):
             *pick(bulb, bulb[2] + 0.08, tolerance_m=0.005, speed_m=0.012),
             lift(bulb, carry_z, speed_m=0.015, tolerance_m=0.01),
             Waypoint(over(above_socket, carry_z), gripper_open=False, tolerance_m=0.006),
-            Waypoint(tuple(above_socket), gripper_open=False, tolerance_m=0.004, speed_m=0.01, pause=True),
-            # Slowly in, a little past the plate, so the tip lands on it and the thread can engage.
-            Waypoint(tuple(in_socket - [0.0, 0.0, 0.003]), gripper_open=False, tolerance_m=0.004, speed_m=0.004),
-            Waypoint(tuple(in_socket - [0.0, 0.0, 0.003]), gripper_open=True),
-            Waypoint(over(in_socket, in_socket[2] + 0.05), gripper_open=True, tolerance_m=0.008),
-            # Press down on the glass with the palm, the open fingers either side: the thread turns the bulb in.
-            Waypoint(over(in_socket, press_z), gripper_open=True, speed_m=PRESS_SPEED_M, tolerance_m=0.003,
-                     pause=True),
-            Waypoint(over(in_socket, hood_carry_z), gripper_open=True, tolerance_m=0.01),
+            # In until the thread engages, let go, press down on the glass with the palm: it turns in.
+            *press_in(above_socket, in_socket - [0.0, 0.0, 0.003], press_z, hood_carry_z,
+                      press_speed_m=PRESS_SPEED_M, press=not self.skip_press),
             *pick(hood_grasp, hood_carry_z, above_tolerance_m=0.01, tolerance_m=0.005, speed_m=0.012),
             lift(hood_grasp, hood_carry_z, tolerance_m=0.01),
             Waypoint(over(hood_above, hood_carry_z), gripper_open=False, tolerance_m=0.008),
