@@ -209,7 +209,9 @@ class Thread:
         self.constraint = pb.createConstraint(self.body, self.spinner, part, -1, pb.JOINT_FIXED, [0, 0, 0],
                                               rel_pos, [0, 0, 0], rel_orn, [0, 0, 0, 1])
         pb.changeConstraint(self.constraint, maxForce=200)
-        # The part now rides the plate through the constraint; their contact would only fight it.
-        pb.setCollisionFilterPair(self.body, part, self.carrier, -1, 0)
+        # The part now rides the plate through the constraint; their contact would only fight it (the plate
+        # does not turn: a spigot rubbing on it jammed the cabinet's top at 0.3 rad).
+        for link in range(-1, pb.getNumJoints(part)):
+            pb.setCollisionFilterPair(self.body, part, self.carrier, link, 0)
         self.part = part
         return True

@@ -7,6 +7,7 @@ The long-horizon tasks are registered below by their owner; then the three furni
 from __future__ import annotations
 
 from robohorizon_nodes.sim.task import Task
+from robohorizon_nodes.sim.tasks.cabinet import Cabinet
 from robohorizon_nodes.sim.tasks.empty_container import EmptyContainer
 from robohorizon_nodes.sim.tasks.lamp import Lamp
 from robohorizon_nodes.sim.tasks.phone_on_base import PhoneOnBase
@@ -34,6 +35,7 @@ TASKS: dict[str, type[Task]] = {
     # The paper's FurnitureBench assembly tasks (Appendix "FurnitureBench Tasks"), PyBullet analogues.
     "lamp": Lamp,
     "round_table": RoundTable,
+    "cabinet": Cabinet,
 }
 
 
