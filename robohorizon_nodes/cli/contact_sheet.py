@@ -4,8 +4,9 @@ Example:
     robohorizon contact-sheet --all --out contact_sheet.png
     robohorizon contact-sheet --task stack_wine --seed 3 --resolution 96 --out wine.png
 
-Key moments: the first frame, every gripper change, and the last frame. Each moment is a 2x2 tile
-(front | left_shoulder / right_shoulder | wrist); one row per task.
+Key moments (``--moments``): ``gripper`` (default) the first frame, every gripper change and the last frame;
+``stages`` the first frame, every frame where a stage completes, and the last frame. Each moment is a 2x2
+tile (front | left_shoulder / right_shoulder | wrist); one row per task.
 """
 
 from __future__ import annotations
@@ -29,12 +30,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_config_arguments(parser, "sim", default_preset="cpu")
     parser.add_argument("--scale", type=int, default=2, help="pixel upscaling of each view (default 2)")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    parser.add_argument("--moments", choices=("gripper", "stages"), default="gripper",
+                        help="which frames: gripper changes (default) or stage completions, plus first and last")
 
 
 def key_moments(gripper_open: np.ndarray) -> list[int]:
     """Frame indices: first, each frame where the commanded gripper state changed, last."""
     changes = [int(t) for t in np.flatnonzero(np.diff(gripper_open) != 0) + 1]
     return sorted({0, *changes, len(gripper_open) - 1})
+
+
+def stage_moments(stage: np.ndarray) -> list[int]:
+    """Frame indices: first, each frame where the completed-stage count rose, last."""
+    rises = [int(t) for t in np.flatnonzero(np.diff(stage) > 0) + 1]
+    return sorted({0, *rises, len(stage) - 1})
 
 
 def _tile(views: np.ndarray, scale: int) -> np.ndarray:
@@ -70,7 +79,8 @@ def run(args: argparse.Namespace) -> int:
                 episode = rollout_expert(scene, name, seed)
                 if episode.succeeded:
                     break
-            moments = key_moments(episode.gripper_open)
+            moments = (stage_moments(episode.stage) if args.moments == "stages"
+                       else key_moments(episode.gripper_open))
             tiles = []
             for t in moments:
                 tile = _tile(episode.images[t], args.scale)
