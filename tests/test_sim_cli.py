@@ -85,6 +85,13 @@ def test_contact_sheet_shows_one_row_per_task(tmp_path):
     assert image.std() > 20
 
 
+def test_stage_moments_are_the_first_frame_each_stage_completion_and_the_last():
+    from robohorizon_nodes.cli.contact_sheet import stage_moments
+
+    assert stage_moments(np.array([0, 0, 1, 1, 1, 2, 3, 3])) == [0, 2, 5, 6, 7]
+    assert stage_moments(np.array([0, 0, 0])) == [0, 2]
+
+
 def test_a_bad_preset_is_a_one_line_usage_error(tmp_path, capsys):
     from robohorizon_nodes.cli.main import main
 

@@ -11,11 +11,13 @@ from robohorizon_nodes.sense.keyframes import discover_keyframes
 from robohorizon_nodes.sim.scene import Scene
 from robohorizon_nodes.sim.task_spec import completed_stages
 from robohorizon_nodes.sim.tasks import TASKS, make_task
+from tests.test_sim_long_tasks import _rollout
 
 # task -> paper horizon (Appendix "FurnitureBench Tasks")
 FURNITURE_TASKS = {name: h for name, h in {"lamp": 7, "round_table": 8, "cabinet": 11}.items() if name in TASKS}
 # task -> (screw-angle state value, the part whose body turns with it)
-SCREWS = {"lamp": [("bulb.screw_rad", "bulb")], "round_table": [("leg.screw_rad", "leg"), ("base.screw_rad", "base")],
+SCREWS = {"lamp": [("bulb.screw_rad", "bulb")],
+          "round_table": [("leg.screw_rad", "leg"), ("tabletop.screw_rad", "tabletop")],
           "cabinet": [("top.screw_rad", "top")]}
 SEEDS = (3, 42)
 
@@ -24,21 +26,6 @@ SEEDS = (3, 42)
 def scene():
     with Scene() as s:
         yield s
-
-
-def _rollout(scene, task, seed: int) -> dict:
-    """The whole expert plan headless; per-step task state, part yaws (unwrapped later), joint velocities."""
-    obs = scene.reset(task, seed, render=False)
-    states, joint_vel, gripper = [obs.task_state], [obs.joint_vel], [float(obs.gripper_open)]
-    for action in task.expert(scene):
-        obs = scene.step(action, render=False)
-        states.append(obs.task_state)
-        joint_vel.append(obs.joint_vel)
-        gripper.append(float(obs.gripper_open))
-        if scene.step_id >= scene.max_steps:
-            break
-    return {"task": task, "states": states, "success": obs.success, "steps": obs.step_id,
-            "joint_vel": np.array(joint_vel), "gripper": np.array(gripper)}
 
 
 @pytest.fixture(scope="module")
@@ -115,11 +102,11 @@ def test_lamp_hood_on_an_unscrewed_bulb_is_no_assembled_lamp(scene):
 
 
 @pytest.mark.parametrize("name", FURNITURE_TASKS)
-def test_same_seed_same_episode_and_seeds_move_the_parts(scene, name):
-    first = _rollout(scene, make_task(name), 5)
-    again = _rollout(scene, make_task(name), 5)
+def test_same_seed_same_episode_and_seeds_move_the_parts(scene, rollouts, name):
+    first = rollouts[(name, SEEDS[0])]
+    again = _rollout(scene, make_task(name), SEEDS[0])
     assert first["steps"] == again["steps"]
-    assert all(a == b for a, b in zip(first["states"], again["states"])), f"{name}: seed 5 is not deterministic"
+    assert all(a == b for a, b in zip(first["states"], again["states"])), f"{name}: seed {SEEDS[0]} is not deterministic"
     start = [scene.reset(make_task(name), seed, render=False).task_state for seed in (0, 1)]
     moved = [k for k in start[0] if k.split(".")[-1] in ("x", "y") and abs(start[0][k] - start[1][k]) > 0.005]
     assert len(moved) >= 4, f"{name}: seeds 0 and 1 differ only in {moved}"

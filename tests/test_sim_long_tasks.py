@@ -8,6 +8,7 @@ import pytest
 
 from robohorizon_nodes.sense.keyframes import discover_keyframes
 from robohorizon_nodes.sim.scene import Scene
+from robohorizon_nodes.sim.task import Task
 from robohorizon_nodes.sim.task_spec import completed_stages
 from robohorizon_nodes.sim.tasks import TASKS, make_task
 
@@ -36,10 +37,10 @@ def scene():
         yield s
 
 
-def _rollout(scene, name: str, seed: int) -> dict:
-    """Run the whole expert plan headless (like ``sim.env.rollout_expert``); keep per-step task state, joint
-    velocities and the commanded gripper."""
-    task = make_task(name)
+def _rollout(scene, name: str | Task, seed: int) -> dict:
+    """Run the whole expert plan headless (like ``sim.env.rollout_expert``) of a task (a name or a Task); keep
+    per-step task state, joint velocities and the commanded gripper."""
+    task = make_task(name) if isinstance(name, str) else name
     obs = scene.reset(task, seed, render=False)
     states, joint_vel, gripper = [obs.task_state], [obs.joint_vel], [float(obs.gripper_open)]
     for action in task.expert(scene):

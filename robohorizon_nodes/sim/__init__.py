@@ -1,4 +1,5 @@
-"""PyBullet analogues of the paper's RLBench tasks (Appendix "RLBench Tasks"); no ROS imports here.
+"""PyBullet analogues of the paper's RLBench tasks (Appendix "RLBench Tasks") and its three FurnitureBench
+assembly tasks (Appendix "FurnitureBench Tasks"); no ROS imports here.
 
 Map of the package:
     config.py       the ``sim`` config section (resolution, physics rate, action limits, camera poses, cache dir)
@@ -13,6 +14,7 @@ Map of the package:
     cameras.py      front / left_shoulder / right_shoulder / wrist views, intrinsics K
     shapes.py       rigid bodies from primitives (open_box_parts: bins, stands);  assets.py: the low-poly Panda URDF
     articulated.py  URDF-text furniture (drawers, cabinets, shoe box) for the long-horizon tasks
+    threads.py      push-to-screw sockets for the furniture-assembly tasks (lamp, round_table, cabinet)
     frames.py       frames, joints and contacts of PyBullet bodies (to_world, joint_index, fingers_touch_link)
 
 Imports run one way: task_spec <- task <- tasks/ <- scene <- env (a task sees the scene only through the

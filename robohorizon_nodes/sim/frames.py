@@ -86,3 +86,15 @@ def fingers_touch_link(pb, robot_body: int, finger_joints: Sequence[int], body: 
     """Both fingers touch one link of a body (a handle on a drawer, not just anywhere on the cabinet)."""
     return all(bool(pb.getContactPoints(bodyA=robot_body, bodyB=body, linkIndexA=f, linkIndexB=link))
                for f in finger_joints)
+
+
+def base_position_and_rotation(pb, body: int) -> tuple[np.ndarray, np.ndarray]:
+    """A body's base (centre-of-mass) frame: world position (3,) m and rotation matrix (3, 3); column 2 is its
+    axis (for a part built along its local z, e.g. a bulb, a leg, a door)."""
+    pos, orn = pb.getBasePositionAndOrientation(body)
+    return np.asarray(pos, np.float64), np.asarray(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
+
+
+def tilt_rad(pb, body: int) -> float:
+    """Angle (rad) between a body's local z axis and world up."""
+    return float(np.arccos(np.clip(base_position_and_rotation(pb, body)[1][2, 2], -1.0, 1.0)))

@@ -25,7 +25,8 @@ How to add a task (see ``sim/tasks/phone_on_base.py`` for a complete one):
 Rules: draw every random number from the ``rng`` passed to :meth:`Task.build` (same seed => same scene;
 ``sim/placement.py`` has the shared draws); give every stage a ``reach`` pair or a ``joint_target`` (add a
 site entity where the goal is no object) so the reward compiler can shape it;
-the expert may read privileged state; the policy never does. The expert stops (zero velocity) for
+the expert may read privileged state; the policy never does. A task whose physics changes with what happened
+(a thread engaging a part pressed into it, ``sim/threads.py``) does it in :meth:`Task.after_physics`. The expert stops (zero velocity) for
 ``SimConfig.expert_pause_steps`` steps after each gripper change and at waypoints with ``pause=True`` (stage
 ends without a gripper change) so that keyframe discovery (ARM/PerAct: joint velocities ~0, gripper unchanged)
 finds them.

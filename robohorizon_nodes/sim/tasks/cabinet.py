@@ -26,6 +26,7 @@ from typing import Mapping
 
 import numpy as np
 
+from robohorizon_nodes.sim import frames
 from robohorizon_nodes.sim.shapes import Part, box, body_pose, create_body, cylinder, open_box_parts, sphere
 from robohorizon_nodes.sim.task import (Task, Waypoint, gripper_interface, object_interface, position,
                                         predicate_interface)
@@ -215,17 +216,13 @@ class Cabinet(Task):
         self.thread.update(self.bodies["top"], TOP_TIP_M)
 
     # ---- state ------------------------------------------------------------------------------------------------
-    def _frame(self, scene, name: str) -> tuple[np.ndarray, np.ndarray]:
-        pos, orn = scene.pb.getBasePositionAndOrientation(self.bodies[name])
-        return np.asarray(pos), np.asarray(scene.pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
-
     def entity_poses(self, scene):
         pb = scene.pb
         body_pos, body_yaw = body_pose(pb, self.bodies["body"])
         floor_z = body_pos[2] - FLOOR_HALF_Z_M
         poses = {"body": (body_pos, body_yaw)}
         for k, door in enumerate(DOORS, 1):
-            pos, rot = self._frame(scene, door)
+            pos, rot = frames.base_position_and_rotation(pb, self.bodies[door])
             _, yaw = body_pose(pb, self.bodies[door])
             poses[door] = (pos + rot @ np.asarray(DOOR_GRASP_M), yaw)
             poses[f"{door}_hinge"] = (pos + rot @ np.array([HINGE_X_M, 0.0, -DOOR_HALF_M[2]]), yaw)
@@ -244,8 +241,7 @@ class Cabinet(Task):
     def joint_values(self, scene) -> dict[str, float]:
         out = {"top.screw_rad": self.thread.screw_rad(), "top.advance_m": self.thread.advance_m()}
         for name in DOORS + ("top",):
-            _, rot = self._frame(scene, name)
-            out[f"{name}.tilt_rad"] = float(np.arccos(np.clip(rot[2, 2], -1.0, 1.0)))
+            out[f"{name}.tilt_rad"] = frames.tilt_rad(scene.pb, self.bodies[name])
         return out
 
     def predicates(self, scene, state: Mapping[str, float]) -> dict[str, float]:

@@ -22,6 +22,7 @@ from typing import Mapping
 
 import numpy as np
 
+from robohorizon_nodes.sim import frames
 from robohorizon_nodes.sim.placement import random_side
 from robohorizon_nodes.sim.shapes import box, body_pose, create_body, cylinder, sphere
 from robohorizon_nodes.sim.task import (Task, Waypoint, gripper_interface, object_interface, position,
@@ -161,14 +162,10 @@ class Lamp(Task):
         self.thread.update(self.bodies["bulb"], BULB_TIP_M)
 
     # ---- state ------------------------------------------------------------------------------------------------
-    def _axis_and_pos(self, scene, name: str) -> tuple[np.ndarray, np.ndarray]:
-        pos, orn = scene.pb.getBasePositionAndOrientation(self.bodies[name])
-        return np.asarray(pos), np.asarray(scene.pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
-
     def entity_poses(self, scene):
         pb = scene.pb
         base_pos, base_yaw = body_pose(pb, self.bodies["lamp_base"])
-        bulb_pos, rot = self._axis_and_pos(scene, "bulb")
+        bulb_pos, rot = frames.base_position_and_rotation(pb, self.bodies["bulb"])
         _, bulb_yaw = body_pose(pb, self.bodies["bulb"])
         hood_pos, hood_yaw = body_pose(pb, self.bodies["hood"])
         axis_xy = base_pos[:2]
@@ -188,10 +185,7 @@ class Lamp(Task):
         }
 
     def joint_values(self, scene) -> dict[str, float]:
-        tilts = {}
-        for name in ("bulb", "hood"):
-            _, rot = self._axis_and_pos(scene, name)
-            tilts[f"{name}.tilt_rad"] = float(np.arccos(np.clip(rot[2, 2], -1.0, 1.0)))
+        tilts = {f"{name}.tilt_rad": frames.tilt_rad(scene.pb, self.bodies[name]) for name in ("bulb", "hood")}
         return {"bulb.screw_rad": self.thread.screw_rad(), "bulb.advance_m": self.thread.advance_m(), **tilts}
 
     def predicates(self, scene, state: Mapping[str, float]) -> dict[str, float]:

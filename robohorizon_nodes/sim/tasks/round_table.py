@@ -21,6 +21,7 @@ from typing import Mapping
 
 import numpy as np
 
+from robohorizon_nodes.sim import frames
 from robohorizon_nodes.sim.placement import random_side
 from robohorizon_nodes.sim.shapes import box, body_pose, create_body, cylinder, open_box_parts, sphere
 from robohorizon_nodes.sim.task import (Task, Waypoint, gripper_interface, object_interface, position,
@@ -172,10 +173,6 @@ class RoundTable(Task):
         self.leg_thread.update(self.bodies["tabletop"], TOP_TIP_M)
 
     # ---- state ------------------------------------------------------------------------------------------------
-    def _frame(self, scene, name: str) -> tuple[np.ndarray, np.ndarray]:
-        pos, orn = scene.pb.getBasePositionAndOrientation(self.bodies[name])
-        return np.asarray(pos), np.asarray(scene.pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
-
     @staticmethod
     def _socket_sites(thread: Thread, tip_below_entity_m: float, axis_xy, yaw: float, collar_top_z: float):
         """(entity position when aligned over ``thread``'s collar, entity position when engaged)."""
@@ -186,7 +183,7 @@ class RoundTable(Task):
     def entity_poses(self, scene):
         pb = scene.pb
         base_pos, base_yaw = body_pose(pb, self.bodies["base"])
-        leg_pos, leg_rot = self._frame(scene, "leg")
+        leg_pos, leg_rot = frames.base_position_and_rotation(pb, self.bodies["leg"])
         _, leg_yaw = body_pose(pb, self.bodies["leg"])
         top_pos, top_yaw = body_pose(pb, self.bodies["tabletop"])
         leg_tip_below = LEG_GRASP_M - LEG_TIP_M[2]
@@ -203,9 +200,8 @@ class RoundTable(Task):
     def joint_values(self, scene) -> dict[str, float]:
         out = {}
         for part, thread in (("leg", self.base_thread), ("tabletop", self.leg_thread)):
-            _, rot = self._frame(scene, part)
             out.update({f"{part}.screw_rad": thread.screw_rad(), f"{part}.advance_m": thread.advance_m(),
-                        f"{part}.tilt_rad": float(np.arccos(np.clip(rot[2, 2], -1.0, 1.0)))})
+                        f"{part}.tilt_rad": frames.tilt_rad(scene.pb, self.bodies[part])})
         return out
 
     def predicates(self, scene, state: Mapping[str, float]) -> dict[str, float]:
