@@ -1,25 +1,23 @@
-"""The FurnitureBench assembly analogues (lamp, round table, cabinet): the expert assembles them with the stages
-in the paper's order, the screw predicates read the physics (the part really turns, a misaligned part never
-engages), and a seed gives one layout, deterministically."""
+"""The FurnitureBench assembly analogues' screws (lamp, round table, cabinet): the screw predicates read the
+physics (the part really turns, a misaligned part never engages, an unpressed part is not screwed), and a seed
+gives one episode, deterministically. Expert success, stage order, layouts per seed and keyframes are tested
+with the other long-horizon tasks in tests/test_sim_long_tasks.py."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from robohorizon_nodes.sense.keyframes import discover_keyframes
 from robohorizon_nodes.sim.scene import Scene
-from robohorizon_nodes.sim.task_spec import completed_stages
-from robohorizon_nodes.sim.tasks import TASKS, make_task
+from robohorizon_nodes.sim.tasks import make_task
 from tests.test_sim_long_tasks import _rollout
 
-# task -> paper horizon (Appendix "FurnitureBench Tasks")
-FURNITURE_TASKS = {name: h for name, h in {"lamp": 7, "round_table": 8, "cabinet": 11}.items() if name in TASKS}
+FURNITURE_TASKS = ("lamp", "round_table", "cabinet")
 # task -> (screw-angle state value, the part whose body turns with it)
 SCREWS = {"lamp": [("bulb.screw_rad", "bulb")],
           "round_table": [("leg.screw_rad", "leg"), ("tabletop.screw_rad", "tabletop")],
           "cabinet": [("top.screw_rad", "top")]}
-SEEDS = (3, 42)
+SEEDS = (7,)   # tests/test_sim_long_tasks.py rolls out seeds 3 and 42
 
 
 @pytest.fixture(scope="module")
@@ -33,37 +31,12 @@ def rollouts(scene):
     return {(name, seed): _rollout(scene, make_task(name), seed) for name in FURNITURE_TASKS for seed in SEEDS}
 
 
-def test_registry_holds_the_furniture_tasks_with_paper_horizons():
-    assert "lamp" in FURNITURE_TASKS
-    for name, horizon in FURNITURE_TASKS.items():
-        spec = TASKS[name].spec
-        assert spec.name == name and spec.horizon == horizon == len(spec.stages)
-        assert len(spec.descriptions) >= 3 and len(spec.conditions) >= 2 and spec.success_text
-
-
-@pytest.mark.parametrize("name", FURNITURE_TASKS)
-def test_expert_assembles_within_the_step_limit(rollouts, name):
-    for seed in SEEDS:
-        run = rollouts[(name, seed)]
-        assert run["success"], f"{name} expert failed on seed {seed} after {run['steps']} steps"
-        assert run["steps"] < TASKS[name].spec.max_steps
-
-
-@pytest.mark.parametrize("name", FURNITURE_TASKS)
-def test_stages_complete_one_after_another_in_order(rollouts, name):
-    for seed in SEEDS:
-        run = rollouts[(name, seed)]
-        counts = [completed_stages(run["task"].spec, s) for s in run["states"]]
-        changes = [b for a, b in zip(counts, counts[1:]) if b != a]
-        assert counts[0] == 0
-        assert changes == list(range(1, FURNITURE_TASKS[name] + 1)), f"{name} seed {seed}: stages went {changes}"
-
-
 @pytest.mark.parametrize("name", FURNITURE_TASKS)
 def test_a_screwed_part_really_turned_by_its_screw_angle(rollouts, name):
     """The screw angle is the spinner joint's; the part's own body yaw (unwrapped) must have turned by it,
     clockwise seen from above, and nothing counts as screwed before the part advanced the whole thread."""
     for seed in SEEDS:
+        assert rollouts[(name, seed)]["success"], f"{name} expert failed on seed {seed}"
         states = rollouts[(name, seed)]["states"]
         for angle_key, part in SCREWS[name]:
             yaw = np.unwrap([s[f"{part}.yaw_rad"] for s in states])
@@ -102,20 +75,11 @@ def test_lamp_hood_on_an_unscrewed_bulb_is_no_assembled_lamp(scene):
 
 
 @pytest.mark.parametrize("name", FURNITURE_TASKS)
-def test_same_seed_same_episode_and_seeds_move_the_parts(scene, rollouts, name):
+def test_same_seed_same_episode(scene, rollouts, name):
     first = rollouts[(name, SEEDS[0])]
     again = _rollout(scene, make_task(name), SEEDS[0])
     assert first["steps"] == again["steps"]
-    assert all(a == b for a, b in zip(first["states"], again["states"])), f"{name}: seed {SEEDS[0]} is not deterministic"
-    start = [scene.reset(make_task(name), seed, render=False).task_state for seed in (0, 1)]
-    moved = [k for k in start[0] if k.split(".")[-1] in ("x", "y") and abs(start[0][k] - start[1][k]) > 0.005]
-    assert len(moved) >= 4, f"{name}: seeds 0 and 1 differ only in {moved}"
+    same = all(a == b for a, b in zip(first["states"], again["states"]))
+    assert same, f"{name}: seed {SEEDS[0]} is not deterministic"
 
 
-@pytest.mark.parametrize("name", FURNITURE_TASKS)
-def test_expert_stops_give_at_least_one_keyframe_per_stage(rollouts, name):
-    run = rollouts[(name, SEEDS[0])]
-    keyframes = discover_keyframes(run["joint_vel"], run["gripper"], velocity_columns=7)
-    assert len(keyframes) >= FURNITURE_TASKS[name], f"{name}: only {len(keyframes)} keyframes"
-    changes = np.flatnonzero(np.diff(run["gripper"]) != 0) + 1
-    assert set(changes.tolist()) <= set(keyframes)

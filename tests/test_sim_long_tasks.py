@@ -1,5 +1,7 @@
-"""The six long-horizon tasks: the scripted expert solves them, their stages complete one after another in the
-paper's order, seeds change the scene, the articulated parts really move, and the expert's stops are keyframes."""
+"""The long-horizon tasks (the six RLBench ones and the three FurnitureBench assembly analogues): the scripted
+expert solves them, their stages complete one after another in the paper's order, seeds change the scene, the
+articulated parts really move, and the expert's stops are keyframes. (The furniture tasks' screws:
+tests/test_sim_furniture.py.)"""
 
 from __future__ import annotations
 
@@ -20,6 +22,10 @@ LONG_TASKS = {
     "put_books_on_bookshelf": 4,
     "put_item_in_drawer": 4,
     "slide_cabinet_open_and_place_cups": 5,
+    # Appendix "FurnitureBench Tasks"
+    "lamp": 7,
+    "round_table": 8,
+    "cabinet": 11,
 }
 # articulated joint -> (value at the start, value the expert must reach)
 JOINTS = {
@@ -59,7 +65,7 @@ def rollouts(scene):
     return {(name, seed): _rollout(scene, name, seed) for name in LONG_TASKS for seed in SEEDS}
 
 
-def test_registry_holds_the_six_long_tasks_with_paper_horizons():
+def test_registry_holds_the_long_tasks_with_paper_horizons():
     for name, horizon in LONG_TASKS.items():
         spec = TASKS[name].spec
         assert spec.name == name and spec.horizon == horizon == len(spec.stages)

@@ -299,8 +299,8 @@ class Cabinet(Task):
         half_press = press_z + TRAVEL_M / 2
         presses = press_in(above, engage, half_press, carry_z, press_speed_m=PRESS_SPEED_M, press=not self.skip_press)
         if not self.skip_press:   # the second push, from half a turn to seated (a stage end of its own)
-            presses.insert(-1, Waypoint(over(engage, press_z), gripper_open=True, speed_m=PRESS_SPEED_M, tolerance_m=0.003,
-                                        pause=True))
+            presses.insert(-1, Waypoint(over(engage, press_z), gripper_open=True, speed_m=PRESS_SPEED_M,
+                                        tolerance_m=0.003, pause=True))
         waypoints += [
             *pick(knob, carry_z, above_tolerance_m=0.01, tolerance_m=0.005, speed_m=0.012),
             lift(knob, carry_z, tolerance_m=0.01),

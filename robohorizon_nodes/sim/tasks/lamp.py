@@ -7,8 +7,8 @@ sphere) stands on the table; the hood (a round shade of staves under a top plate
 stands on the table. The bulb is screwed in by pressing, not turning (the action space has no yaw): carried
 over the collar, lowered in until its tip lands on the thread plate (the thread engages only if the tip is
 within 4 mm of the axis and the bulb within 0.12 rad of upright, else it sits on the rim), released, then
-pushed down with the palm (open fingers either side); the thread turns it one full turn over 20 mm. The hood's skirt then
-rests on the base only if the bulb is screwed all the way in (an unscrewed bulb holds it 13 mm too high).
+pushed down with the palm (open fingers either side); the thread turns it one full turn over 20 mm. The hood's
+skirt then rests on the base only if the bulb is screwed all the way in (an unscrewed bulb holds it 13 mm too high).
 The seed sets the three parts' places and yaws.
 
 Stages: grasp_bulb -> align_bulb (held over the collar) -> insert_bulb (thread engaged) -> screw_bulb (seated)
