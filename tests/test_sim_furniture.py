@@ -69,7 +69,7 @@ def test_lamp_hood_on_an_unscrewed_bulb_is_no_assembled_lamp(scene):
     hood does (its skirt reaches the base only if the bulb is in)."""
     task = make_task("lamp")
     task.skip_press = True
-    run = _rollout(scene, task, SEEDS[1])
+    run = _rollout(scene, task, SEEDS[0])
     final = run["states"][-1]
     assert final["engaged.bulb"] > 0.5 and final["screwed.bulb"] < 0.5 and not run["success"]
 
