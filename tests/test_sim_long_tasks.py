@@ -1,5 +1,7 @@
-"""The six long-horizon tasks: the scripted expert solves them, their stages complete one after another in the
-paper's order, seeds change the scene, the articulated parts really move, and the expert's stops are keyframes."""
+"""The long-horizon tasks (the six RLBench ones and the three FurnitureBench assembly analogues): the scripted
+expert solves them, their stages complete one after another in the paper's order, seeds change the scene, the
+articulated parts really move, and the expert's stops are keyframes. (The furniture tasks' screws:
+tests/test_sim_furniture.py.)"""
 
 from __future__ import annotations
 
@@ -8,6 +10,7 @@ import pytest
 
 from robohorizon_nodes.sense.keyframes import discover_keyframes
 from robohorizon_nodes.sim.scene import Scene
+from robohorizon_nodes.sim.task import Task
 from robohorizon_nodes.sim.task_spec import completed_stages
 from robohorizon_nodes.sim.tasks import TASKS, make_task
 
@@ -19,6 +22,10 @@ LONG_TASKS = {
     "put_books_on_bookshelf": 4,
     "put_item_in_drawer": 4,
     "slide_cabinet_open_and_place_cups": 5,
+    # Appendix "FurnitureBench Tasks"
+    "lamp": 7,
+    "round_table": 8,
+    "cabinet": 11,
 }
 # articulated joint -> (value at the start, value the expert must reach)
 JOINTS = {
@@ -36,10 +43,10 @@ def scene():
         yield s
 
 
-def _rollout(scene, name: str, seed: int) -> dict:
-    """Run the whole expert plan headless (like ``sim.env.rollout_expert``); keep per-step task state, joint
-    velocities and the commanded gripper."""
-    task = make_task(name)
+def _rollout(scene, name: str | Task, seed: int) -> dict:
+    """Run the whole expert plan headless (like ``sim.env.rollout_expert``) of a task (a name or a Task); keep
+    per-step task state, joint velocities and the commanded gripper."""
+    task = make_task(name) if isinstance(name, str) else name
     obs = scene.reset(task, seed, render=False)
     states, joint_vel, gripper = [obs.task_state], [obs.joint_vel], [float(obs.gripper_open)]
     for action in task.expert(scene):
@@ -58,7 +65,7 @@ def rollouts(scene):
     return {(name, seed): _rollout(scene, name, seed) for name in LONG_TASKS for seed in SEEDS}
 
 
-def test_registry_holds_the_six_long_tasks_with_paper_horizons():
+def test_registry_holds_the_long_tasks_with_paper_horizons():
     for name, horizon in LONG_TASKS.items():
         spec = TASKS[name].spec
         assert spec.name == name and spec.horizon == horizon == len(spec.stages)

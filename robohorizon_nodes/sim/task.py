@@ -25,7 +25,8 @@ How to add a task (see ``sim/tasks/phone_on_base.py`` for a complete one):
 Rules: draw every random number from the ``rng`` passed to :meth:`Task.build` (same seed => same scene;
 ``sim/placement.py`` has the shared draws); give every stage a ``reach`` pair or a ``joint_target`` (add a
 site entity where the goal is no object) so the reward compiler can shape it;
-the expert may read privileged state; the policy never does. The expert stops (zero velocity) for
+the expert may read privileged state; the policy never does. A task whose physics changes with what happened
+(a thread engaging a part pressed into it, ``sim/threads.py``) does it in :meth:`Task.after_physics`. The expert stops (zero velocity) for
 ``SimConfig.expert_pause_steps`` steps after each gripper change and at waypoints with ``pause=True`` (stage
 ends without a gripper change) so that keyframe discovery (ARM/PerAct: joint velocities ~0, gripper unchanged)
 finds them.
@@ -143,6 +144,10 @@ class Task:
     def entity_poses(self, scene: TaskScene) -> dict[str, tuple[np.ndarray, float]]:
         """World position (3,) m and yaw (rad) of every entity in ``spec.objects`` (default: its body base)."""
         return {name: body_pose(scene.pb, self.bodies[name]) for name in self.spec.objects}
+
+    def after_physics(self, scene: TaskScene) -> None:
+        """Called by ``Scene.step`` after each control step's physics, before the observation: where a task
+        changes the physics by what the physics did (a thread engages a part pressed into it). Default: no-op."""
 
     def joint_values(self, scene: TaskScene) -> dict[str, float]:
         """Articulated joint values named ``<joint>.q`` (for tasks with drawers, lids, doors)."""
