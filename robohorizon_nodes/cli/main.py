@@ -17,6 +17,8 @@ VERBS = {
     "reward": "reward",
     "pretrain": "pretrain",
     "train": "train",
+    "eval": "eval",
+    "table": "table",
 }
 
 

@@ -243,7 +243,9 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float
 
     encoder = FrontEncoder.from_spec(mae)
     demo_states = session.load_demo_store(demos, args.task, with_images=False)
-    check_disjoint(eval_seeds(cfg.eval_seed_base, cfg.final_eval_episodes), [d.seed for d in demo_states])
+    # online episode i starts from train_seed_base + i, and a run of cfg.steps env steps starts at most steps + 1
+    check_disjoint(eval_seeds(cfg.eval_seed_base, cfg.final_eval_episodes), [d.seed for d in demo_states],
+                   range(cfg.train_seed_base, cfg.train_seed_base + cfg.steps + 2))
     recognize_cfg = load_section("recognize")
     _say(f"[inputs] {len(demo_states)} demos from {demos}; KMV-MAE {mae} (features {encoder.feat_shape}, "
          f"{encoder.resolution} px); reward program sha256 {program.sha256[:12]} ({out / 'reward_program.py'})")

@@ -7,13 +7,18 @@
 An episode counts as a success if any step succeeds (MV-MWM); it runs to the task's step limit otherwise.
 ``stage_reached[k]`` is the share of episodes that completed at least k + 1 stages (from the simulator's stage
 column), so a 0% success rate still shows where the stage curve stops. Seeds are ``eval_seed_base + i``: demos
-use 0..N-1 (``robohorizon demos``), so evaluation never replays a start state the actor was cloned on.
+use 0..N-1 (``robohorizon demos``) and online training episodes ``train_seed_base + i`` (the one-process loop) or
+``seed_base + episode_id`` (each graph actor), so evaluation never replays a start state the agent learned from;
+:func:`check_disjoint` raises when it would.
 """
 
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 
+from robohorizon_nodes.data.episode import Episode
 from robohorizon_nodes.train.collect import Collector, episode_summary
 
 
@@ -21,16 +26,32 @@ def eval_seeds(base: int, count: int) -> list[int]:
     return [int(base) + i for i in range(int(count))]
 
 
-def check_disjoint(eval_seed_list, demo_seed_list) -> None:
-    """ValueError when an evaluation seed is also a demo seed."""
-    shared = sorted(set(eval_seed_list) & set(int(s) for s in demo_seed_list))
-    if shared:
-        raise ValueError(f"evaluation seeds overlap demo seeds: {shared[:10]}")
+def _members(seeds):
+    """A container for fast ``in``: a ``range`` stays one (training seed ranges can be 10^5 long)."""
+    return seeds if isinstance(seeds, range) else {int(s) for s in seeds}
 
 
-def evaluate(collector: Collector, seeds: list[int], num_stages: int | None = None) -> dict:
-    """Run one eval-mode episode per seed with ``collector`` (its reward_fn gives the returns)."""
-    per_episode = [episode_summary(collector.run_episode(seed, explore=False)) for seed in seeds]
+def check_disjoint(eval_seed_list, demo_seed_list, training_seed_list=()) -> None:
+    """ValueError when an evaluation seed is also a demo seed or the seed of an online training episode
+    (``training_seed_list``: any iterable of ints, or a ``range``)."""
+    for what, seeds in (("demo seeds", demo_seed_list), ("training-episode seeds", training_seed_list)):
+        pool = _members(seeds)
+        shared = sorted({int(s) for s in eval_seed_list if int(s) in pool})
+        if shared:
+            raise ValueError(f"evaluation seeds overlap {what}: {shared[:10]}"
+                             + (f" (+{len(shared) - 10} more)" if len(shared) > 10 else ""))
+
+
+def evaluate(collector: Collector, seeds: list[int], num_stages: int | None = None,
+             on_episode: Callable[[int, Episode], None] | None = None) -> dict:
+    """Run one eval-mode episode per seed with ``collector`` (its reward_fn gives the returns);
+    ``on_episode(i, episode)`` sees each finished Episode (rollout videos)."""
+    per_episode = []
+    for i, seed in enumerate(seeds):
+        episode = collector.run_episode(seed, explore=False)
+        if on_episode is not None:
+            on_episode(i, episode)
+        per_episode.append(episode_summary(episode))
     stages = np.array([e["max_stage"] for e in per_episode])
     num_stages = int(num_stages if num_stages is not None else collector.env.task.spec.horizon)
     return {

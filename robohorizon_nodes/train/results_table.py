@@ -1,0 +1,168 @@
+"""The results table (paper Table 1): success rates of evaluated runs, short-horizon tasks, long-horizon tasks and
+their averages, one column per agent, each cell the mean ± std over training seeds with n.
+
+    records = load_results("benchmarks/results")          # every per-run JSON `robohorizon eval` wrote there
+    markdown = build_table(records)                       # -> TABLE.md's text
+    write_table("benchmarks/results")                     # both, written atomically to benchmarks/results/TABLE.md
+
+Short vs long: the paper's 4 short-horizon RLBench tasks (phone on base, take umbrella, put rubbish in bin, stack wine)
+are exactly the sim registry's tasks with ``TaskSpec.horizon`` 2 (two stages: grasp, then place/lift); its 6 long
+ones have 4-6 stages. So a task is short when its horizon is <= SHORT_HORIZON_MAX_STAGES, and a task added later
+(the furniture ones) falls where its stage count puts it. Layout: the paper lists models as rows and tasks as
+columns; with 10+ task columns a Markdown table no longer reads, so rows here are tasks (grouped short, then long,
+each group followed by its average) and columns are agents. A cell exists only where a JSON stands behind it; an
+average says over how many of its group's tasks it was taken when some are missing, and std there is not shown (the
+paper gives none for averages). std is the sample std (ddof 1) over training seeds; one seed shows no ± .
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+from pathlib import Path
+
+SHORT_HORIZON_MAX_STAGES = 2
+# Column order: the issue's agents first (the paper's RoboHorizon, its ablations, its baselines), then any other label.
+AGENT_ORDER = ("robohorizon", "robohorizon_wo_llm", "robohorizon_wo_key", "mv_mwm", "mwm", "tcn_wm", "mae_wm",
+               "clip_wm", "dreamer", "bc")
+RESULT_FORMATS = ("robohorizon-eval-run/1",)
+
+
+def task_class(task: str) -> str:
+    """"short" or "long" by the task's number of stages (module docstring)."""
+    from robohorizon_nodes.sim.tasks import make_task  # noqa: PLC0415
+
+    return "short" if make_task(task).spec.horizon <= SHORT_HORIZON_MAX_STAGES else "long"
+
+
+def load_results(folder: str | os.PathLike) -> list[dict]:
+    """Every per-run record in ``folder``'s *.json (a file of `eval --out` with several runs gives each of them).
+    The same run evaluated twice: the later evaluation counts. ValueError for a JSON that is not a result."""
+    records: dict[str, dict] = {}
+    for path in sorted(Path(folder).glob("*.json")):
+        try:
+            data = json.loads(path.read_text())
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path}: not JSON ({exc})") from exc
+        runs = data.get("runs", [data]) if isinstance(data, dict) else None
+        if not runs or any(not isinstance(r, dict) or r.get("format") not in RESULT_FORMATS for r in runs):
+            raise ValueError(f"{path}: not a `robohorizon eval` result (format {RESULT_FORMATS[0]})")
+        for r in runs:
+            r = dict(r, json_file=path.name)
+            key = r["run_dir"]
+            if key not in records or r["evaluated_at"] >= records[key]["evaluated_at"]:
+                records[key] = r
+    return list(records.values())
+
+
+def _agents(records: list[dict]) -> list[str]:
+    seen = {r["agent"] for r in records}
+    return [a for a in AGENT_ORDER if a in seen] + sorted(seen - set(AGENT_ORDER))
+
+
+def _tasks() -> tuple[list[str], list[str]]:
+    from robohorizon_nodes.sim.tasks import TASKS  # noqa: PLC0415
+
+    short = [t for t in TASKS if task_class(t) == "short"]
+    return short, [t for t in TASKS if t not in short]
+
+
+def cell_stats(records: list[dict]) -> dict[tuple[str, str], dict]:
+    """(task, agent) -> {"mean", "std", "n", "episodes"} in percent, from the records behind that cell."""
+    from robohorizon_nodes.train.run_eval import mean_std  # noqa: PLC0415
+
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in records:
+        groups.setdefault((r["task"], r["agent"]), []).append(r)
+    out = {}
+    for key, runs in groups.items():
+        mean, std = mean_std([100.0 * r["eval"]["success_rate"] for r in runs])
+        out[key] = {"mean": mean, "std": std, "n": len(runs), "episodes": sorted({r["eval"]["episodes"] for r in runs})}
+    return out
+
+
+def format_cell(stats: dict | None) -> str:
+    if stats is None:
+        return ""
+    spread = f" ± {stats['std']:.1f}" if stats["std"] is not None else ""
+    return f"{stats['mean']:.1f}{spread} (n={stats['n']})"
+
+
+def _budget_lines(records: list[dict]) -> list[str]:
+    lines = []
+    for agent in _agents(records):
+        runs = [r for r in records if r["agent"] == agent]
+
+        def span(values, fmt):
+            values = [v for v in values if v is not None]
+            if not values:
+                return "not recorded"
+            lo, hi = min(values), max(values)
+            return fmt(lo) if lo == hi else f"{fmt(lo)}–{fmt(hi)}"
+
+        steps = span([r["budget"].get("env_steps") for r in runs], lambda v: f"{v:,}")
+        updates = span([r["budget"].get("updates") for r in runs], lambda v: f"{v:,}")
+        wall = span([r["budget"].get("wall_s") for r in runs], lambda v: f"{v / 60:.0f} min")
+        episodes = span([r["eval"]["episodes"] for r in runs], str)
+        presets = ", ".join(sorted({str(r.get("preset")) for r in runs}))
+        kinds = ", ".join(sorted({r["kind"] for r in runs}))
+        rewards = "; ".join(sorted({r["reward_source"]["label"] for r in runs}))
+        lines.append(f"- **{agent}**: {steps} env steps, {updates} learner updates, {wall} wall per run "
+                     f"({kinds}, preset {presets}); {episodes} evaluation episodes per run; reward: {rewards}")
+    return lines
+
+
+def build_table(records: list[dict], generated_at: str | None = None) -> str:
+    """TABLE.md's Markdown for ``records`` (module docstring for the layout)."""
+    short, long = _tasks()
+    extra = sorted({r["task"] for r in records} - set(short) - set(long))
+    long = long + extra
+    agents = _agents(records)
+    stats = cell_stats(records)
+    stamp = generated_at or datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    out = ["# Results: success rate (%) on held-out seeds", "",
+           f"Rebuilt by `robohorizon table` from {len(records)} evaluated run(s) (one JSON each in this folder) on "
+           f"{stamp}; do not edit by hand. Each cell: mean ± std over training seeds (n = runs), success = any step of "
+           f"an episode succeeds, the front-view policy without exploration, on seeds disjoint from every demo and "
+           f"training-episode seed. An empty cell has no run behind it.", "",
+           "**Budget per run** (as each run recorded it):", *(_budget_lines(records) or ["- (no runs)"]), "",
+           f"Short-horizon tasks = the sim tasks with <= {SHORT_HORIZON_MAX_STAGES} stages (= the paper's 4 short "
+           f"RLBench tasks); long-horizon = more stages (the paper's 6 long RLBench tasks).", ""]
+    if not agents:
+        return "\n".join(out + ["No results yet: `robohorizon eval --run DIR --results benchmarks/results`.", ""])
+    out += ["| task | stages | " + " | ".join(agents) + " |", "|---|---|" + "---|" * len(agents)]
+    from robohorizon_nodes.sim.tasks import TASKS, make_task  # noqa: PLC0415
+
+    for group, tasks in (("Short", short), ("Long", long)):
+        for task in tasks:
+            horizon = make_task(task).spec.horizon if task in TASKS else "?"
+            out.append(f"| {task} | {horizon} | " + " | ".join(format_cell(stats.get((task, a))) for a in agents) + " |")
+        avg_cells = []
+        for a in agents:
+            means = [stats[(t, a)]["mean"] for t in tasks if (t, a) in stats]
+            cover = "" if len(means) == len(tasks) else f" ({len(means)}/{len(tasks)} tasks)"
+            avg_cells.append(f"**{sum(means) / len(means):.1f}**{cover}" if means else "")
+        out.append(f"| **{group} avg.** | | " + " | ".join(avg_cells) + " |")
+    out += ["", "## Runs behind the cells", "",
+            "| task | agent | run | kind | training seed | env steps | updates | wall | episodes | success % "
+            "(95% CI) | furthest stage (mean) | reward | JSON |", "|---" * 13 + "|"]
+    for r in sorted(records, key=lambda r: (r["task"], r["agent"], r["run_dir"])):
+        b, e = r["budget"], r["eval"]
+        lo, hi = r.get("success_ci95", [None, None])
+        ci = f" ({100 * lo:.0f}–{100 * hi:.0f})" if lo is not None else ""
+        wall = f"{b['wall_s'] / 60:.0f} min" if b.get("wall_s") is not None else "—"
+        out.append(f"| {r['task']} | {r['agent']} | `{r['run_name']}` | {r['kind']} | {r['training_seed']} | "
+                   f"{b.get('env_steps', 0):,} | {b.get('updates', 0):,} | {wall} | {e['episodes']} | "
+                   f"{100 * e['success_rate']:.1f}{ci} | {e['max_stage_mean']:.2f} | {r['reward_source']['label']} | "
+                   f"{r.get('json_file', '')} |")
+    return "\n".join(out) + "\n"
+
+
+def write_table(folder: str | os.PathLike, out: str | os.PathLike | None = None) -> Path:
+    """Rebuild ``folder``/TABLE.md (or ``out``) from ``folder``'s JSONs."""
+    from robohorizon_nodes.data.atomic import atomic_write_text  # noqa: PLC0415
+
+    path = Path(out) if out else Path(folder) / "TABLE.md"
+    atomic_write_text(path, build_table(load_results(folder)))
+    return path

@@ -1,0 +1,151 @@
+"""Evaluate a trained run directory like the paper: success rate of the front-view policy on held-out seeds.
+
+    result = evaluate_run("runs/pob/dreamer", episodes=50, seed_base=10_000)   # one run -> one JSON-ready dict
+    rows = aggregate([result_a, result_b, result_c])    # per (task, agent): mean ± std over training seeds
+
+Either kind of run (train/run_dirs.py): the policy is rebuilt from the learner checkpoint (``Learner.load`` /
+``BCLearner.load`` -> ``export_policy`` -> ``Policy.load_weights``, the path weights take to the actors), the env
+and the episode limit are the run's own, the returns come from the run's reward program, and the episodes are run by
+the trainer's :class:`~robohorizon_nodes.train.collect.Collector` through :func:`~robohorizon_nodes.train.evaluate
+.evaluate` (eval mode: no exploration; success = any step succeeds, MV-MWM). Before any episode runs, the seeds
+``seed_base .. seed_base + episodes - 1`` are checked against every demo seed and every online training-episode seed
+the run recorded (ValueError on overlap).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import math
+import time
+from pathlib import Path
+from typing import Callable
+
+RESULT_FORMAT = "robohorizon-eval-run/1"
+
+
+def load_policy(checkpoint: Path, agent: str, feat_shape: tuple[int, int], max_delta_m: float):
+    """The eval-mode policy of a learner checkpoint (``agent`` "dreamer" or "bc"); ValueError on a mismatch."""
+    if agent == "bc":
+        from robohorizon_nodes.act.bc_agent import BCLearner as LearnerClass, BCPolicy as PolicyClass  # noqa: PLC0415
+    elif agent == "dreamer":
+        from robohorizon_nodes.act.learner import Learner as LearnerClass  # noqa: PLC0415
+        from robohorizon_nodes.act.policy import Policy as PolicyClass  # noqa: PLC0415
+    else:
+        raise ValueError(f"agent must be 'dreamer' or 'bc', got {agent!r}")
+    learner = LearnerClass.load(checkpoint)
+    if tuple(learner.feat_shape) != tuple(feat_shape):
+        raise ValueError(f"{checkpoint}: trained on features {tuple(learner.feat_shape)}, the run's MAE gives "
+                         f"{tuple(feat_shape)} (wrong --mae?)")
+    policy = PolicyClass(learner.cfg, learner.feat_shape, max_delta_m)
+    policy.load_weights(learner.export_policy())
+    return policy, int(learner.updates) + int(getattr(learner, "skipped_updates", 0))
+
+
+def evaluate_run(run_dir: str | Path, episodes: int = 50, seed_base: int = 10_000, video: int = 0,
+                 video_dir: str | Path | None = None, agent: str | None = None,
+                 printer: Callable[[str], None] | None = None) -> dict:
+    """Evaluate one run directory; the JSON-ready result (see RESULT_FORMAT's fields in docs/train.md).
+
+    ``agent``: the label the results table files this run under (default: the trainer's agent kind); ``video``:
+    MP4s of the first ``video`` episodes into ``video_dir``. RunDirError / ValueError for a bad run or seeds."""
+    from robohorizon_nodes.config import load_section  # noqa: PLC0415
+    from robohorizon_nodes.graph.run_record import git_sha  # noqa: PLC0415
+    from robohorizon_nodes.recognize.contract import RewardProgram  # noqa: PLC0415
+    from robohorizon_nodes.sense.front_encoder import FrontEncoder  # noqa: PLC0415
+    from robohorizon_nodes.sim.env import RoboHorizonEnv  # noqa: PLC0415
+    from robohorizon_nodes.train.collect import Collector  # noqa: PLC0415
+    from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds, evaluate  # noqa: PLC0415
+    from robohorizon_nodes.train.results_table import task_class  # noqa: PLC0415
+    from robohorizon_nodes.train.rewards import with_program_rewards  # noqa: PLC0415
+    from robohorizon_nodes.train.run_dirs import read_run  # noqa: PLC0415
+
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    say = printer or (lambda line: None)
+    info = read_run(run_dir)
+    seeds = eval_seeds(seed_base, episodes)
+    check_disjoint(seeds, info.demo_seeds, info.training_seeds)
+    encoder = FrontEncoder.from_spec(info.mae)
+    sim_cfg = dataclasses.replace(info.sim_cfg, resolution=encoder.resolution)
+    policy, updates = load_policy(info.checkpoint, info.agent, encoder.feat_shape, sim_cfg.max_delta_m)
+    program = RewardProgram(info.reward_program.read_text(), backend=info.reward_source["backend"])
+    recognize_cfg = load_section("recognize")
+    env = RoboHorizonEnv(info.task, sim_cfg)
+    videos: list[str] = []
+
+    def on_episode(i, episode):
+        if i < video:
+            from robohorizon_nodes.train.rollout_video import write_rollout_video  # noqa: PLC0415
+
+            out_dir = Path(video_dir or ".")
+            path = out_dir / f"{Path(info.run_dir).name}_seed{episode.seed}.mp4"
+            write_rollout_video(episode, path, num_stages=env.task.spec.horizon)
+            videos.append(str(path))
+        say(f"  episode {i + 1}/{episodes} seed {episode.seed}: {'success' if episode.success.any() else 'failure'},"
+            f" furthest stage {int(episode.stage.max())}, {len(episode) - 1} steps")
+
+    say(f"[eval] {info.run_dir} ({info.kind}, {info.task}, {info.agent}, {updates} updates): {episodes} episodes, "
+        f"seeds {seeds[0]}..{seeds[-1]} (disjoint from {len(info.demo_seeds)} demo and {len(info.training_seeds)} "
+        f"training-episode seeds)")
+    t0 = time.monotonic()
+    try:
+        collector = Collector(env, encoder, policy, max_steps=info.train_cfg.max_episode_steps,
+                              reward_fn=lambda ep: with_program_rewards(ep, program, recognize_cfg))
+        result = evaluate(collector, seeds, on_episode=on_episode)
+    finally:
+        env.close()
+    result |= {"seed_base": int(seed_base), "eval_s": round(time.monotonic() - t0, 1),
+               "max_episode_steps": int(collector.step_limit)}
+    spec = env.task.spec
+    return {
+        "format": RESULT_FORMAT, "run_dir": str(info.run_dir), "run_name": Path(info.run_dir).name, "kind": info.kind,
+        "task": info.task, "horizon": int(spec.horizon), "task_class": task_class(info.task),
+        "agent": agent or info.agent, "trainer_agent": info.agent, "preset": info.preset,
+        "training_seed": info.training_seed, "mae": info.mae, "demos": str(info.demos) if info.demos else None,
+        "checkpoint": {"path": str(info.checkpoint), "updates": updates},
+        "reward_source": info.reward_source, "budget": info.budget,
+        "seeds_checked": {"demo": len(info.demo_seeds), "training_episodes": len(info.training_seeds)},
+        "eval": result, "videos": videos, "notes": info.notes,
+        "evaluated_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "git_sha": git_sha(Path(__file__).resolve().parents[2]),
+        "success_rate": result["success_rate"], "success_ci95": wilson_interval(
+            int(round(result["success_rate"] * result["episodes"])), result["episodes"]),
+        "first_stage_rate": result["stage_reached"][0] if result["stage_reached"] else None,
+    }
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> list[float]:
+    """95% Wilson score interval of a success rate (how far ``n`` episodes pin it down)."""
+    if n <= 0:
+        return [0.0, 1.0]
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return [round(max(0.0, centre - half), 4), round(min(1.0, centre + half), 4)]
+
+
+def mean_std(values: list[float]) -> tuple[float, float | None]:
+    """Mean and sample standard deviation (ddof 1; None for one value: one training seed has no spread)."""
+    n = len(values)
+    mean = sum(values) / n
+    if n < 2:
+        return mean, None
+    return mean, math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
+
+
+def aggregate(results: list[dict]) -> list[dict]:
+    """One row per (task, agent): success mean ± std over the runs (training seeds), n, and each run's rate."""
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in results:
+        groups.setdefault((r["task"], r["agent"]), []).append(r)
+    rows = []
+    for (task, agent), runs in groups.items():
+        mean, std = mean_std([r["eval"]["success_rate"] for r in runs])
+        seeds = [r["training_seed"] for r in runs]
+        rows.append({"task": task, "agent": agent, "n": len(runs), "success_mean": mean, "success_std": std,
+                     "episodes_per_run": sorted({r["eval"]["episodes"] for r in runs}),
+                     "runs": [{"run_dir": r["run_dir"], "training_seed": r["training_seed"],
+                               "success_rate": r["eval"]["success_rate"]} for r in runs],
+                     "duplicate_training_seeds": sorted({s for s in seeds if seeds.count(s) > 1})})
+    return rows
