@@ -226,6 +226,18 @@ def test_bad_run_dirs_give_one_clear_line_and_exit_2(tmp_path, capsys, graph_run
         read_run(broken)
 
 
+def test_train_refuses_eval_seeds_inside_the_range_its_online_episodes_will_use(demo_store, tmp_path):
+    """Online episode i starts from train_seed_base + i: 200,000 env steps can reach 1,100,000 (eval_seed_base)."""
+    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO))
+    done = subprocess.run([sys.executable, "-m", "robohorizon_nodes.cli.main", "train", "--in-process", "--task", TASK,
+                           "--preset", "tiny", "--mae", "random:0", "--demos", str(demo_store), "--out",
+                           str(tmp_path / "run"), "--steps", "200000", "--set", "eval_seed_base=1100000"],
+                          capture_output=True, text=True, env=env, cwd=REPO, timeout=300)
+    assert done.returncode == 2, done.stderr[-2000:]
+    assert "evaluation seeds overlap training-episode seeds: [1100000" in done.stderr
+    assert not (tmp_path / "run" / "replay").exists()            # refused before any training work
+
+
 # ---- the results table -----------------------------------------------------------------------------------------
 
 def record(task, agent, success, seed, run=None, episodes=50, env_steps=20_000):

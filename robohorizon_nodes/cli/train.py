@@ -15,7 +15,7 @@ Two modes, the same inputs (phase 0 below) and the same settings:
      actors/, recording/). Progress comes from the nodes' log lines (graph/progress.py). It runs until the actors
      have taken --steps env steps, then stops the graph; Ctrl-C stops it too (stop_graph.sh's logic: every node
      gets SIGINT, the learner checkpoints, actors keep unacknowledged chunks in their spools) and --resume starts
-     the graph again on DIR. No periodic/final evaluation in this mode (yet): use --in-process for eval.json.
+     the graph again on DIR. No periodic/final evaluation in this mode: `robohorizon eval --run DIR` evaluates it.
   --in-process: the one-process loop, phases 1-3 below, everything in this process (no ROS).
 
 Phases:

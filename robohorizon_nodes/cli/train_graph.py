@@ -8,7 +8,8 @@ log per node, the run record) on the run directory ``out`` itself, then prints a
 ``steps`` or SIGINT/SIGTERM, and then stops the graph with ``launcher.stop`` (stop_graph.sh's logic: supervisord
 SIGINTs every node, so the learner checkpoints and the actors keep their spools; then any process left with the
 run's marker is killed). The run is resumable: ``--resume`` starts the graph again on the same directory.
-Not done in this mode: the periodic and final evaluations of the one-process loop (use ``--in-process``).
+Not done in this mode: the periodic and final evaluations of the one-process loop (``robohorizon eval --run DIR``
+evaluates the learner's checkpoint afterwards).
 """
 
 from __future__ import annotations

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Callable
 
 RESULT_FORMAT = "robohorizon-eval-run/1"
+EVAL_SANDBOX_WALL_S = 300.0
 
 
 def load_policy(checkpoint: Path, agent: str, feat_shape: tuple[int, int], max_delta_m: float):
@@ -70,7 +71,9 @@ def evaluate_run(run_dir: str | Path, episodes: int = 50, seed_base: int = 10_00
     sim_cfg = dataclasses.replace(info.sim_cfg, resolution=encoder.resolution)
     policy, updates = load_policy(info.checkpoint, info.agent, encoder.feat_shape, sim_cfg.max_delta_m)
     program = RewardProgram(info.reward_program.read_text(), backend=info.reward_source["backend"])
-    recognize_cfg = load_section("recognize")
+    # The sandbox's 20 s wall-clock cap timed out labelling one episode at load average 25 (measured); the program
+    # is already gated and its CPU cap stays, so only the wall clock is relaxed here.
+    recognize_cfg = load_section("recognize", overrides={"timeout_s": EVAL_SANDBOX_WALL_S})
     env = RoboHorizonEnv(info.task, sim_cfg)
     videos: list[str] = []
 
