@@ -28,7 +28,7 @@ from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds, evaluat
 from robohorizon_nodes.train.reference_policies import ScriptedExpertPolicy, UniformRandomPolicy
 from robohorizon_nodes.train.results_table import build_table, load_results, task_class
 from robohorizon_nodes.train.run_dirs import RunDirError, read_run
-from robohorizon_nodes.train.run_eval import RESULT_FORMAT, aggregate, evaluate_run
+from robohorizon_nodes.train.run_eval import RESULT_FORMAT, aggregate, evaluate_run, save_result
 
 TASK = "phone_on_base"
 REPO = Path(__file__).resolve().parent.parent
@@ -226,6 +226,7 @@ def test_bad_run_dirs_give_one_clear_line_and_exit_2(tmp_path, capsys, graph_run
         read_run(broken)
 
 
+@pytest.mark.slow
 def test_train_refuses_eval_seeds_inside_the_range_its_online_episodes_will_use(demo_store, tmp_path):
     """Online episode i starts from train_seed_base + i: 200,000 env steps can reach 1,100,000 (eval_seed_base)."""
     env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO))
@@ -252,8 +253,10 @@ def record(task, agent, success, seed, run=None, episodes=50, env_steps=20_000):
 def test_table_layout_mean_std_over_seeds_and_missing_cells_left_empty(tmp_path):
     records = [record("phone_on_base", "robohorizon", s, i) for i, s in enumerate((0.10, 0.20, 0.30))]
     records += [record("phone_on_base", "mv_mwm", 0.04, 0), record("put_item_in_drawer", "robohorizon", 0.0, 0)]
-    for i, r in enumerate(records):
+    for i, r in enumerate(records[1:]):
         (tmp_path / f"r{i}.json").write_text(json.dumps(r))
+    saved = save_result(records[0], tmp_path)              # what `eval --results` writes
+    assert saved.name.startswith("phone_on_base__robohorizon__phone_on_base_robohorizon_0_")
     table = build_table(load_results(tmp_path), generated_at="T")
     lines = table.splitlines()
     header = next(line for line in lines if line.startswith("| task |"))

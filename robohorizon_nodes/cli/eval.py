@@ -25,7 +25,6 @@ that overlap).
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import sys
 from pathlib import Path
@@ -57,11 +56,6 @@ def _fail(message: str) -> int:
     return 2
 
 
-def result_filename(record: dict) -> str:
-    tag = hashlib.sha256(record["run_dir"].encode()).hexdigest()[:6]
-    return f"{record['task']}__{record['agent']}__{record['run_name']}_{tag}.json"
-
-
 def summary_line(r: dict) -> str:
     e, b = r["eval"], r["budget"]
     wins = int(round(e["success_rate"] * e["episodes"]))
@@ -83,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
 
     from robohorizon_nodes.data.atomic import atomic_write_text  # noqa: PLC0415
     from robohorizon_nodes.train.run_dirs import read_run  # noqa: PLC0415
-    from robohorizon_nodes.train.run_eval import aggregate, evaluate_run  # noqa: PLC0415
+    from robohorizon_nodes.train.run_eval import aggregate, evaluate_run, save_result  # noqa: PLC0415
 
     if args.threads > 0:
         torch.set_num_threads(args.threads)
@@ -107,8 +101,7 @@ def run(args: argparse.Namespace) -> int:
         for note in record["notes"]:
             print(f"  note: {note}", flush=True)
         if args.results:
-            Path(args.results).mkdir(parents=True, exist_ok=True)
-            atomic_write_text(Path(args.results) / result_filename(record), json.dumps(record, indent=1))
+            save_result(record, args.results)
     rows = aggregate(records)
     for row in rows:
         std = f" ± {100 * row['success_std']:.1f}" if row["success_std"] is not None else ""

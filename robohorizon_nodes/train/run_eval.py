@@ -2,6 +2,7 @@
 
     result = evaluate_run("runs/pob/dreamer", episodes=50, seed_base=10_000)   # one run -> one JSON-ready dict
     rows = aggregate([result_a, result_b, result_c])    # per (task, agent): mean ± std over training seeds
+    save_result(result, "benchmarks/results")           # the per-run JSON `robohorizon table` reads
 
 Either kind of run (train/run_dirs.py): the policy is rebuilt from the learner checkpoint (``Learner.load`` /
 ``BCLearner.load`` -> ``export_policy`` -> ``Policy.load_weights``, the path weights take to the actors), the env
@@ -116,6 +117,21 @@ def evaluate_run(run_dir: str | Path, episodes: int = 50, seed_base: int = 10_00
             int(round(result["success_rate"] * result["episodes"])), result["episodes"]),
         "first_stage_rate": result["stage_reached"][0] if result["stage_reached"] else None,
     }
+
+
+def save_result(record: dict, folder: str | Path) -> Path:
+    """``record`` (one evaluate_run result) as FOLDER/<task>__<agent>__<run>_<hash of run_dir>.json, atomically;
+    the file `robohorizon table` reads."""
+    import hashlib  # noqa: PLC0415
+    import json  # noqa: PLC0415
+
+    from robohorizon_nodes.data.atomic import atomic_write_text  # noqa: PLC0415
+
+    tag = hashlib.sha256(record["run_dir"].encode()).hexdigest()[:6]
+    path = Path(folder) / f"{record['task']}__{record['agent']}__{record['run_name']}_{tag}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, json.dumps(record, indent=1))
+    return path
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> list[float]:
