@@ -284,6 +284,10 @@ def test_table_counts_a_reevaluated_run_once_and_refuses_foreign_json(tmp_path, 
     assert cli_main(["table", "--results", str(tmp_path)]) == 0
     table = (tmp_path / "TABLE.md").read_text()
     assert "| phone_on_base | 2 | 10.0 (n=1) |" in table
+    (tmp_path / "again.json").write_text(json.dumps(record(TASK, "robohorizon", 0.3, 0, run="b")))
+    assert cli_main(["table", "--results", str(tmp_path)]) == 0
+    assert "| phone_on_base | 2 | 20.0 ± 14.1 (n=2; only 1 distinct training seed(s)) |" in \
+        (tmp_path / "TABLE.md").read_text()                          # two runs of one seed are not two seeds
     rows = aggregate([record(TASK, "a", 0.1, 0), record(TASK, "a", 0.3, 0)])
     assert rows[0]["n"] == 2 and abs(rows[0]["success_mean"] - 0.2) < 1e-9 and rows[0]["duplicate_training_seeds"] == [0]
     (tmp_path / "other.json").write_text(json.dumps({"hello": 1}))

@@ -78,7 +78,8 @@ def cell_stats(records: list[dict]) -> dict[tuple[str, str], dict]:
     out = {}
     for key, runs in groups.items():
         mean, std = mean_std([100.0 * r["eval"]["success_rate"] for r in runs])
-        out[key] = {"mean": mean, "std": std, "n": len(runs), "episodes": sorted({r["eval"]["episodes"] for r in runs})}
+        out[key] = {"mean": mean, "std": std, "n": len(runs), "episodes": sorted({r["eval"]["episodes"] for r in runs}),
+                    "training_seeds": len({r["training_seed"] for r in runs})}
     return out
 
 
@@ -86,7 +87,9 @@ def format_cell(stats: dict | None) -> str:
     if stats is None:
         return ""
     spread = f" ± {stats['std']:.1f}" if stats["std"] is not None else ""
-    return f"{stats['mean']:.1f}{spread} (n={stats['n']})"
+    shared = "" if stats.get("training_seeds", stats["n"]) == stats["n"] else \
+        f"; only {stats['training_seeds']} distinct training seed(s)"
+    return f"{stats['mean']:.1f}{spread} (n={stats['n']}{shared})"
 
 
 def _budget_lines(records: list[dict]) -> list[str]:
@@ -122,7 +125,8 @@ def build_table(records: list[dict], generated_at: str | None = None) -> str:
     stats = cell_stats(records)
     stamp = generated_at or datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     out = ["# Results: success rate (%) on held-out seeds", "",
-           f"Rebuilt by `robohorizon table` from {len(records)} evaluated run(s) (one JSON each in this folder) on "
+           f"Rebuilt by `robohorizon table` from {len(records)} evaluated run(s) in "
+           f"{len({r.get('json_file') for r in records})} JSON file(s) of this folder on "
            f"{stamp}; do not edit by hand. Each cell: mean ± std over training seeds (n = runs), success = any step of "
            f"an episode succeeds, the front-view policy without exploration, on seeds disjoint from every demo and "
            f"training-episode seed. An empty cell has no run behind it.", "",
