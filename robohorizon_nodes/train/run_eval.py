@@ -83,7 +83,7 @@ def evaluate_run(run_dir: str | Path, episodes: int = 50, seed_base: int = 10_00
             from robohorizon_nodes.train.rollout_video import write_rollout_video  # noqa: PLC0415
 
             out_dir = Path(video_dir or ".")
-            path = out_dir / f"{Path(info.run_dir).name}_seed{episode.seed}.mp4"
+            path = out_dir / f"{Path(info.run_dir).name}_{run_tag(info.run_dir)}_seed{episode.seed}.mp4"
             write_rollout_video(episode, path, num_stages=env.task.spec.horizon)
             videos.append(str(path))
         say(f"  episode {i + 1}/{episodes} seed {episode.seed}: {'success' if episode.success.any() else 'failure'},"
@@ -119,16 +119,21 @@ def evaluate_run(run_dir: str | Path, episodes: int = 50, seed_base: int = 10_00
     }
 
 
+def run_tag(run_dir: str | Path) -> str:
+    """6 hex digits of the run directory's absolute path: file names of two runs both called "seed0" differ."""
+    import hashlib  # noqa: PLC0415
+
+    return hashlib.sha256(str(Path(run_dir).absolute()).encode()).hexdigest()[:6]
+
+
 def save_result(record: dict, folder: str | Path) -> Path:
     """``record`` (one evaluate_run result) as FOLDER/<task>__<agent>__<run>_<hash of run_dir>.json, atomically;
     the file `robohorizon table` reads."""
-    import hashlib  # noqa: PLC0415
     import json  # noqa: PLC0415
 
     from robohorizon_nodes.data.atomic import atomic_write_text  # noqa: PLC0415
 
-    tag = hashlib.sha256(record["run_dir"].encode()).hexdigest()[:6]
-    path = Path(folder) / f"{record['task']}__{record['agent']}__{record['run_name']}_{tag}.json"
+    path = Path(folder) / f"{record['task']}__{record['agent']}__{record['run_name']}_{run_tag(record['run_dir'])}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, json.dumps(record, indent=1))
     return path
