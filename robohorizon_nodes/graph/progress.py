@@ -31,6 +31,8 @@ EPISODE_LINE = re.compile(r"episode (?P<id>\d+): (?P<steps>\d+) steps, return (?
                           r"success (?P<success>True|False), policy version (?P<version>\d+)")
 LEARNER_LINE = re.compile(r"updates (?P<updates>\d+) \(\+\d+ in [0-9.]+ s\), env steps (?P<env>\d+), "
                           r"version (?P<version>\d+), waiting for data (?P<wait>\d+)% of the time")
+# rcutils' default console format, the stamp of every node log line: [INFO] [<epoch s>.<ns>] [node]: message
+LOG_STAMP = re.compile(r"\[(?:DEBUG|INFO|WARN|ERROR|FATAL)\] \[(?P<stamp>[0-9]+\.[0-9]+)\]")
 RECENT_EPISODES = 10     # the one-process loop's window for return / success
 
 

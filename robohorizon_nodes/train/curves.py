@@ -14,14 +14,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import re
 from pathlib import Path
 
 import numpy as np
 
-from robohorizon_nodes.graph.progress import EPISODE_LINE
-
-_STAMP = re.compile(r"\[(?:INFO|WARN|ERROR)\] \[(?P<stamp>[0-9]+\.[0-9]+)\]")
+from robohorizon_nodes.graph.progress import EPISODE_LINE, LOG_STAMP as _STAMP
 
 
 @dataclasses.dataclass

@@ -36,7 +36,6 @@ from robohorizon_nodes.config import ConfigError, from_dict, load_section
 
 IN_PROCESS_CHECKPOINT = "checkpoint/learner.pt"     # train/loop.py LEARNER_FILE
 GRAPH_CHECKPOINT = "learner/learner.pt"             # graph_spec: learner run_dir RUN/learner, learner_node CHECKPOINT
-_LOG_STAMP = re.compile(r"^\[[A-Z]+\] \[(\d+\.\d+)\]")   # rcutils' default format: [INFO] [<epoch s>.<ns>] [node]: ...
 
 
 class RunDirError(ValueError):
@@ -247,14 +246,16 @@ def _graph_actor_seeds(run_dir: Path) -> set[int]:
 
 def _log_span_s(log_dir: Path) -> float | None:
     """Seconds from the first to the last stamped node log line (a resumed run's idle gap included)."""
+    from robohorizon_nodes.graph.progress import LOG_STAMP  # noqa: PLC0415
+
     stamps = []
     for log in sorted(log_dir.glob("*.log")):
         first = last = None
         with open(log, errors="replace") as f:
             for line in f:
-                m = _LOG_STAMP.match(line)
+                m = LOG_STAMP.match(line)
                 if m:
-                    last = float(m.group(1))
+                    last = float(m.group("stamp"))
                     first = last if first is None else first
         stamps += [s for s in (first, last) if s is not None]
     return round(max(stamps) - min(stamps), 1) if stamps else None
