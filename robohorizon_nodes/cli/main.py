@@ -19,6 +19,8 @@ VERBS = {
     "train": "train",
     "curves": "curves",
     "sweep": "sweep",
+    "eval": "eval",
+    "table": "table",
 }
 
 

@@ -23,7 +23,7 @@ Two modes, the same inputs (phase 0 below) and the same settings:
      actors/, recording/). Progress comes from the nodes' log lines (graph/progress.py). It runs until the actors
      have taken --steps env steps, then stops the graph; Ctrl-C stops it too (stop_graph.sh's logic: every node
      gets SIGINT, the learner checkpoints, actors keep unacknowledged chunks in their spools) and --resume starts
-     the graph again on DIR. No periodic/final evaluation in this mode (yet): use --in-process for eval.json.
+     the graph again on DIR. No periodic/final evaluation in this mode: `robohorizon eval --run DIR` evaluates it.
   --in-process: the one-process loop, phases 1-3 below, everything in this process (no ROS).
 
 Phases:
@@ -268,7 +268,9 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float
 
     encoder = FrontEncoder.from_spec(mae)
     demo_states = session.load_demo_store(demos, args.task, with_images=False)
-    check_disjoint(eval_seeds(cfg.eval_seed_base, cfg.final_eval_episodes), [d.seed for d in demo_states])
+    # online episode i starts from train_seed_base + i, and a run of cfg.steps env steps starts at most steps + 1
+    check_disjoint(eval_seeds(cfg.eval_seed_base, cfg.final_eval_episodes), [d.seed for d in demo_states],
+                   range(cfg.train_seed_base, cfg.train_seed_base + cfg.steps + 2))
     recognize_cfg = variant.section("recognize")
     _say(f"[inputs] agent config {variant.name} ({variant.description}); {len(demo_states)} demos from {demos}; "
          f"encoder {mae} (features {encoder.feat_shape}, {encoder.resolution} px); {recognize_cfg.reward_variant} "
