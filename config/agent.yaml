@@ -16,6 +16,7 @@ presets:
     critic_lr: 1.0e-4
     batch_size: 48
     seq_len: 50
+    mae_online: true              # MV-MWM keeps training its MAE during RL (one MAE update per agent update)
   # Learns on 2 CPU cores: see benchmarks/learner_speed.py and docs/plan.md for the measured updates/s.
   cpu:
     deter: 256
@@ -28,6 +29,7 @@ presets:
     decoder_units: 256
     decoder_layers: 2
     imag_start_stride: 2          # imagination from every 2nd posterior state (400 starts per 16 x 50 batch)
+    mae_online: false             # features cached at insert, MAE frozen (re-encoding a batch costs seconds here)
     batch_size: 16
     seq_len: 50
   # Unit tests: seconds per hundred updates.
@@ -49,3 +51,6 @@ presets:
     horizon_cap: 5
     batch_size: 4
     seq_len: 8
+    mae_online: false
+    mae_batch_size: 4
+    mae_warmup_updates: 1

@@ -8,8 +8,13 @@ presets:
     eval_every: 2000
     eval_episodes: 5
     checkpoint_every: 100
-  # MV-MWM's schedule (the dataclass defaults), named so a run states it.
-  paper: {}
+  # MV-MWM's schedule (the dataclass defaults), named so a run states it, with the paper presets of the agent
+  # (MV-MWM's sizes, the MAE trained online: --in-process only, the graph refuses agent.mae_online), the replay
+  # (96 px, every view stored: the online MAE's multi-view batches) and the KMV-MAE pretrained when --mae is absent.
+  paper:
+    agent_preset: paper
+    replay_preset: paper
+    mae_preset: paper
   # Tests: seconds end to end.
   tiny:
     steps: 24

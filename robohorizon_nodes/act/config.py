@@ -76,13 +76,32 @@ class AgentConfig:
     batch_size: int = 48
     seq_len: int = 50
 
+    # --- the KMV-MAE during RL (MV-MWM keeps training it: one MAE update with every agent update) ---
+    # True: the replay serves uint8 frames, the learner encodes the front view with the current MAE (no gradient
+    # from the world model into it, as MV-MWM stops it) and steps the MAE on the batch's multi-view key-horizons;
+    # the exported policy carries the encoder. Default False (features cached at insert, MAE frozen: what the cpu
+    # preset needs on 2 cores, docs/plan.md); the paper preset sets True, as MV-MWM.
+    mae_online: bool = False
+    mae_lr: float = 3e-4  # MV-MWM (MAE Adam: eps = adam_eps, clip = grad_clip, wd = weight_decay, all MV-MWM's too)
+    mae_batch_size: int = 32  # MV-MWM: 32 clips per MAE update (its clips are 4 frames; ours the MAE's `frames`)
+    mae_warmup_updates: int = 2500  # MV-MWM: linear learning-rate warm-up of its MAE optimiser
+
+    # --- proprioception (paper: none, MV-MWM: none; an option, off) ---
+    # True: joint positions (7 arm + 2 finger, rad / m) and the measured finger gap (m) join the world model's
+    # input embedding (and so the policy's state), from the replay's stored steps and the env's observation.
+    proprio: bool = False
+
     # --- compute ---
     precision: str = "fp32"  # fp32 | bf16 (CPU autocast; FINDINGS: 1.3-1.9x faster, accuracy not yet checked)
+    # torch.compile the world-model loss and the imagination/actor-critic losses (FINDINGS: 1.07-1.7x at deter
+    # 200-512 on this CPU, first compile minutes). Opt-in; a compile failure raises, it never falls back to eager.
+    compile: bool = False
 
     def validate(self) -> None:
         for name in ("deter", "hidden", "stoch", "classes", "encoder_units", "encoder_layers", "attention_width",
                      "attention_blocks", "attention_heads", "head_units", "head_layers", "decoder_units",
-                     "decoder_layers", "imag_start_stride", "horizon_cap", "slow_target_every", "batch_size", "seq_len"):
+                     "decoder_layers", "imag_start_stride", "horizon_cap", "slow_target_every", "batch_size", "seq_len",
+                     "mae_batch_size", "mae_warmup_updates"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.encoder not in ENCODERS:
@@ -100,6 +119,6 @@ class AgentConfig:
                      "weight_decay"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("wm_lr", "actor_lr", "critic_lr", "adam_eps", "grad_clip"):
+        for name in ("wm_lr", "actor_lr", "critic_lr", "adam_eps", "grad_clip", "mae_lr"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")

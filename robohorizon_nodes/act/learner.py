@@ -3,8 +3,16 @@ imagination started from the batch's (detached) posterior states. Exports the po
 atomically and resumes bit-identically (every RNG and optimiser state is in the checkpoint).
 
 Randomness: module initialisation uses torch's global RNG seeded with ``seed``; every sample of an update
-(latents, imagined actions) comes from the learner's own ``torch.Generator`` (seed + 1). There is no numpy
-randomness here (the replay owns its sampler).
+(latents, imagined actions) comes from the learner's own ``torch.Generator`` (seed + 1). The online MAE
+(``agent.mae_online``) has its own numpy and torch generators (seed + 2), checkpointed with it; otherwise there is
+no numpy randomness here (the replay owns its sampler).
+
+``agent.mae_online`` (MV-MWM): the batch carries uint8 ``front`` and ``frames`` instead of ``feat``; each update
+first takes one MAE step on the batch's multi-view key-horizons (MV-MWM's train.py trains the MAE before the agent
+at every train step), then encodes ``front`` with the updated encoder, without gradient into it (MV-MWM stops the
+world model's gradient into its features), for the world model. The exported policy carries that encoder.
+``agent.proprio``: the batch carries ``proprio`` (B, T, PROPRIO_DIM), concatenated to the observation embedding.
+``agent.compile``: ``torch.compile`` of the world-model loss and of the behaviour's losses; a compile error raises.
 """
 
 from __future__ import annotations
@@ -23,27 +31,47 @@ from robohorizon_nodes.act.behavior import Behavior, bc_loss
 from robohorizon_nodes.act.config import AgentConfig
 from robohorizon_nodes.config import from_dict
 from robohorizon_nodes.data.atomic import atomic_torch_save
+from robohorizon_nodes.data.episode import PROPRIO_DIM
 from robohorizon_nodes.plan.world_model import WorldModel
 
 FLOAT_KEYS = ("feat", "action", "reward")
 BOOL_KEYS = ("is_first", "is_demo")
 INT_KEYS = ("steps_to_horizon_end",)
+FRAME_KEYS = ("front", "frames", "horizon_id")  # agent.mae_online: uint8 images (and key-horizons) instead of feat
 
 
-def check_batch(batch: dict[str, np.ndarray], feat_shape: tuple[int, int]) -> None:
-    """Raise ValueError naming the key for a missing key, a wrong shape or a non-finite value."""
-    for key in FLOAT_KEYS + BOOL_KEYS + INT_KEYS:
+def check_batch(batch: dict[str, np.ndarray], feat_shape: tuple[int, int], frames: bool = False,
+                proprio: bool = False) -> None:
+    """Raise ValueError naming the key for a missing key, a wrong shape or a non-finite value.
+
+    frames: the batch carries ``front`` (B, T, H, W, 3) and ``frames`` (B, T, V, H, W, 3) uint8 and ``horizon_id``
+    instead of ``feat`` (agent.mae_online). proprio: it carries ``proprio`` (B, T, PROPRIO_DIM) (agent.proprio).
+    """
+    float_keys = tuple(k for k in FLOAT_KEYS if k != "feat" or not frames) + (("proprio",) if proprio else ())
+    for key in float_keys + BOOL_KEYS + INT_KEYS + (FRAME_KEYS if frames else ()):
         if key not in batch:
             raise ValueError(f"batch has no {key!r} (keys: {sorted(batch)})")
     b, t = np.shape(batch["reward"])[:2] if np.ndim(batch["reward"]) == 2 else (None, None)
     if b is None:
         raise ValueError(f"batch['reward'] must be (B, T), got shape {np.shape(batch['reward'])}")
-    shapes = {"feat": (b, t, *feat_shape), "action": (b, t, ACTION_DIM), "reward": (b, t), "is_first": (b, t),
+    shapes = {"action": (b, t, ACTION_DIM), "reward": (b, t), "is_first": (b, t),
               "is_demo": (b, t), "steps_to_horizon_end": (b, t)}
+    if frames:
+        shapes["horizon_id"] = (b, t)
+        for key, ndim in (("front", 5), ("frames", 6)):
+            arr = batch[key]
+            if np.asarray(arr).dtype != np.uint8 or np.ndim(arr) != ndim or tuple(np.shape(arr)[:2]) != (b, t) \
+                    or np.shape(arr)[-1] != 3:
+                raise ValueError(f"batch[{key!r}] must be uint8 ({b}, {t}, {'V, ' if ndim == 6 else ''}H, W, 3), "
+                                 f"got {np.asarray(arr).dtype} {np.shape(arr)}")
+    else:
+        shapes["feat"] = (b, t, *feat_shape)
+    if proprio:
+        shapes["proprio"] = (b, t, PROPRIO_DIM)
     for key, shape in shapes.items():
         if tuple(np.shape(batch[key])) != tuple(shape):
             raise ValueError(f"batch[{key!r}] must have shape {shape}, got {np.shape(batch[key])}")
-    for key in FLOAT_KEYS:
+    for key in float_keys:
         if not np.isfinite(batch[key]).all():
             raise ValueError(f"batch[{key!r}] holds NaN or inf ({int((~np.isfinite(batch[key])).sum())} values)")
     if (np.asarray(batch["steps_to_horizon_end"]) < 1).any():
@@ -68,10 +96,24 @@ def _adam(params, lr: float, cfg: AgentConfig) -> torch.optim.Optimizer:
 
 
 class Learner:
-    def __init__(self, cfg: AgentConfig, feat_shape: tuple[int, int], seed: int):
+    """mae: with agent.mae_online, the pretrained KMVMAE to keep training (the learner owns it from then on)."""
+
+    def __init__(self, cfg: AgentConfig, feat_shape: tuple[int, int], seed: int, mae=None):
         self.cfg = cfg
         self.feat_shape = (int(feat_shape[0]), int(feat_shape[1]))
         self.seed = int(seed)
+        self.online_mae = None
+        if cfg.mae_online:
+            from robohorizon_nodes.sense.online_mae import OnlineMAE  # noqa: PLC0415 (only the online path needs it)
+
+            if mae is None:
+                raise ValueError("agent.mae_online: the learner trains the KMV-MAE online and needs it (mae=...)")
+            self.online_mae = OnlineMAE(mae, cfg, self.seed + 2)
+            if self.online_mae.feat_shape != self.feat_shape:
+                raise ValueError(f"mae: encodes {self.online_mae.feat_shape} features, learner feat_shape "
+                                 f"{self.feat_shape}")
+        elif mae is not None:
+            raise ValueError("mae: given, but agent.mae_online is false (the features are cached and the MAE frozen)")
         torch.manual_seed(self.seed)
         self.world_model = WorldModel(cfg, self.feat_shape, ACTION_DIM)
         self.behavior = Behavior(cfg, self.world_model.rssm.feature_dim, ACTION_DIM)
@@ -81,6 +123,9 @@ class Learner:
         self.generator = torch.Generator().manual_seed(self.seed + 1)
         self.updates = 0
         self.skipped_updates = 0
+        self._compiled = None   # agent.compile: (world-model loss, behaviour losses); errors propagate, no fallback
+        if cfg.compile:         # FINDINGS.md: 1.07-1.7x on this CPU at deter 200-512
+            self._compiled = (torch.compile(self.world_model.loss), torch.compile(self.behavior.losses))
 
     # ---- one update ---------------------------------------------------------------------------------------------
     def _autocast(self):
@@ -100,19 +145,28 @@ class Learner:
         return True
 
     def update(self, batch: dict[str, np.ndarray]) -> dict[str, float]:
-        """One world-model + actor + critic update from a replay batch (CONTRACT.md keys) -> metrics."""
-        check_batch(batch, self.feat_shape)
-        feat = torch.as_tensor(np.asarray(batch["feat"], dtype=np.float32))
+        """One world-model + actor + critic update from a replay batch (CONTRACT.md keys) -> metrics
+        (with agent.mae_online first one MAE step, its metrics prefixed ``mae_``)."""
+        cfg = self.cfg
+        check_batch(batch, self.feat_shape, frames=cfg.mae_online, proprio=cfg.proprio)
+        mae_metrics = {}
+        if self.online_mae is not None:
+            mae_metrics = self.online_mae.update(batch["frames"], batch["reward"], batch["horizon_id"],
+                                                 batch["is_first"])
+            feat = self.online_mae.encode_front(batch["front"])
+        else:
+            feat = torch.as_tensor(np.asarray(batch["feat"], dtype=np.float32))
+        proprio = torch.as_tensor(np.asarray(batch["proprio"], dtype=np.float32)) if cfg.proprio else None
         action = torch.as_tensor(np.asarray(batch["action"], dtype=np.float32))
         reward = torch.as_tensor(np.asarray(batch["reward"], dtype=np.float32))
         is_first = torch.as_tensor(np.asarray(batch["is_first"], dtype=bool))
         is_demo = torch.as_tensor(np.asarray(batch["is_demo"], dtype=bool))
         steps_left = torch.as_tensor(np.asarray(batch["steps_to_horizon_end"], dtype=np.int64))
-        cfg = self.cfg
         skipped = False
 
         with self._autocast():
-            wm_loss, metrics, post = self.world_model.loss(feat, action, reward, is_first, self.generator)
+            wm_loss_fn = self._compiled[0] if self._compiled else self.world_model.loss
+            wm_loss, metrics, post = wm_loss_fn(feat, action, reward, is_first, self.generator, proprio)
         if not self._step(self.wm_opt, wm_loss, self.world_model.parameters()):
             skipped = True
         else:
@@ -121,8 +175,9 @@ class Learner:
             starts_left = steps_left.transpose(0, 1)[::stride].flatten()
             magnitude = self.behavior.reward_magnitude.clone()
             with frozen(self.world_model), self._autocast():
-                actor_loss, critic_loss, ac_metrics = self.behavior.losses(self.world_model, start, starts_left,
-                                                                           self.generator)
+                behavior_losses = self._compiled[1] if self._compiled else self.behavior.losses
+                actor_loss, critic_loss, ac_metrics = behavior_losses(self.world_model, start, starts_left,
+                                                                      self.generator)
                 features = self.world_model.rssm.features({k: v.detach() for k, v in post.items()})
                 demo_loss, demo_count = bc_loss(self.behavior.actor, features, action, is_demo, is_first)
             total_actor = actor_loss + cfg.bc_scale * demo_loss
@@ -142,22 +197,33 @@ class Learner:
             if self.updates % cfg.slow_target_every == 0:
                 self.behavior.update_target()
         out = {k: float(v.detach()) if torch.is_tensor(v) else float(v) for k, v in metrics.items()}
-        out.update(updates=float(self.updates), skipped_updates=float(self.skipped_updates))
+        out.update(updates=float(self.updates), skipped_updates=float(self.skipped_updates), **mae_metrics)
         return out
 
     # ---- policy export --------------------------------------------------------------------------------------------
     def policy_state_dict(self) -> dict[str, torch.Tensor]:
-        """What the Policy needs: the world model's encoder and RSSM, and the actor."""
+        """What the Policy needs: the world model's encoder and RSSM, and the actor; with agent.mae_online also the
+        KMV-MAE's front encoder (``mae.*``: the weights ``encode_front`` reads, not the MAE's decoder)."""
         parts = {"encoder": self.world_model.encoder, "rssm": self.world_model.rssm, "actor": self.behavior.actor}
-        return {f"{name}.{k}": v.detach().clone() for name, mod in parts.items() for k, v in mod.state_dict().items()}
+        state = {f"{name}.{k}": v.detach().clone() for name, mod in parts.items() for k, v in mod.state_dict().items()}
+        if self.online_mae is not None:
+            from robohorizon_nodes.sense.kmv_mae import front_encoder_state  # noqa: PLC0415
+
+            state |= {f"mae.{k}": v for k, v in front_encoder_state(self.online_mae.model).items()}
+        return state
 
     def export_policy(self, version: int | None = None) -> dict:
-        """-> {version, config (dict), feat_shape, weights (bytes of a torch.save'd state dict), sha256}."""
+        """-> {version, config (dict), feat_shape, weights (bytes of a torch.save'd state dict), sha256}; with
+        agent.mae_online also mae_config (the KMV-MAE's SenseConfig as a dict: the Policy builds its encoder)."""
         buf = io.BytesIO()
         torch.save(self.policy_state_dict(), buf)
         weights = buf.getvalue()
-        return {"version": int(self.updates if version is None else version), "config": dataclasses.asdict(self.cfg),
-                "feat_shape": list(self.feat_shape), "weights": weights, "sha256": hashlib.sha256(weights).hexdigest()}
+        bundle = {"version": int(self.updates if version is None else version), "config": dataclasses.asdict(self.cfg),
+                  "feat_shape": list(self.feat_shape), "weights": weights,
+                  "sha256": hashlib.sha256(weights).hexdigest()}
+        if self.online_mae is not None:
+            bundle["mae_config"] = dataclasses.asdict(self.online_mae.model.cfg)
+        return bundle
 
     # ---- checkpoints --------------------------------------------------------------------------------------------
     def state_dict(self) -> dict:
@@ -165,7 +231,8 @@ class Learner:
                 "world_model": self.world_model.state_dict(), "behavior": self.behavior.state_dict(),
                 "wm_opt": self.wm_opt.state_dict(), "actor_opt": self.actor_opt.state_dict(),
                 "critic_opt": self.critic_opt.state_dict(), "generator": self.generator.get_state(),
-                "torch_rng": torch.get_rng_state(), "updates": self.updates, "skipped_updates": self.skipped_updates}
+                "torch_rng": torch.get_rng_state(), "updates": self.updates, "skipped_updates": self.skipped_updates,
+                **({"online_mae": self.online_mae.state_dict()} if self.online_mae is not None else {})}
 
     def save(self, path: str | Path) -> None:
         """Atomic: temp file + fsync + os.replace."""
@@ -181,13 +248,23 @@ class Learner:
         self.actor_opt.load_state_dict(state["actor_opt"])
         self.critic_opt.load_state_dict(state["critic_opt"])
         self.generator.set_state(state["generator"])
+        if self.online_mae is not None:
+            if "online_mae" not in state:
+                raise ValueError(f"checkpoint {path} has no online MAE state, but agent.mae_online is set")
+            self.online_mae.load_state_dict(state["online_mae"])
         torch.set_rng_state(state["torch_rng"])
         self.updates, self.skipped_updates = int(state["updates"]), int(state["skipped_updates"])
 
     @classmethod
     def load(cls, path: str | Path) -> "Learner":
         state = torch.load(Path(path), map_location="cpu", weights_only=False)
+        mae = None
+        if "online_mae" in state:      # agent.mae_online: rebuild the MAE the checkpoint trained (weights in restore)
+            from robohorizon_nodes.sense.config import SenseConfig  # noqa: PLC0415
+            from robohorizon_nodes.sense.kmv_mae import KMVMAE  # noqa: PLC0415
+
+            mae = KMVMAE(from_dict(SenseConfig, state["online_mae"]["sense_config"], where=str(path)))
         learner = cls(from_dict(AgentConfig, state["config"], where=str(path)), tuple(state["feat_shape"]),
-                      state["seed"])
+                      state["seed"], mae=mae)
         learner.restore(path)
         return learner

@@ -168,6 +168,10 @@ def run(args: argparse.Namespace) -> int:
     mode = "in-process" if args.in_process else "graph"
     if mode == "graph" and args.agent != "dreamer":
         return _fail(f"--agent {args.agent}: the graph trains the dreamer agent only; add --in-process")
+    if mode == "graph":     # before the inputs phase: ConfigError naming the agent option (exit 2 in cli.main)
+        from robohorizon_nodes.graph.run_record import check_graph_agent  # noqa: PLC0415
+
+        check_graph_agent(load_section("agent", preset=cfg.agent_preset), f"--preset {args.preset} (graph mode)")
     if args.actors < 1:
         return _fail(f"--actors {args.actors}: must be >= 1")
     out = Path(args.out or f"runs/{args.task}/train_{args.agent}")
@@ -249,10 +253,14 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float
          f"{encoder.resolution} px); reward program sha256 {program.sha256[:12]} ({out / 'reward_program.py'})")
     sim_cfg = load_section("sim", preset="cpu", overrides={"resolution": encoder.resolution})
     env = RoboHorizonEnv(args.task, sim_cfg)
-    replay = session.open_replay(out / "replay", cfg, encoder, sim_cfg.max_delta_m)
+    replay = session.open_replay(out / "replay", cfg, encoder, sim_cfg.max_delta_m,
+                                 **session.replay_serving(args.agent, cfg))
     session.fill_demo_pool(replay, demos, args.task, program, recognize_cfg, printer=_say)
-    learner, policy = session.build_agent(args.agent, cfg, encoder.feat_shape, sim_cfg.max_delta_m)
-    collector = Collector(env, encoder, policy, reward_fn=lambda ep: with_program_rewards(ep, program, recognize_cfg),
+    learner, policy = session.build_agent(args.agent, cfg, encoder.feat_shape, sim_cfg.max_delta_m, mae=encoder.model)
+    # agent.mae_online: act on the encoder of the policy's current weights (the MAE the learner trains)
+    act_encoder = getattr(policy, "front_encoder", None) or encoder
+    collector = Collector(env, act_encoder, policy,
+                          reward_fn=lambda ep: with_program_rewards(ep, program, recognize_cfg),
                           max_steps=cfg.max_episode_steps)
     metrics = MetricsLog(out)
     loop = TrainLoop(cfg, out, collector, learner, policy, replay, metrics, agent=args.agent, printer=_say,

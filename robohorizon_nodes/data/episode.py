@@ -21,6 +21,18 @@ from typing import Any
 import numpy as np
 
 VIEW_NAMES = ("front", "left_shoulder", "right_shoulder", "wrist")
+# The agent's optional proprioception (agent.proprio): joint positions (7 arm + 2 finger, rad / m) then the measured
+# finger gap (m), the observation's "proprio" without its joint velocities.
+JOINT_DIM = 9
+PROPRIO_DIM = JOINT_DIM + 1
+
+
+def proprio_vector(joint_pos: np.ndarray, gripper_opening_m: np.ndarray) -> np.ndarray:
+    """joint_pos (..., 9), gripper_opening_m (...) -> (..., PROPRIO_DIM) float32; ValueError on another joint count."""
+    joint_pos = np.asarray(joint_pos, np.float32)
+    if joint_pos.shape[-1:] != (JOINT_DIM,):
+        raise ValueError(f"joint_pos: expected {JOINT_DIM} columns (7 arm + 2 finger joints), got {joint_pos.shape}")
+    return np.concatenate([joint_pos, np.asarray(gripper_opening_m, np.float32)[..., None]], -1)
 REWARD_LABELS_KEY = "reward_labels"  # meta key written by EpisodeStore.write_reward_labels
 
 _ARRAY_FIELDS = {

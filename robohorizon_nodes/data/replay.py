@@ -20,6 +20,14 @@ padding (MV-MWM pads demos by repeating the last step; crossing boundaries needs
 (clean or augmented, uniformly) per sequence; ``clean=True`` takes the clean copy only.
 
 Alignment: ``batch["action"][:, t] = to_policy(episode.action[t - 1])``, zeros where ``is_first``.
+
+Online encoder (``serve_frames=True``, AgentConfig.mae_online: the learner encodes with the MAE it trains): the
+batch holds ``front`` (B, T, H, W, 3) uint8 -- per sequence the clean frames or, with probability
+``augmented_copies / (1 + augmented_copies)`` (the cached copies' mix), a fresh shift/jitter of them -- and
+``frames`` (B, T, V, H, W, 3) uint8 (the stored views, clean: the MAE's own batch) instead of ``feat``. Only the
+clean copy's features are cached at insert then (for ``feat_shape``; augmented copies would be stale at once).
+``serve_proprio=True`` (AgentConfig.proprio) adds ``proprio`` (B, T, PROPRIO_DIM) float32, the step's joint
+positions and finger gap (data/episode.py ``proprio_vector``), stored with every episode.
 """
 
 from __future__ import annotations
@@ -32,7 +40,7 @@ from typing import Any, Callable, Hashable
 import numpy as np
 
 from robohorizon_nodes.data.augment import shifted_jittered_copies
-from robohorizon_nodes.data.episode import Episode
+from robohorizon_nodes.data.episode import PROPRIO_DIM, Episode, proprio_vector
 from robohorizon_nodes.data.replay_config import ReplayConfig
 from robohorizon_nodes.data.replay_storage import ReplayStorage
 from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
@@ -84,18 +92,25 @@ class Replay:
     encoder: ``(n, H, W, 3) uint8 -> (n, N, D) float32`` (CONTRACT.md); may be None for a read-only replay.
     segmenter: keyframes with the Sense config's thresholds (``KeyHorizonSegmenter.from_config(sense_cfg)``).
     max_delta_m: the sim's action limit (SimConfig), for policy-unit actions.
+    serve_frames: batches hold uint8 ``front`` / ``frames`` for an online encoder instead of cached ``feat`` (the
+    manifest records it: a replay is reopened in the mode it was made in). serve_proprio: batches hold ``proprio``.
     """
 
     def __init__(self, root: str | os.PathLike, cfg: ReplayConfig, encoder: Encoder | None,
-                 segmenter: KeyHorizonSegmenter, max_delta_m: float, seed: int = 0):
+                 segmenter: KeyHorizonSegmenter, max_delta_m: float, seed: int = 0, serve_frames: bool = False,
+                 serve_proprio: bool = False):
         cfg.validate()
         self.cfg, self.encoder, self.segmenter = cfg, encoder, segmenter
         self.max_delta_m = float(max_delta_m)
+        self.serve_frames, self.serve_proprio = bool(serve_frames), bool(serve_proprio)
+        self.feat_copies = 1 if self.serve_frames else 1 + cfg.augmented_copies   # cached feature copies per frame
         self._rng = np.random.default_rng(seed)
         layout = {"resolution": cfg.resolution, "stored_views": list(cfg.stored_views),
                   "augmented_copies": cfg.augmented_copies, "shift_pad_px": cfg.shift_pad_px,
                   "brightness_delta": cfg.brightness_delta, "contrast_range": cfg.contrast_range,
                   "augment_seed": cfg.augment_seed}
+        if self.serve_frames:   # only then, so replays made before the option reopen unchanged
+            layout["cached_features"] = "clean_only"
         self.storage = ReplayStorage(root, layout, verify=cfg.verify_on_open)
         self._loaded: dict[int, dict[str, Any]] = {}
         for entry in self.storage.entries:
@@ -146,7 +161,7 @@ class Replay:
         (the actor encodes every frame to act), so only the augmented copies are encoded here.
         chunk_sha256: the episode arrived in chunks (data/replay_chunks.py): their content hashes, kept in the record
         so a retried chunk of a stored episode is recognised.
-        feat: (1 + augmented_copies, T, N, D) float16 from :meth:`encode` already (chunks are encoded as they arrive).
+        feat: (feat_copies, T, N, D) float16 from :meth:`encode` already (chunks are encoded as they arrive).
         """
         self.check_episode(episode)
         content = episode_sha256(episode)
@@ -160,13 +175,14 @@ class Replay:
         horizon_id, steps_to_end = horizon_labels(keyframes, len(episode))
         if feat is None:
             feat = self.encode(episode, key, front_feat)
-        elif feat.shape[:2] != (1 + self.cfg.augmented_copies, len(episode)) or feat.dtype != np.float16:
-            raise ValueError(f"feat: expected float16 ({1 + self.cfg.augmented_copies}, {len(episode)}, N, D), "
+        elif feat.shape[:2] != (self.feat_copies, len(episode)) or feat.dtype != np.float16:
+            raise ValueError(f"feat: expected float16 ({self.feat_copies}, {len(episode)}, N, D), "
                              f"got {feat.dtype} {feat.shape}")
         views = [episode.view_names.index(v) for v in self.cfg.stored_views]
         steps = {"action": episode.action, "reward": episode.reward, "success": episode.success,
                  "horizon_id": horizon_id, "steps_to_horizon_end": steps_to_end,
-                 "joint_vel": episode.joint_vel, "gripper_open": episode.gripper_open}
+                 "joint_vel": episode.joint_vel, "gripper_open": episode.gripper_open,
+                 "proprio": proprio_vector(episode.joint_pos, episode.gripper_opening_m)}
         record = {"key": key, "pool": "demo" if demo else "online", "task": episode.task, "seed": int(episode.seed),
                   "length": len(episode), "keyframes": [int(k) for k in keyframes], "content_sha256": content}
         if chunk_sha256 is not None:
@@ -198,12 +214,13 @@ class Replay:
     def encode(self, episode: Episode, key: str, front_feat: np.ndarray | None = None) -> np.ndarray:
         """(C, T, N, D) float16: copy 0 the clean front view, copies 1.. augmented; each image encoded once. The
         augmentation is a function of (augment_seed, key)."""
-        if self.encoder is None and (front_feat is None or self.cfg.augmented_copies):
+        augmented = self.feat_copies - 1
+        if self.encoder is None and (front_feat is None or augmented):
             raise ValueError("encoder: this replay was opened without one and cannot insert")
         cfg = self.cfg
         front = episode.images[:, episode.view_names.index("front")]
         rng = np.random.default_rng([cfg.augment_seed, int(hashlib.sha256(key.encode()).hexdigest()[:15], 16)])
-        aug = shifted_jittered_copies(front, cfg.augmented_copies, cfg.shift_pad_px, cfg.brightness_delta,
+        aug = shifted_jittered_copies(front, augmented, cfg.shift_pad_px, cfg.brightness_delta,
                                       cfg.contrast_range, rng)
         images = (aug if front_feat is not None else np.concatenate([front[None], aug])).reshape(-1, *front.shape[1:])
         parts = [] if front_feat is None else [np.asarray(front_feat, np.float32)]
@@ -219,7 +236,7 @@ class Replay:
         feat = np.concatenate(parts).astype(np.float16)
         if not np.all(np.isfinite(feat)):
             raise ValueError("encoder output or front_feat: NaN or inf (or beyond float16 range)")
-        return feat.reshape(1 + cfg.augmented_copies, len(episode), *feat.shape[1:])
+        return feat.reshape(self.feat_copies, len(episode), *feat.shape[1:])
 
     def _eviction(self, new_length: int) -> list[int]:
         """Oldest online episodes to drop so the replay fits ``capacity_steps`` with the new one; demos stay."""
@@ -237,11 +254,19 @@ class Replay:
         steps = self.storage.load_steps(entry)
         action_in = np.zeros_like(steps["action"])
         action_in[1:] = _to_policy(steps["action"][:-1], self.max_delta_m)
-        self._loaded[entry["id"]] = {
+        loaded = {
             "feat": self.storage.load_feat(entry), "action": action_in,
             "reward": steps["reward"].astype(np.float32), "success": steps["success"].astype(bool),
             "horizon_id": steps["horizon_id"], "steps_to_horizon_end": steps["steps_to_horizon_end"],
             "length": entry["length"], "demo": entry["pool"] == "demo"}
+        if self.serve_frames:
+            loaded["frames"] = self.storage.load_frames(entry)   # (T, V, H, W, 3) uint8, memory-mapped
+        if self.serve_proprio:
+            if "proprio" not in steps:
+                raise ValueError(f"replay episode {entry['key']!r} was stored without proprioception (before "
+                                 f"agent.proprio existed); start a new replay directory to use agent.proprio")
+            loaded["proprio"] = steps["proprio"].astype(np.float32)
+        self._loaded[entry["id"]] = loaded
 
     # ---- sample --------------------------------------------------------------------------------------------
     def sample(self, batch_size: int | None = None, seq_len: int | None = None, clean: bool = False,
@@ -265,24 +290,48 @@ class Replay:
         if (n_demo and not demo_ids) or (n_demo < b and not online_ids):
             raise RuntimeError(f"replay holds {len(demo_ids)} demo and {len(online_ids)} online episodes: "
                                f"cannot sample {n_demo} demo + {b - n_demo} online sequences")
-        n_tok, dim = self.feat_shape
-        out = {"feat": np.empty((b, t_len, n_tok, dim), feat_dtype),
-               "action": np.empty((b, t_len, _ACTION_DIM), np.float32),
+        out = {"action": np.empty((b, t_len, _ACTION_DIM), np.float32),
                "reward": np.empty((b, t_len), np.float32), "is_first": np.zeros((b, t_len), bool),
                "is_demo": np.zeros((b, t_len), bool), "success": np.empty((b, t_len), bool),
                "horizon_id": np.empty((b, t_len), np.int32), "steps_to_horizon_end": np.empty((b, t_len), np.int32)}
+        per_step = ["action", "reward", "success", "horizon_id", "steps_to_horizon_end"]
+        if self.serve_frames:
+            r, views = self.cfg.resolution, len(self.cfg.stored_views)
+            out["frames"] = np.empty((b, t_len, views, r, r, 3), np.uint8)
+            per_step.append("frames")
+        else:
+            out["feat"] = np.empty((b, t_len, *self.feat_shape), feat_dtype)
+        if self.serve_proprio:
+            out["proprio"] = np.empty((b, t_len, PROPRIO_DIM), np.float32)
+            per_step.append("proprio")
         copies = 1 + self.cfg.augmented_copies
+        row_copies = []
         for row in range(b):
             pool = demo_ids if row < n_demo else online_ids
             out["is_demo"][row] = row < n_demo
             copy = 0 if clean else int(rng.integers(copies))
+            row_copies.append(copy)
             for eid, start, t0, n in self._segments(pool, t_len, rng):
                 ep = self._loaded[eid]
-                out["feat"][row, t0:t0 + n] = ep["feat"][copy, start:start + n]
-                for name in ("action", "reward", "success", "horizon_id", "steps_to_horizon_end"):
+                if not self.serve_frames:
+                    out["feat"][row, t0:t0 + n] = ep["feat"][copy, start:start + n]
+                for name in per_step:
                     out[name][row, t0:t0 + n] = ep[name][start:start + n]
                 out["is_first"][row, t0] = start == 0
+        if self.serve_frames:
+            out["front"] = self._front_views(out["frames"], row_copies, rng)
         return out
+
+    def _front_views(self, frames: np.ndarray, row_copies: list[int], rng: np.random.Generator) -> np.ndarray:
+        """(B, T, H, W, 3) uint8 front frames of a frames batch: row i clean where ``row_copies[i]`` is 0 (the
+        clean copy's index), else augmented afresh -- the mix the cached copies have."""
+        cfg = self.cfg
+        front = frames[:, :, list(cfg.stored_views).index("front")].copy()
+        for row, copy in enumerate(row_copies):
+            if copy > 0:
+                front[row] = shifted_jittered_copies(front[row], 1, cfg.shift_pad_px, cfg.brightness_delta,
+                                                     cfg.contrast_range, rng)[0]
+        return front
 
     def _segments(self, pool: list[int], t_len: int, rng: np.random.Generator):
         """(episode id, start step, offset in the sequence, steps) pieces filling one sequence of ``t_len``."""

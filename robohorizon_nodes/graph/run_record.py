@@ -20,7 +20,7 @@ from typing import Any
 
 import yaml
 
-from robohorizon_nodes.config import load_section, presets_of, section_names
+from robohorizon_nodes.config import ConfigError, load_section, presets_of, section_names
 from robohorizon_nodes.data.atomic import atomic_write_text
 
 PACKAGES = ("torch", "numpy", "pybullet", "mcap", "mcap-ros2-support", "supervisor", "ros-jazzy-rclpy", "PyYAML")
@@ -45,7 +45,25 @@ def resolve_sections(preset: str, train_overrides: dict[str, Any] | None = None)
     for name in section_names():
         if name not in choices:
             choices[name] = SectionChoice(preset if preset in presets_of(name) else None, {})
+    check_graph_agent(load_section("agent", preset=choices["agent"].preset), f"--preset {preset}")
     return choices
+
+
+# Agent options the graph does not carry yet: replay_node's SampleBatch has cached features and no frames or
+# proprioception, and PolicyWeights no encoder (the one-process trainer has both: --in-process).
+GRAPH_UNSUPPORTED_AGENT_OPTIONS = {
+    "mae_online": "the graph trains on cached frozen features only (replay_node sends features, not frames, and "
+                  "PolicyWeights carries no KMV-MAE encoder)",
+    "proprio": "replay_node's SampleBatch carries no proprioception",
+}
+
+
+def check_graph_agent(agent_cfg, where: str) -> None:
+    """ConfigError naming the first agent option set that the graph cannot run (never silently ignored)."""
+    for name, why in GRAPH_UNSUPPORTED_AGENT_OPTIONS.items():
+        if getattr(agent_cfg, name):
+            raise ConfigError(f"{where}: agent.{name} is true, but {why}; train with --in-process, or set "
+                              f"agent {name} false")
 
 
 def resolved_config(choices: dict[str, SectionChoice]) -> dict[str, Any]:

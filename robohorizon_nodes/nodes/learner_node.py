@@ -32,6 +32,7 @@ from robohorizon_nodes.act.learner import Learner
 from robohorizon_nodes.data.atomic import atomic_torch_save
 from robohorizon_nodes.graph.durable_counter import DurableCounter
 from robohorizon_nodes.graph.policy_bundle import bundle_fields
+from robohorizon_nodes.graph.run_record import check_graph_agent
 from robohorizon_nodes.graph.update_schedule import UpdateSchedule
 from robohorizon_nodes.ros import qos
 from robohorizon_nodes.ros.convert import fill_message
@@ -49,6 +50,7 @@ class LearnerNode(Node):
         super().__init__("learner_node", namespace=kwargs.pop("namespace", graph_names.DEFAULT_NAMESPACE), **kwargs)
 
         self.agent_cfg = declare_section(self, "agent")
+        check_graph_agent(self.agent_cfg, "learner_node")
         self.train_cfg = declare_section(self, "train", prefix="train.")
         self.p = declare_node_parameters(self, PARAMETERS)
         if self.train_cfg.threads > 0:

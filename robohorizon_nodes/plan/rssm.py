@@ -11,6 +11,7 @@ import torch
 from torch import nn
 
 from robohorizon_nodes.act.config import AgentConfig
+from robohorizon_nodes.data.episode import PROPRIO_DIM
 from robohorizon_nodes.sense.vit import Block
 
 State = dict[str, torch.Tensor]
@@ -154,3 +155,15 @@ class AttentionPoolEncoder(nn.Module):
 
 def make_encoder(cfg: AgentConfig, tokens: int, dim: int) -> nn.Module:
     return (FlattenEncoder if cfg.encoder == "flatten" else AttentionPoolEncoder)(cfg, tokens, dim)
+
+
+def embed_dim(cfg: AgentConfig, encoder: nn.Module) -> int:
+    """Width of the RSSM's observation embedding: the token encoder's, plus the proprioception with agent.proprio."""
+    return encoder.out_dim + (PROPRIO_DIM if cfg.proprio else 0)
+
+
+def embed_observation(encoder: nn.Module, feat: torch.Tensor, proprio: torch.Tensor | None) -> torch.Tensor:
+    """(B, N, D) tokens [and (B, PROPRIO_DIM) proprioception] -> (B, embed_dim) the RSSM's observation input.
+    Proprioception is concatenated as it is (radians / metres, all within a few units: no scaling needed)."""
+    embed = encoder(feat)
+    return embed if proprio is None else torch.cat([embed, proprio.to(embed.dtype)], -1)

@@ -13,7 +13,7 @@ import torch
 from torch import nn
 
 from robohorizon_nodes.act.config import AgentConfig
-from robohorizon_nodes.plan.rssm import RSSM, State, make_encoder, mlp
+from robohorizon_nodes.plan.rssm import RSSM, State, embed_dim, embed_observation, make_encoder, mlp
 from robohorizon_nodes.sense.kmv_mae import symlog
 
 
@@ -46,7 +46,7 @@ class WorldModel(nn.Module):
         self.cfg = cfg
         self.tokens, self.dim = (int(x) for x in feat_shape)
         self.encoder = make_encoder(cfg, self.tokens, self.dim)
-        self.rssm = RSSM(cfg, self.encoder.out_dim, action_dim)
+        self.rssm = RSSM(cfg, embed_dim(cfg, self.encoder), action_dim)
         feature_dim = self.rssm.feature_dim
         self.decoder = mlp(feature_dim, cfg.decoder_units, cfg.decoder_layers, self.tokens * self.dim)
         self.reward_head = mlp(feature_dim, cfg.head_units, cfg.head_layers, 1)
@@ -56,12 +56,17 @@ class WorldModel(nn.Module):
         return self.reward_head(features).squeeze(-1).float()
 
     def loss(self, feat: torch.Tensor, action: torch.Tensor, reward: torch.Tensor, is_first: torch.Tensor,
-             generator: torch.Generator | None = None) -> tuple[torch.Tensor, dict[str, torch.Tensor], State]:
-        """feat (B, T, N, D), action (B, T, A), reward (B, T), is_first (B, T) bool ->
-        (loss scalar, metrics of scalars, posterior states as dicts of (T, B, ...))."""
+             generator: torch.Generator | None = None,
+             proprio: torch.Tensor | None = None) -> tuple[torch.Tensor, dict[str, torch.Tensor], State]:
+        """feat (B, T, N, D), action (B, T, A), reward (B, T), is_first (B, T) bool, proprio (B, T, P) with
+        agent.proprio (else None) -> (loss scalar, metrics of scalars, posterior states as dicts of (T, B, ...))."""
         cfg = self.cfg
         b, t = feat.shape[:2]
-        embed = self.encoder(feat.flatten(0, 1)).view(b, t, -1).transpose(0, 1)  # (T, B, E)
+        if (proprio is not None) != cfg.proprio:
+            raise ValueError(f"proprio: agent.proprio is {cfg.proprio} but proprio was "
+                             f"{'given' if proprio is not None else 'not given'}")
+        flat_proprio = None if proprio is None else proprio.flatten(0, 1)
+        embed = embed_observation(self.encoder, feat.flatten(0, 1), flat_proprio).view(b, t, -1).transpose(0, 1)
         post, prior = self.rssm.observe(embed, action.transpose(0, 1), is_first.transpose(0, 1), generator)
         features = self.rssm.features(post)  # (T, B, F)
         target = feat.transpose(0, 1).flatten(2)  # (T, B, N*D)

@@ -23,7 +23,7 @@ from torch import nn
 
 from robohorizon_nodes.sense.config import SenseConfig
 from robohorizon_nodes.sense.conv_stem import PATCH, ConvStem, patchify, unpatchify
-from robohorizon_nodes.sense.masking import ViewTubeMasker
+from robohorizon_nodes.sense.masking import ViewTubeMasker, control_setting
 from robohorizon_nodes.sense.vit import ViT, init_weights, sincos_2d
 
 NUM_VIEWS = 4
@@ -157,3 +157,27 @@ class KMVMAE(nn.Module):
         return {"loss": loss, "recon_loss": recon_loss.detach(), "reward_loss": reward_loss.detach(),
                 "pred": pred, "target": x, "reward_pred": symexp(reward_sym), "keep": keep,
                 "latent": z}
+
+
+def training_loss(model: KMVMAE, images: torch.Tensor, rewards: torch.Tensor, rng,
+                  generator: torch.Generator | None) -> tuple[dict[str, torch.Tensor], bool]:
+    """One training batch's forward pass (pretraining and online training share it): with probability
+    ``control_batch_fraction`` a control batch (single frames, front view visible, other views hidden -- the
+    setting ``encode_front`` is used in; no draw at 0, so literal-paper runs keep their RNG stream), else the
+    configured view&tube mask. images (B, T, V, H, W, 3) uint8, rewards (B, T), rng a numpy Generator ->
+    (``forward``'s dict, whether it was a control batch)."""
+    cfg = model.cfg
+    control = model.views > 1 and cfg.control_batch_fraction > 0 and rng.random() < cfg.control_batch_fraction
+    if control:
+        images, rewards, keep = control_setting(images, rewards, model.views, model.tokens)
+        return model(images, rewards, keep=keep), True
+    return model(images, rewards, generator=generator), False
+
+
+FRONT_ENCODER_MODULES = ("stem", "enc_view", "enc_frame", "encoder")  # what encode_front reads (enc_pos is fixed)
+
+
+def front_encoder_state(model: KMVMAE) -> dict[str, torch.Tensor]:
+    """The weights ``encode_front`` depends on (copies): the policy bundle's ``mae.*`` under agent.mae_online."""
+    return {k: v.detach().clone() for k, v in model.state_dict().items()
+            if k.split(".", 1)[0] in FRONT_ENCODER_MODULES}

@@ -32,8 +32,7 @@ from robohorizon_nodes.data.atomic import atomic_torch_save
 from robohorizon_nodes.sense.config import SenseConfig
 from robohorizon_nodes.sense.key_horizon_batch import KeyHorizonSampler
 from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
-from robohorizon_nodes.sense.kmv_mae import KMVMAE
-from robohorizon_nodes.sense.masking import control_setting
+from robohorizon_nodes.sense.kmv_mae import KMVMAE, training_loss
 
 CHECKPOINT = "checkpoint.pt"
 
@@ -107,15 +106,7 @@ class KMVMAEPretrainer:
             group["lr"] = lr
         self.model.train()
         images, rewards = torch.from_numpy(batch.images), torch.from_numpy(batch.rewards)
-        # A control batch (cfg.control_batch_fraction; no draw at 0, so literal-paper runs keep their RNG stream):
-        # single frames, front view visible, other views hidden -- the setting encode_front is used in.
-        control = (self.model.views > 1 and self.cfg.control_batch_fraction > 0
-                   and self.rng.random() < self.cfg.control_batch_fraction)
-        if control:
-            images, rewards, keep = control_setting(images, rewards, self.model.views, self.model.tokens)
-            out = self.model(images, rewards, keep=keep)
-        else:
-            out = self.model(images, rewards, generator=self.mask_generator)
+        out, control = training_loss(self.model, images, rewards, self.rng, self.mask_generator)
         self.optimiser.zero_grad(set_to_none=True)
         out["loss"].backward()
         grad_norm = torch.nn.utils.clip_grad_norm_(self.model.parameters(), self.cfg.grad_clip)

@@ -17,14 +17,15 @@ from typing import Callable
 
 import numpy as np
 
-from robohorizon_nodes.data.episode import Episode, EpisodeBuilder
+from robohorizon_nodes.data.episode import Episode, EpisodeBuilder, proprio_vector
 from robohorizon_nodes.sim.env import RoboHorizonEnv, add_observation
 from robohorizon_nodes.sim.scene import ACTION_DIM
 
 
 class Collector:
     """Steps one :class:`RoboHorizonEnv` with ``policy`` (CONTRACT.md's Policy: ``reset()``, ``act(feat,
-    explore)`` in sim units) on features ``encoder(front (1, H, W, 3) uint8) -> (1, N, D)``."""
+    explore)`` in sim units) on features ``encoder(front (1, H, W, 3) uint8) -> (1, N, D)``; a policy whose
+    ``uses_proprio`` is true also gets ``proprio=`` the observation's joint positions and finger gap."""
 
     def __init__(self, env: RoboHorizonEnv, encoder: Callable[[np.ndarray], np.ndarray], policy,
                  reward_fn: Callable[[Episode], Episode] | None = None, max_steps: int = 0):
@@ -61,11 +62,17 @@ class Collector:
         self._feat = self.encoder(obs["front"][None])[0]
         self._feats = [self._feat]
 
+    def _policy_inputs(self) -> dict:
+        if not getattr(self.policy, "uses_proprio", False):
+            return {}
+        o = self.env.last_observation
+        return {"proprio": proprio_vector(o.joint_pos, o.gripper_opening_m)}
+
     def step(self) -> Episode | None:
         """One control step; the finished Episode (rewards from ``reward_fn``) when this step ended it."""
         if self._builder is None:
             raise RuntimeError("Collector.step() before start()")
-        action = np.asarray(self.policy.act(self._feat, explore=self._explore), np.float32)
+        action = np.asarray(self.policy.act(self._feat, explore=self._explore, **self._policy_inputs()), np.float32)
         if action.shape != (ACTION_DIM,):
             raise ValueError(f"policy.act returned shape {action.shape}, expected ({ACTION_DIM},)")
         self._builder.set_last_action(action)

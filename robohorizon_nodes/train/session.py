@@ -1,7 +1,8 @@
 """Wiring of one training run: the agent (world model or BC alone), the replay, demos and the run's inputs.
 
-    learner, policy = build_agent("dreamer", train_cfg, feat_shape=(16, 128), max_delta_m=0.02)
-    replay = open_replay(run_dir / "replay", train_cfg, encoder, max_delta_m)
+    learner, policy = build_agent("dreamer", train_cfg, feat_shape=(16, 128), max_delta_m=0.02, mae=encoder.model)
+    replay = open_replay(run_dir / "replay", train_cfg, encoder, max_delta_m, **replay_serving("dreamer", train_cfg))
+    collector_encoder = policy.front_encoder or encoder      # agent.mae_online: the policy's (current) encoder
     fill_demo_pool(replay, demos_dir, task, program, recognize_cfg)   # labelled by the gated program; idempotent
 """
 
@@ -16,15 +17,24 @@ from robohorizon_nodes.train.config import TrainConfig
 AGENTS = ("dreamer", "bc")
 
 
-def build_agent(kind: str, cfg: TrainConfig, feat_shape: tuple[int, int], max_delta_m: float):
-    """(learner, policy) with CONTRACT.md's interface; the policy has random weights until ``load_weights``."""
+def build_agent(kind: str, cfg: TrainConfig, feat_shape: tuple[int, int], max_delta_m: float, mae=None):
+    """(learner, policy) with CONTRACT.md's interface; the policy has random weights until ``load_weights``.
+
+    mae: the pretrained KMVMAE; with agent.mae_online the learner trains a copy of it and the policy holds the
+    encoder of every exported version (``policy.front_encoder``); otherwise it is not used."""
     if kind == "dreamer":
+        import copy  # noqa: PLC0415
+
         from robohorizon_nodes.act.learner import Learner  # noqa: PLC0415
         from robohorizon_nodes.act.policy import Policy  # noqa: PLC0415
 
         agent_cfg = load_section("agent", preset=cfg.agent_preset)
-        return (Learner(agent_cfg, feat_shape, cfg.seed),
-                Policy(agent_cfg, feat_shape, max_delta_m, seed=cfg.seed + 1))
+        if agent_cfg.mae_online and mae is None:
+            raise ValueError(f"agent preset {cfg.agent_preset!r} sets mae_online: build_agent needs the KMV-MAE")
+        online = mae if agent_cfg.mae_online else None
+        return (Learner(agent_cfg, feat_shape, cfg.seed, mae=copy.deepcopy(online)),
+                Policy(agent_cfg, feat_shape, max_delta_m, seed=cfg.seed + 1,
+                       mae_cfg=online.cfg if online is not None else None))
     if kind == "bc":
         from robohorizon_nodes.act.bc_agent import BCConfig, BCLearner, BCPolicy  # noqa: PLC0415
 
@@ -42,13 +52,30 @@ def batch_shape(kind: str, cfg: TrainConfig) -> tuple[int, int] | None:
     return agent_cfg.batch_size, agent_cfg.seq_len
 
 
-def open_replay(root: str | os.PathLike, cfg: TrainConfig, encoder, max_delta_m: float):
+def replay_serving(kind: str, cfg: TrainConfig) -> dict[str, bool]:
+    """What the agent's batches must carry besides the cached features: {serve_frames, serve_proprio}."""
+    if kind != "dreamer":
+        return {"serve_frames": False, "serve_proprio": False}
+    agent_cfg = load_section("agent", preset=cfg.agent_preset)
+    return {"serve_frames": agent_cfg.mae_online, "serve_proprio": agent_cfg.proprio}
+
+
+def open_replay(root: str | os.PathLike, cfg: TrainConfig, encoder, max_delta_m: float, serve_frames: bool = False,
+                serve_proprio: bool = False):
+    """serve_frames / serve_proprio: see ``replay_serving``. With serve_frames the replay must store every view the
+    MAE trains on (its multi-view batch comes from the replay): ValueError naming ``replay.stored_views`` if not."""
+    from robohorizon_nodes.data.episode import VIEW_NAMES  # noqa: PLC0415
     from robohorizon_nodes.data.replay import Replay  # noqa: PLC0415
     from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter  # noqa: PLC0415
 
     replay_cfg = load_section("replay", preset=cfg.replay_preset, overrides={"resolution": encoder.resolution})
+    views_needed = VIEW_NAMES if encoder.model.views == len(VIEW_NAMES) else VIEW_NAMES[:1]
+    if serve_frames and tuple(replay_cfg.stored_views[:len(views_needed)]) != views_needed:
+        raise ValueError(f"replay.stored_views {list(replay_cfg.stored_views)} (preset {cfg.replay_preset!r}): "
+                         f"agent.mae_online trains the KMV-MAE on the replay's frames and needs {list(views_needed)}")
     segmenter = KeyHorizonSegmenter.from_config(load_section("sense"))
-    return Replay(Path(root), replay_cfg, encoder, segmenter, max_delta_m, seed=cfg.seed)
+    return Replay(Path(root), replay_cfg, encoder, segmenter, max_delta_m, seed=cfg.seed, serve_frames=serve_frames,
+                  serve_proprio=serve_proprio)
 
 
 def fill_demo_pool(replay, demos_dir: str | os.PathLike, task: str, program=None, recognize_cfg=None,
