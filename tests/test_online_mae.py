@@ -1,0 +1,177 @@
+"""agent.mae_online (MV-MWM keeps training its MAE during RL): the learner steps the KMV-MAE on the batch's frames,
+encodes the front view with it without the world model's gradient, checkpoints it, and exports its encoder."""
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+from robohorizon_nodes.act.learner import Learner
+from robohorizon_nodes.act.policy import Policy
+from robohorizon_nodes.config import ConfigError, load_section
+from robohorizon_nodes.sense.kmv_mae import KMVMAE
+from robohorizon_nodes.sense.online_mae import batch_clips
+from tests.agent_batches import FEAT_SHAPE, make_batch, tiny_config
+
+torch.set_num_threads(1)
+RES = 32  # 2 x 2 tokens per view: FEAT_SHAPE's 4 tokens of width 8
+LOSSES = ("wm_loss", "feat_loss", "reward_loss", "kl", "actor_loss", "critic_loss", "bc_loss", "mae_loss")
+
+
+def tiny_mae(seed: int = 0) -> KMVMAE:
+    torch.manual_seed(seed)
+    cfg = load_section("sense", preset="cpu", overrides=dict(
+        resolution=RES, stem_channels=(4, 4, 8, 8), width=FEAT_SHAPE[1], decoder_width=16, encoder_depth=1,
+        decoder_depth=1, heads=2, frames=3))
+    return KMVMAE(cfg)
+
+
+def online_config(**overrides):
+    return tiny_config(mae_online=True, mae_lr=1e-3, mae_batch_size=8, **overrides)
+
+
+def frames_batch(seed: int = 0, **kw) -> dict:
+    """make_batch's layout with uint8 ``front`` / ``frames`` (smooth per-sequence colour ramps) instead of feat."""
+    batch = make_batch(seed=seed, **kw)
+    b, t = batch["reward"].shape
+    rng = np.random.default_rng(seed)
+    ramp = np.linspace(0, 1, RES, dtype=np.float32)
+    base = rng.uniform(40, 200, size=(b, 1, 4, 1, 1, 3)).astype(np.float32)
+    step = np.arange(t, dtype=np.float32)[None, :, None, None, None, None]
+    frames = base + 40 * ramp[None, None, None, :, None, None] * np.cos(0.3 * step + base / 50) \
+        + 30 * ramp[None, None, None, None, :, None]
+    batch["frames"] = np.clip(frames, 0, 255).astype(np.uint8)
+    batch["front"] = batch["frames"][:, :, 0].copy()
+    del batch["feat"]
+    return batch
+
+
+def _mae_params(learner) -> list[torch.Tensor]:
+    return [p.detach().clone() for p in learner.online_mae.model.parameters()]
+
+
+def test_an_online_update_changes_the_mae_and_lowers_its_loss_on_a_fixed_batch():
+    learner = Learner(online_config(), FEAT_SHAPE, seed=0, mae=tiny_mae())
+    batch = frames_batch()
+    # a fixed evaluation: the same clips and the same mask before and after
+    images, rewards = batch_clips(batch["frames"], batch["reward"], batch["horizon_id"], batch["is_first"], 16, 3,
+                                  False, np.random.default_rng(5))
+    images, rewards = torch.from_numpy(images), torch.from_numpy(rewards)
+    model = learner.online_mae.model
+    keep = model.masker(16, 3, 4, model.tokens, generator=torch.Generator().manual_seed(1))
+
+    def eval_loss():
+        with torch.no_grad():
+            return float(model(images, rewards, keep=keep)["loss"])
+
+    before_params, before_loss = _mae_params(learner), eval_loss()
+    metrics = learner.update(batch)
+    assert metrics["mae_updates"] == 1 and np.isfinite(metrics["mae_loss"])
+    assert any(not torch.equal(a, b) for a, b in zip(before_params, _mae_params(learner)))
+    for _ in range(19):
+        learner.update(batch)
+    assert eval_loss() < 0.9 * before_loss, (before_loss, eval_loss())   # measured 0.38 (seeds 0-3: 0.13-0.83)
+
+
+def test_the_world_model_gradient_never_reaches_the_mae(monkeypatch):
+    """MV-MWM stops the world model's gradient into its features: with the MAE's own step patched out, an update
+    leaves every MAE parameter without a gradient and unchanged."""
+    learner = Learner(online_config(), FEAT_SHAPE, seed=0, mae=tiny_mae())
+    monkeypatch.setattr(learner.online_mae, "update", lambda *a: {})
+    before = _mae_params(learner)
+    metrics = learner.update(frames_batch())
+    assert metrics["skipped_updates"] == 0
+    assert all(p.grad is None for p in learner.online_mae.model.parameters())
+    assert all(torch.equal(a, b) for a, b in zip(before, _mae_params(learner)))
+
+
+def test_online_checkpoint_resume_is_bit_identical(tmp_path):
+    cfg = online_config(slow_target_every=3)
+    batches = [frames_batch(seed=i) for i in range(5)]
+    learner = Learner(cfg, FEAT_SHAPE, seed=0, mae=tiny_mae())
+    for batch in batches[:2]:
+        learner.update(batch)
+    learner.save(tmp_path / "ckpt.pt")
+    expected = [[learner.update(b)[k] for k in LOSSES] for b in batches[2:]]
+    expected_mae = _mae_params(learner)
+    resumed = Learner.load(tmp_path / "ckpt.pt")
+    assert resumed.online_mae.updates == 2
+    assert [[resumed.update(b)[k] for k in LOSSES] for b in batches[2:]] == expected
+    assert all(torch.equal(a, b) for a, b in zip(expected_mae, _mae_params(resumed)))
+
+
+def test_the_exported_policy_encodes_with_the_updated_mae():
+    pretrained = tiny_mae()
+    learner = Learner(online_config(), FEAT_SHAPE, seed=0, mae=copy.deepcopy(pretrained))
+    for i in range(3):
+        learner.update(frames_batch(seed=i))
+    bundle = learner.export_policy()
+    policy = Policy(learner.cfg, FEAT_SHAPE, max_delta_m=0.02, mae_cfg=bundle["mae_config"] and pretrained.cfg)
+    policy.load_weights(bundle)
+    front = frames_batch(seed=9)["front"][0]                                   # (T, H, W, 3)
+    expected = learner.online_mae.encode_front(front[None])[0].numpy()
+    np.testing.assert_array_equal(policy.front_encoder(front), expected)
+    with torch.no_grad():
+        stale = pretrained.encode_front(torch.from_numpy(front)).numpy()
+    assert np.abs(policy.front_encoder(front) - stale).max() > 1e-4          # not the pretrained weights
+    assert not any(k.startswith("mae.decoder") for k in torch.load(
+        __import__("io").BytesIO(bundle["weights"]), weights_only=True))      # the encoder only
+    action = policy.act(policy.front_encoder(front[:1])[0], explore=False)
+    assert action.shape == (4,) and np.isfinite(action).all()
+
+
+def test_with_mae_online_off_the_mae_is_never_trained_and_not_exported():
+    from robohorizon_nodes.train import session
+
+    mae = tiny_mae()
+    before = [p.detach().clone() for p in mae.parameters()]
+    train_cfg = load_section("train", preset="tiny")
+    learner, policy = session.build_agent("dreamer", train_cfg, FEAT_SHAPE, 0.02, mae=mae)
+    assert learner.online_mae is None and policy.front_encoder is None
+    for i in range(3):
+        learner.update(make_batch(seed=i))
+    assert all(torch.equal(a, b) for a, b in zip(before, mae.parameters()))
+    assert not any(k.startswith("mae.") for k in learner.policy_state_dict())
+    assert "mae_config" not in learner.export_policy()
+
+
+def test_online_needs_the_mae_and_frames_and_off_refuses_one():
+    with pytest.raises(ValueError, match="mae_online"):
+        Learner(online_config(), FEAT_SHAPE, seed=0)
+    with pytest.raises(ValueError, match="mae_online is false"):
+        Learner(tiny_config(), FEAT_SHAPE, seed=0, mae=tiny_mae())
+    learner = Learner(online_config(), FEAT_SHAPE, seed=0, mae=tiny_mae())
+    with pytest.raises(ValueError, match="'front'"):
+        learner.update(make_batch())                    # a cached-feature batch
+    with pytest.raises(ValueError, match="mae_cfg"):
+        Policy(online_config(), FEAT_SHAPE, 0.02)
+
+
+def test_batch_clips_stay_inside_one_key_horizon_of_one_episode():
+    b, t = 3, 12
+    horizon_id = np.repeat(np.arange(4), 3)[None].repeat(b, 0)        # horizons of 3 steps: 0 0 0 1 1 1 ...
+    is_first = np.zeros((b, t), bool)
+    is_first[:, 0] = is_first[:, 7] = True                            # a second episode from step 7
+    step_index = np.broadcast_to(np.arange(t, dtype=np.float32)[None], (b, t))
+    frames = np.broadcast_to(np.arange(t, dtype=np.uint8)[None, :, None, None, None, None], (b, t, 1, 2, 2, 3))
+    images, rewards = batch_clips(frames, step_index, horizon_id, is_first, 200, 3, False, np.random.default_rng(0))
+    steps = images[:, :, 0, 0, 0, 0].astype(int)
+    np.testing.assert_array_equal(steps, rewards.astype(int))
+    for clip in steps:
+        assert (np.diff(clip) >= 0).all()
+        episode = clip >= 7
+        assert episode.all() or not episode.any(), clip                 # never across is_first
+        # within one horizon, plus the keyframe that closes it
+        assert clip[-1] - clip[0] <= 3
+    assert {tuple(c) for c in steps} >= {(0, 1, 3), (3, 4, 6)}        # the closing keyframe is included
+
+
+def test_the_graph_refuses_the_paper_preset_because_of_mae_online():
+    from robohorizon_nodes.graph.run_record import check_graph_agent, resolve_sections
+
+    with pytest.raises(ConfigError, match="agent.mae_online"):
+        resolve_sections("paper")
+    resolve_sections("cpu")                                             # cached features: runs
+    with pytest.raises(ConfigError, match="agent.proprio"):
+        check_graph_agent(tiny_config(proprio=True), "test")
