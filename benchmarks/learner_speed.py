@@ -7,7 +7,13 @@ of 30 steps (so every update imagines the full 15), a quarter of the sequences d
 Run:  python benchmarks/learner_speed.py                    # the whole grid (12 cells)
       python benchmarks/learner_speed.py --deter 256        # one deter, every threads x precision
       python benchmarks/learner_speed.py --deter 256 --threads 2 --precision fp32   # one cell, prints its JSON
+      python benchmarks/learner_speed.py --deter 256 --threads 1 --precision fp32 --compile   # agent.compile
+      python benchmarks/learner_speed.py --deter 256 --threads 1 --precision fp32 --mae-online   # agent.mae_online
 Last line: JSON {grid: [...], deter256_updates_per_s, deter256_peak_rss_mb} (best 2-thread deter-256 cell).
+--compile: the warm-up update includes compilation (its time is the cell's ``first_update_s``). --mae-online: the
+batch is uint8 frames (front + 4 views at the cpu KMV-MAE's 64 px) instead of features, and every update first
+steps a randomly initialised cpu-preset KMV-MAE on ``mae_batch_size`` key-horizon clips of it, then encodes the
+16 x 50 front frames with it (timing only: the images are noise).
 """
 
 from __future__ import annotations
@@ -35,8 +41,20 @@ def synthetic_batch(batch: int, steps: int, tokens: int, dim: int, seed: int = 0
             "steps_to_horizon_end": (30 - np.arange(steps) % 30)[None].repeat(batch, 0).astype(np.int32)}
 
 
+def frames_batch(data: dict, resolution: int, seed: int = 0) -> dict:
+    """``synthetic_batch`` with uint8 front / 4-view frames and horizon ids (key-horizons of 30 steps), no feat."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    b, t = data["reward"].shape
+    frames = rng.integers(0, 256, size=(b, t, 4, resolution, resolution, 3), dtype=np.uint8)
+    out = {k: v for k, v in data.items() if k != "feat"}
+    return out | {"frames": frames, "front": frames[:, :, 0].copy(),
+                  "horizon_id": (np.arange(t) // 30)[None].repeat(b, 0).astype(np.int32)}
+
+
 def measure(deter: int, threads: int, precision: str, updates: int, batch: int, steps: int, encoder: str,
-            stride: int | None) -> dict:
+            stride: int | None, compile_: bool = False, mae_online: bool = False) -> dict:
     import torch
 
     from robohorizon_nodes.act.learner import Learner
@@ -45,17 +63,28 @@ def measure(deter: int, threads: int, precision: str, updates: int, batch: int, 
     torch.set_num_threads(threads)
     cfg = load_section("agent", preset="cpu", overrides={"deter": deter, "hidden": deter, "precision": precision,
                                                          "batch_size": batch, "seq_len": steps, "horizon_cap": 15,
-                                                         "encoder": encoder,
+                                                         "encoder": encoder, "compile": compile_,
+                                                         "mae_online": mae_online,
                                                          **({} if stride is None else {"imag_start_stride": stride})})
-    learner = Learner(cfg, (16, 128), seed=0)
+    mae = None
     data = synthetic_batch(batch, steps, 16, 128)
-    learner.update(data)  # warm-up: allocator, kernels
+    if mae_online:
+        from robohorizon_nodes.sense.kmv_mae import KMVMAE
+
+        torch.manual_seed(0)
+        mae = KMVMAE(load_section("sense", preset="cpu"))     # 16 tokens x 128, 64 px: the cached cells' features
+        data = frames_batch(data, mae.cfg.resolution)
+    learner = Learner(cfg, (16, 128), seed=0, mae=mae)
+    t_first = time.perf_counter()
+    learner.update(data)  # warm-up: allocator, kernels (and the compilation with --compile)
+    first_update_s = time.perf_counter() - t_first
     t0 = time.perf_counter()
     for _ in range(updates):
         metrics = learner.update(data)
     dt = time.perf_counter() - t0
     return {"deter": deter, "threads": threads, "precision": precision, "encoder": encoder, "batch": batch,
-            "imag_start_stride": cfg.imag_start_stride,
+            "imag_start_stride": cfg.imag_start_stride, "compile": compile_, "mae_online": mae_online,
+            "mae_batch_size": cfg.mae_batch_size if mae_online else 0, "first_update_s": round(first_update_s, 2),
             "seq_len": steps, "updates_per_s": round(updates / dt, 3), "s_per_update": round(dt / updates, 3),
             "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
             "wm_loss": round(metrics["wm_loss"], 3), "skipped": metrics["skipped_updates"]}
@@ -71,11 +100,14 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=16)
     ap.add_argument("--seq-len", type=int, default=50)
     ap.add_argument("--stride", type=int, default=None, help="imag_start_stride (default: the cpu preset's)")
+    ap.add_argument("--compile", action="store_true", help="agent.compile: torch.compile the learner's losses")
+    ap.add_argument("--mae-online", action="store_true",
+                    help="agent.mae_online: frames batch, one KMV-MAE step + re-encoding per update")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
         print(json.dumps(measure(args.deter[0], args.threads[0], args.precision[0], args.updates, args.batch,
-                                 args.seq_len, args.encoder, args.stride)))
+                                 args.seq_len, args.encoder, args.stride, args.compile, args.mae_online)))
         return
     grid = []
     for deter in args.deter:
@@ -85,6 +117,7 @@ def main() -> None:
                        "--precision", precision, "--encoder", args.encoder, "--updates", str(args.updates),
                        "--batch", str(args.batch), "--seq-len", str(args.seq_len)]
                 cmd += [] if args.stride is None else ["--stride", str(args.stride)]
+                cmd += (["--compile"] if args.compile else []) + (["--mae-online"] if args.mae_online else [])
                 out = subprocess.run(cmd, capture_output=True, text=True, env=os.environ.copy())
                 if out.returncode:
                     raise SystemExit(f"cell deter {deter} threads {threads} {precision} failed:\n{out.stderr}")
@@ -92,7 +125,8 @@ def main() -> None:
                 grid.append(cell)
                 print(f"deter {deter:5d}  threads {threads}  {precision}  {cell['updates_per_s']:6.3f} updates/s  "
                       f"peak RSS {cell['peak_rss_mb']:7.1f} MB  (batch {args.batch} x {args.seq_len}, {args.encoder}, "
-                      f"stride {cell['imag_start_stride']})",
+                      f"stride {cell['imag_start_stride']}{', compiled' if args.compile else ''}"
+                      f"{', MAE online' if args.mae_online else ''}; first update {cell['first_update_s']} s)",
                       flush=True)
     best = [c for c in grid if c["deter"] == 256 and c["threads"] == 2] or [c for c in grid if c["deter"] == 256]
     top = max(best, key=lambda c: c["updates_per_s"]) if best else None

@@ -137,12 +137,30 @@ class Learner:
         if not torch.isfinite(loss):
             return False
         loss.backward()
+        return self._clip_and_step(opt, params)
+
+    def _clip_and_step(self, opt: torch.optim.Optimizer, params) -> bool:
         norm = torch.nn.utils.clip_grad_norm_(params, self.cfg.grad_clip)
         if not torch.isfinite(norm):
             opt.zero_grad(set_to_none=True)
             return False
         opt.step()
         return True
+
+    def _actor_critic_step(self, actor_loss: torch.Tensor, critic_loss: torch.Tensor) -> bool:
+        """The actor's step, then the critic's (none after a failed actor step). Compiled, both losses come out of
+        one graph whose backward runs once (inductor donates its buffers), so one backward of their sum: the
+        gradients are the same, as the critic reads detached features and returns and the actor's return reads
+        only the slow target critic."""
+        actor_params, critic_params = self.behavior.actor.parameters(), self.behavior.critic.parameters()
+        if self._compiled is None:
+            return (self._step(self.actor_opt, actor_loss, actor_params)
+                    and self._step(self.critic_opt, critic_loss, critic_params))
+        self.actor_opt.zero_grad(set_to_none=True)
+        self.critic_opt.zero_grad(set_to_none=True)
+        (actor_loss + critic_loss).backward()
+        return self._clip_and_step(self.actor_opt, actor_params) and self._clip_and_step(self.critic_opt,
+                                                                                         critic_params)
 
     def update(self, batch: dict[str, np.ndarray]) -> dict[str, float]:
         """One world-model + actor + critic update from a replay batch (CONTRACT.md keys) -> metrics
@@ -185,8 +203,7 @@ class Learner:
                 self.behavior.reward_magnitude.copy_(magnitude)
                 skipped = True
             else:
-                ok = self._step(self.actor_opt, total_actor, self.behavior.actor.parameters())
-                ok = ok and self._step(self.critic_opt, critic_loss, self.behavior.critic.parameters())
+                ok = self._actor_critic_step(total_actor, critic_loss)
                 skipped = not ok
             metrics.update(ac_metrics, actor_loss=actor_loss, critic_loss=critic_loss, bc_loss=demo_loss,
                            bc_transitions=demo_count)

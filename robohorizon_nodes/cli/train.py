@@ -22,7 +22,9 @@ Phases:
   0. inputs (both modes): demos from --demos (else `num_demos` scripted-expert demos into DIR/demos); the frozen KMV-MAE from
      --mae (else `pretrain` runs first into DIR/kmv_mae); the gated reward program (the offline plan compiler,
      gated on the demos; kept in DIR/reward_program.py); the demos, labelled by it, into the replay's demo pool
-     (DIR/replay: features of the front view and its augmented copies cached once per frame).
+     (DIR/replay: features of the front view and its augmented copies cached once per frame; with agent.mae_online,
+     the paper preset's, the replay serves the stored frames instead and the learner keeps training the KMV-MAE --
+     in-process only, the graph refuses it).
   1. demo-only pretraining: `pretrain_updates` agent updates on demo batches (MV-MWM: 1,000; cpu preset: fewer).
   2. RL: env steps with exploration, one agent update per `train_ratio` env steps (MV-MWM: 16); online episodes
      go into the replay's online pool; an evaluation every `eval_every` env steps (`eval_episodes` episodes).
