@@ -175,3 +175,46 @@ def test_the_graph_refuses_the_paper_preset_because_of_mae_online():
     resolve_sections("cpu")                                             # cached features: runs
     with pytest.raises(ConfigError, match="agent.proprio"):
         check_graph_agent(tiny_config(proprio=True), "test")
+
+
+def test_the_one_process_loop_acts_with_the_encoder_the_learner_trains(tmp_path):
+    """TrainLoop with a real env (16 px): online episodes enter a frames replay, updates step the MAE, and the
+    collector encodes with the policy's copy of the updated encoder (synced every update)."""
+    from robohorizon_nodes.data.replay import Replay
+    from robohorizon_nodes.sense.front_encoder import FrontEncoder
+    from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
+    from robohorizon_nodes.sim.env import RoboHorizonEnv
+    from robohorizon_nodes.train.collect import Collector
+    from robohorizon_nodes.train.loop import TrainLoop
+    from robohorizon_nodes.train.metrics import MetricsLog
+
+    torch.manual_seed(0)
+    mae = KMVMAE(load_section("sense", preset="cpu", overrides=dict(
+        resolution=16, stem_channels=(4, 4, 8, 8), width=8, decoder_width=16, encoder_depth=1, decoder_depth=1,
+        heads=2, frames=3)))
+    cfg = online_config(batch_size=2, seq_len=6)
+    learner = Learner(cfg, (1, 8), seed=0, mae=copy.deepcopy(mae))
+    policy = Policy(cfg, (1, 8), max_delta_m=0.02, mae_cfg=mae.cfg)
+    replay_cfg = load_section("replay", preset="paper", overrides={"resolution": 16, "verify_on_open": False})
+    replay = Replay(tmp_path / "replay", replay_cfg, FrontEncoder(copy.deepcopy(mae)), KeyHorizonSegmenter(), 0.02,
+                    serve_frames=True)
+    env = RoboHorizonEnv("phone_on_base", load_section("sim", preset="cpu", overrides={"resolution": 16}))
+    metrics = MetricsLog(tmp_path)
+    try:
+        collector = Collector(env, policy.front_encoder, policy, max_steps=6)
+        loop = TrainLoop(load_section("train", preset="tiny"), tmp_path, collector, learner, policy, replay, metrics,
+                         printer=lambda s: None, batch_shape=(2, 6))
+        loop.sync_policy()
+        while loop.state.episodes < 2:
+            loop.env_step()
+        for _ in range(2):
+            out = loop.update(demo_only=False)
+        assert out["mae_updates"] == 2
+        frame = replay.sample(clean=True, batch_size=1, seq_len=1)["front"][0]
+        np.testing.assert_array_equal(collector.encoder(frame), learner.online_mae.encode_front(frame[None])[0])
+        with torch.no_grad():
+            stale = mae.encode_front(torch.from_numpy(frame)).numpy()
+        assert np.abs(collector.encoder(frame) - stale).max() > 1e-5
+    finally:
+        metrics.close()
+        env.close()
