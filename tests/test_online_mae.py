@@ -28,7 +28,7 @@ def tiny_mae(seed: int = 0) -> KMVMAE:
 
 
 def online_config(**overrides):
-    return tiny_config(mae_online=True, mae_lr=1e-3, mae_batch_size=8, **overrides)
+    return tiny_config(**{"mae_online": True, "mae_lr": 1e-3, "mae_batch_size": 8, **overrides})
 
 
 def frames_batch(seed: int = 0, **kw) -> dict:
