@@ -218,3 +218,18 @@ def test_the_one_process_loop_acts_with_the_encoder_the_learner_trains(tmp_path)
     finally:
         metrics.close()
         env.close()
+
+
+def test_robohorizon_train_in_graph_mode_refuses_the_paper_preset_before_any_work(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parent.parent
+    out = subprocess.run([sys.executable, "-m", "robohorizon_nodes.cli.main", "train", "--task", "phone_on_base",
+                          "--preset", "paper", "--out", str(tmp_path / "run")], capture_output=True, text=True,
+                         timeout=120, cwd=repo, env=dict(os.environ, PYTHONPATH=str(repo)))
+    assert out.returncode == 2, out.stderr
+    assert "agent.mae_online" in out.stderr and "--in-process" in out.stderr
+    assert not (tmp_path / "run" / "demos").exists()                   # refused before generating demos
