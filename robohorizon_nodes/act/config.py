@@ -93,8 +93,9 @@ class AgentConfig:
 
     # --- compute ---
     precision: str = "fp32"  # fp32 | bf16 (CPU autocast; FINDINGS: 1.3-1.9x faster, accuracy not yet checked)
-    # torch.compile the world-model loss and the imagination/actor-critic losses (FINDINGS: 1.07-1.7x at deter
-    # 200-512 on this CPU, first compile minutes). Opt-in; a compile failure raises, it never falls back to eager.
+    # torch.compile the world-model loss and the imagination/actor-critic losses (FINDINGS: 1.07-1.7x on the RSSM
+    # loss at deter 200-512; our whole cpu update at deter 256: no gain beyond noise, first compile ~19 min under
+    # load, docs/plan.md). Opt-in; a compile failure raises, it never falls back to eager.
     compile: bool = False
 
     def validate(self) -> None:

@@ -21,6 +21,8 @@ A non-finite loss or gradient norm skips the step (counted in ``skipped``), as t
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import torch
 
@@ -119,8 +121,6 @@ class OnlineMAE:
 
     # ---- checkpoints --------------------------------------------------------------------------------------------
     def state_dict(self) -> dict:
-        import dataclasses  # noqa: PLC0415
-
         return {"sense_config": dataclasses.asdict(self.model.cfg), "model": self.model.state_dict(),
                 "optimiser": self.optimiser.state_dict(), "numpy_rng": self.rng.bit_generator.state,
                 "mask_rng": self.mask_generator.get_state(), "updates": self.updates, "skipped": self.skipped}
