@@ -31,7 +31,9 @@ Phases:
      --mae (else `pretrain` runs first into DIR/kmv_mae; DIR/tcn or DIR/pretrained for those agent configs); the
      gated reward program (the offline plan compiler -- or the agent config's reward_variant: its stepwise part,
      the hand-written or the sparse program -- gated on the demos; kept in DIR/reward_program.py); the demos, labelled by it, into the replay's demo pool
-     (DIR/replay: features of the front view and its augmented copies cached once per frame).
+     (DIR/replay: features of the front view and its augmented copies cached once per frame; with agent.mae_online,
+     the paper preset's, the replay serves the stored frames instead and the learner keeps training the KMV-MAE --
+     in-process only, the graph refuses it).
   1. demo-only pretraining: `pretrain_updates` agent updates on demo batches (MV-MWM: 1,000; cpu preset: fewer).
   2. RL: env steps with exploration, one agent update per `train_ratio` env steps (MV-MWM: 16); online episodes
      go into the replay's online pool; an evaluation every `eval_every` env steps (`eval_episodes` episodes).
@@ -185,6 +187,10 @@ def run(args: argparse.Namespace) -> int:
     mode = "in-process" if args.in_process else "graph"
     if mode == "graph" and args.agent != "dreamer":
         return _fail(f"--agent {args.agent}: the graph trains the dreamer agent only; add --in-process")
+    if mode == "graph":     # before the inputs phase: ConfigError naming the agent option (exit 2 in cli.main)
+        from robohorizon_nodes.graph.run_record import check_graph_agent  # noqa: PLC0415
+
+        check_graph_agent(load_section("agent", preset=cfg.agent_preset), f"--preset {args.preset} (graph mode)")
     if args.actors < 1:
         return _fail(f"--actors {args.actors}: must be >= 1")
     out = Path(args.out or f"runs/{args.task}/train_{args.agent}")
@@ -277,11 +283,16 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float
          f"reward program sha256 {program.sha256[:12]} ({out / 'reward_program.py'})")
     sim_cfg = load_section("sim", preset="cpu", overrides={"resolution": encoder.resolution})
     env = RoboHorizonEnv(args.task, sim_cfg)
-    replay = session.open_replay(out / "replay", cfg, encoder, sim_cfg.max_delta_m, variant.section_overrides("replay"))
-    session.fill_demo_pool(replay, demos, args.task, program, recognize_cfg, printer=_say)
     agent_overrides = variant.section_overrides("agent")
-    learner, policy = session.build_agent(args.agent, cfg, encoder.feat_shape, sim_cfg.max_delta_m, agent_overrides)
-    collector = Collector(env, encoder, policy, reward_fn=lambda ep: with_program_rewards(ep, program, recognize_cfg),
+    replay = session.open_replay(out / "replay", cfg, encoder, sim_cfg.max_delta_m, variant.section_overrides("replay"),
+                                 **session.replay_serving(args.agent, cfg, agent_overrides))
+    session.fill_demo_pool(replay, demos, args.task, program, recognize_cfg, printer=_say)
+    learner, policy = session.build_agent(args.agent, cfg, encoder.feat_shape, sim_cfg.max_delta_m, agent_overrides,
+                                          mae=getattr(encoder, "model", None))
+    # agent.mae_online: act on the encoder of the policy's current weights (the MAE the learner trains)
+    act_encoder = getattr(policy, "front_encoder", None) or encoder
+    collector = Collector(env, act_encoder, policy,
+                          reward_fn=lambda ep: with_program_rewards(ep, program, recognize_cfg),
                           max_steps=cfg.max_episode_steps)
     metrics = MetricsLog(out)
     loop = TrainLoop(cfg, out, collector, learner, policy, replay, metrics, agent=args.agent, printer=_say,
