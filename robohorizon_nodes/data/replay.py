@@ -102,7 +102,7 @@ class Replay:
                   "augmented_copies": cfg.augmented_copies, "shift_pad_px": cfg.shift_pad_px,
                   "brightness_delta": cfg.brightness_delta, "contrast_range": cfg.contrast_range,
                   "augment_seed": cfg.augment_seed}
-        self.storage = ReplayStorage(root, layout, verify=cfg.verify_on_open)
+        self.storage = ReplayStorage(root, layout, verify=cfg.verify_on_open, read_only=encoder is None)
         self._loaded: dict[int, dict[str, Any]] = {}
         self._lock = threading.Lock()  # guards _loaded and the storage's entries against a concurrent commit
         for entry in self.storage.entries:

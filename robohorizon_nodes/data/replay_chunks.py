@@ -19,6 +19,19 @@ An actor sends an episode as consecutive chunks (Episode slices, ``last_chunk`` 
    next open (complete staged episodes are committed by the constructor), or by a retried chunk.
 
 Hashes: a chunk's ``chunk_sha256`` covers its arrays, task, seed, names, description, meta, demo and last_chunk.
+
+Stale staged chunks: an episode whose last chunk never arrives (its actor was killed while spooling it, its spool
+dropped or the replay refused one of its chunks, its actor never came back) would stay staged forever. An actor
+sends its chunks strictly in spool order, one at a time, the next only after the previous was acknowledged or
+given up (ros/chunk_sender.py, graph/chunk_spool.py -- also after a restart, and episode ids never repeat:
+graph/durable_counter.py). So once an actor's episode n is committed, none of its episodes m < n can complete: their
+staged chunks are dropped at once, and a later chunk of one is refused naming the reason. An actor that never
+returns sends nothing newer; its unfinished episode is dropped after ``ReplayConfig.stale_staged_after_s`` seconds
+in which this process served and received no chunk of it (the clock starts at open: a replay that was down while
+an actor spooled gives the actor the whole window again to resend). Drops are durable and counted
+(``ReplayStorage.drop_staged``: manifest first, files after) and logged (``log``, default this module's logger).
+What is never dropped: an actor's newest episode while it is being sent, and a complete episode whose commit failed
+(``commit_errors``). The rule assumes one sender per ``actor_id`` (graph_spec gives each pair its own).
 """
 
 from __future__ import annotations
@@ -26,13 +39,16 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-from typing import Collection
+import logging
+import time
+from typing import Callable, Collection
 
 import numpy as np
 
 from robohorizon_nodes.data.episode import Episode
 from robohorizon_nodes.data.replay import Replay, episode_sha256
 
+_LOG = logging.getLogger(__name__)
 _EPISODE_FIELDS = ("task", "seed", "demo", "view_names", "state_names", "joint_dim", "description")
 
 
@@ -54,18 +70,39 @@ def episode_key(actor_id: str, episode_id: int) -> str:
     return json.dumps([str(actor_id), int(episode_id)])
 
 
+def actor_episode(ep_key: str) -> tuple[str, int] | None:
+    """(actor_id, episode_id) of an :func:`episode_key`; None for other keys (demos, whole-episode inserts)."""
+    try:
+        value = json.loads(ep_key)
+    except ValueError:
+        return None
+    if isinstance(value, list) and len(value) == 2 and isinstance(value[0], str) and isinstance(value[1], int):
+        return value[0], value[1]
+    return None
+
+
 def chunk_sha256(chunk: Episode, demo: bool, last_chunk: bool) -> str:
     extra = json.dumps([chunk.description, chunk.meta, bool(demo), bool(last_chunk)], sort_keys=True)
     return hashlib.sha256((episode_sha256(chunk) + extra).encode()).hexdigest()
 
 
 class ChunkedInserts:
-    """Chunk staging and episode assembly over ``replay`` (which owns the root); ``known_tasks`` None = any task."""
+    """Chunk staging and episode assembly over ``replay`` (which owns the root); ``known_tasks`` None = any task.
+    ``log`` gets one line per dropped stale episode; ``clock`` (seconds, monotonic) times staleness (tests)."""
 
-    def __init__(self, replay: Replay, known_tasks: Collection[str] | None = None):
+    def __init__(self, replay: Replay, known_tasks: Collection[str] | None = None,
+                 log: Callable[[str], None] | None = None, clock: Callable[[], float] = time.monotonic):
+        if replay.storage.read_only:
+            raise ValueError("ChunkedInserts: the replay was opened read-only (no encoder); it cannot take chunks")
         self.replay, self.storage = replay, replay.storage
         self.known_tasks = None if known_tasks is None else set(known_tasks)
+        self.stale_after_s = float(replay.cfg.stale_staged_after_s)
+        self._log, self._clock = log or _LOG.warning, clock
+        self._newest_committed: dict[str, int] = {}  # actor_id -> its highest committed episode id
+        for entry in self.storage.entries:
+            self._note_committed(entry["key"])
         self._staged: dict[str, dict[int, dict]] = {}  # episode key -> chunk index -> staged header
+        self._touched: dict[str, float] = {}  # episode key -> clock() when its last chunk came (or at open)
         for header in self.storage.staged_headers():
             self._staged.setdefault(header["episode_key"], {})[header["chunk_index"]] = header
         self.commit_errors: dict[str, str] = {}  # episode key -> why its commit on open failed
@@ -75,10 +112,18 @@ class ChunkedInserts:
                     self._commit(ep_key)
                 except ValueError as exc:
                     self.commit_errors[ep_key] = str(exc)
+        now = clock()
+        self._touched = {ep_key: now for ep_key in self._staged}
+        self.drop_stale(now)
 
     @property
     def staged_chunks(self) -> int:
         return sum(len(c) for c in self._staged.values())
+
+    @property
+    def dropped_chunks(self) -> int:
+        """Staged chunks dropped as stale over the replay's life (kept in its manifest)."""
+        return self.storage.staged_chunks_dropped
 
     def insert(self, chunk: Episode, *, actor_id: str, episode_id: int, chunk_index: int, last_chunk: bool,
                demo: bool) -> ChunkResult:
@@ -96,10 +141,14 @@ class ChunkedInserts:
                 raise ValueError(f"chunk {key}: episode {ep_key} is complete ({len(hashes)} chunks) and this chunk "
                                  "differs from the stored one")
             return ChunkResult("duplicate", f"chunk {key}: already in the replay (episode committed)")
+        stale = self.storage.dropped_reason(ep_key) or self._superseded(ep_key)
+        if stale:
+            raise ValueError(f"chunk {key}: episode {ep_key} can never complete and is not kept: {stale}")
         staged = self._staged.get(ep_key, {})
         if chunk_index in staged:
             if staged[chunk_index]["chunk_sha256"] != digest:
                 raise ValueError(f"chunk {key}: already staged with different content")
+            self._touched[ep_key] = self._clock()
             return self._commit_if_complete(ep_key, ChunkResult("duplicate", f"chunk {key}: already staged"))
         fields = {"task": chunk.task, "seed": int(chunk.seed), "demo": bool(demo), "view_names": list(chunk.view_names),
                   "state_names": list(chunk.state_names), "joint_dim": int(chunk.joint_pos.shape[1]),
@@ -110,7 +159,51 @@ class ChunkedInserts:
         feat = self.replay.encode(chunk, key)
         self.storage.stage(header, dict(chunk.arrays(), feat=feat))
         self._staged.setdefault(ep_key, {})[int(chunk_index)] = header
-        return self._commit_if_complete(ep_key, ChunkResult("staged", f"chunk {key}: staged ({len(chunk)} steps)"))
+        self._touched[ep_key] = self._clock()
+        result = self._commit_if_complete(ep_key, ChunkResult("staged", f"chunk {key}: staged ({len(chunk)} steps)"))
+        self.drop_stale()
+        return result
+
+    # ---- stale staged chunks (module docstring) --------------------------------------------------------------
+    def drop_stale(self, now: float | None = None) -> list[str]:
+        """Drop, durably, the staged chunks of every episode that can never complete; return their episode keys."""
+        now = self._clock() if now is None else now
+        dropped = []
+        for ep_key in list(self._staged):
+            reason = self._superseded(ep_key) or self._idle(ep_key, now)
+            if reason is None or ep_key in self.commit_errors:
+                continue
+            indices = sorted(self._staged[ep_key])
+            self.storage.drop_staged(ep_key, [self._staged[ep_key][i]["key"] for i in indices], reason)
+            del self._staged[ep_key]
+            self._touched.pop(ep_key, None)
+            dropped.append(ep_key)
+            self._log(f"replay: dropped {len(indices)} staged chunk(s) (indices {indices}) of episode {ep_key}: "
+                      f"{reason}")
+        return dropped
+
+    def _superseded(self, ep_key: str) -> str | None:
+        actor_ep = actor_episode(ep_key)
+        if actor_ep is None or actor_ep[0] not in self._newest_committed:
+            return None
+        actor, episode_id = actor_ep
+        newest = self._newest_committed[actor]
+        if episode_id >= newest:
+            return None
+        return (f"actor {actor!r} episode {newest} is committed, and an actor sends its episodes' chunks in order, "
+                f"so episode {episode_id} would have been complete before it")
+
+    def _idle(self, ep_key: str, now: float) -> str | None:
+        idle_s = now - self._touched.get(ep_key, now)
+        if self.stale_after_s <= 0 or idle_s <= self.stale_after_s:
+            return None
+        return f"no chunk of it for {idle_s:.0f} s of serving (stale_staged_after_s {self.stale_after_s:g})"
+
+    def _note_committed(self, ep_key: str) -> None:
+        actor_ep = actor_episode(ep_key)
+        if actor_ep is not None:
+            actor, episode_id = actor_ep
+            self._newest_committed[actor] = max(episode_id, self._newest_committed.get(actor, episode_id))
 
     # ---- checks --------------------------------------------------------------------------------------------
     def _check(self, chunk: Episode) -> None:
@@ -159,4 +252,6 @@ class ChunkedInserts:
                            feat=feat)
         self.storage.remove_staged([h["key"] for h in headers])
         del self._staged[ep_key]
+        self._touched.pop(ep_key, None)
+        self._note_committed(ep_key)
         return len(episode)

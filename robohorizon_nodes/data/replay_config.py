@@ -39,6 +39,12 @@ class ReplayConfig:
     # --- chunked inserts over the service (replay_node) ---
     max_message_bytes: int = 64 * 2**20  # our choice: a chunk in (~1,300 four-view 64 px steps) or a batch out
     #                       larger than 64 MB is refused; 32 MB over DDS took ~180 ms (FINDINGS.md), more stalls the node
+    # Staged chunks of an episode that can never complete (data/replay_chunks.py, "Stale staged chunks"): dropped
+    # at once when the same actor's newer episode is committed, and after this many seconds of this replay process
+    # receiving no chunk of that episode (0 = never by age). Our choice: an hour -- a live actor sends an episode's
+    # chunks back to back (its spool, in order) within seconds even through backoff; only an actor gone for an hour
+    # while the replay served loses its one unfinished episode.
+    stale_staged_after_s: float = 3600.0
     # --- samples-per-insert rate limiter (data/rate_limiter.py, Reverb's SampleToInsertRatio) ---
     # inserts count env steps committed to the replay, samples count sequences served
     samples_per_insert: float = 3.0  # MV-MWM: one update of 48 sequences every 16 env steps = 3 sequences per step
@@ -65,6 +71,8 @@ class ReplayConfig:
             raise ValueError(f"stored_views must include 'front' and name only {VIEW_NAMES}, got {self.stored_views}")
         if self.augmented_copies < 0 or self.shift_pad_px < 0 or self.encode_batch < 1:
             raise ValueError("augmented_copies and shift_pad_px must be >= 0, encode_batch >= 1")
+        if not self.stale_staged_after_s >= 0:
+            raise ValueError(f"stale_staged_after_s must be >= 0 (0 = never by age), got {self.stale_staged_after_s}")
         if self.max_message_bytes < 1:
             raise ValueError(f"max_message_bytes must be >= 1, got {self.max_message_bytes}")
         if not self.samples_per_insert > 0 or self.min_size_to_sample < 1:

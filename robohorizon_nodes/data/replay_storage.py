@@ -29,6 +29,16 @@ assembled episode's entry goes in with the one manifest replace of :meth:`Replay
 open, temp files (a torn write) and staged files whose episode the manifest already lists are removed; the rest
 survive.
 
+Stale staged chunks (an episode that can never complete: data/replay_chunks.py decides which): :meth:`drop_staged`
+first replaces the manifest with the episode key added to ``dropped_staged`` (the newest ``DROPPED_KEYS_KEPT``
+keys, each with the reason) and the counters ``staged_chunks_dropped`` / ``staged_episodes_dropped`` raised, then
+removes the files; a crash in between is finished on the next open (staged files of a listed dropped key are
+removed), so a drop, once decided, is durable and counted once.
+
+Read-only (``read_only=True``: a Replay opened without an encoder, for evaluation or inspection): the root must
+hold a manifest; nothing is created, removed or written (no ``staging/``, no clean-up of torn files, which are
+ignored), every writing method raises :class:`ReplayStorageError`. Works on a read-only copy of a replay.
+
 Test-only: ``ROBOHORIZON_TEST_PAUSE_AT=stage`` or ``=manifest`` (optionally ``:N``, skip the first N times) makes
 the process print one line to stderr and sleep forever with a staged chunk's temp file fsynced but not renamed
 (``stage``), or with a new entry's files durable and the new manifest's temp file fsynced but not renamed
@@ -50,12 +60,13 @@ from typing import Any
 
 import numpy as np
 
-from robohorizon_nodes.data.atomic import atomic_write
+from robohorizon_nodes.data.atomic import atomic_write, fsync_dir
 
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
 FILE_KINDS = ("feat", "frames", "steps")
 STAGING = "staging"
+DROPPED_KEYS_KEPT = 1_000  # our choice: dropped episode keys remembered (a late chunk of one is refused by name)
 TEST_PAUSE_ENV = "ROBOHORIZON_TEST_PAUSE_AT"
 _pauses_seen: dict[str, int] = {}
 
@@ -106,14 +117,18 @@ class ReplayStorageError(RuntimeError):
 class ReplayStorage:
     """Entries (one per stored episode) under ``root``; ``entries`` is in insertion order (oldest first)."""
 
-    def __init__(self, root: str | os.PathLike, layout: dict[str, Any], verify: bool = True):
-        self.root = Path(root)
+    def __init__(self, root: str | os.PathLike, layout: dict[str, Any], verify: bool = True, read_only: bool = False):
+        self.root, self.read_only = Path(root), bool(read_only)
         self.chunk_dir = self.root / "chunks"
-        self.chunk_dir.mkdir(parents=True, exist_ok=True)
         self.staging_dir = self.root / STAGING
-        self.staging_dir.mkdir(exist_ok=True)
         layout = json.loads(json.dumps(layout))  # tuples -> lists, as the manifest will hold it
         path = self.root / MANIFEST
+        if self.read_only and not path.is_file():
+            raise ReplayStorageError(f"{path}: no replay here to open read-only (a replay without an encoder "
+                                     "cannot create one)")
+        if not self.read_only:
+            self.chunk_dir.mkdir(parents=True, exist_ok=True)
+            self.staging_dir.mkdir(exist_ok=True)
         if path.is_file():
             self.manifest = json.loads(path.read_text())
             if self.manifest.get("format_version") != FORMAT_VERSION:
@@ -130,10 +145,11 @@ class ReplayStorage:
                              "next_id": 0, "online_steps_inserted": 0, "entries": []}
             self._replace_manifest(self.manifest)
         self._by_key = {e["key"]: e for e in self.manifest["entries"]}
-        for tmp in self.root.glob(f".{MANIFEST}.tmp*"):  # a manifest replace torn by a crash: the old one holds
-            tmp.unlink()
-        self._remove_unlisted_files()
-        self._remove_finished_staging()
+        if not self.read_only:
+            for tmp in self.root.glob(f".{MANIFEST}.tmp*"):  # a manifest replace torn by a crash: the old one holds
+                tmp.unlink()
+            self._remove_unlisted_files()
+            self._remove_finished_staging()
         if verify:
             bad = self.verify()
             if bad:
@@ -156,6 +172,19 @@ class ReplayStorage:
         if "online_steps_inserted" in self.manifest:
             return int(self.manifest["online_steps_inserted"])
         return sum(e["length"] for e in self.entries if e["pool"] == "online")
+
+    @property
+    def staged_chunks_dropped(self) -> int:
+        """Staged chunks dropped as stale over the replay's life (:meth:`drop_staged`; survives restarts)."""
+        return int(self.manifest.get("staged_chunks_dropped", 0))
+
+    @property
+    def staged_episodes_dropped(self) -> int:
+        return int(self.manifest.get("staged_episodes_dropped", 0))
+
+    def dropped_reason(self, episode_key: str) -> str | None:
+        """Why ``episode_key``'s staged chunks were dropped (one of the newest ``DROPPED_KEYS_KEPT``), else None."""
+        return dict(self.manifest.get("dropped_staged", [])).get(episode_key)
 
     def find(self, key: str) -> dict | None:
         return self._by_key.get(key)
@@ -198,6 +227,7 @@ class ReplayStorage:
         Order: chunk files (durable) -> manifest replaced (durable; the insert is now acknowledged) -> files of the
         evicted entries removed (a crash before that leaves unlisted files, removed on the next open).
         """
+        self._check_writable()
         entry = self.write_files(record, feat, frames, steps)
         evicted = [e for e in self.entries if e["id"] in set(evict_ids)]
         online = self.online_steps_inserted + (entry["length"] if entry["pool"] == "online" else 0)
@@ -214,6 +244,7 @@ class ReplayStorage:
     def write_files(self, record: dict, feat: np.ndarray, frames: np.ndarray,
                     steps: dict[str, np.ndarray]) -> dict:
         """Step 1 of :meth:`append`: the chunk files, durable but not yet listed. Returns the entry record."""
+        self._check_writable()
         if self.feat_shape is not None and tuple(feat.shape[2:]) != self.feat_shape:
             raise ValueError(f"encoder output: features {tuple(feat.shape[2:])} per frame, replay holds "
                              f"{self.feat_shape}")
@@ -225,12 +256,19 @@ class ReplayStorage:
             files[kind] = {"name": name, "sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
         return dict(record, id=entry_id, files=files)
 
+    def _check_writable(self) -> None:
+        if self.read_only:
+            raise ReplayStorageError(f"{self.root}: opened read-only (a Replay without an encoder); nothing can be "
+                                     "written")
+
     def _replace_manifest(self, manifest: dict, pause_point: str = "") -> None:
+        self._check_writable()
         _write_durable(self.root / MANIFEST, json.dumps(manifest, separators=(",", ":")).encode(), pause_point)
 
     # ---- staged chunks -------------------------------------------------------------------------------------
     def stage(self, header: dict, arrays: dict[str, np.ndarray]) -> Path:
         """Write one chunk durably under ``staging/`` (named by ``header["key"]``); return its path."""
+        self._check_writable()
         path = self.staging_path(header["key"])
         blob = np.frombuffer(json.dumps(header, sort_keys=True).encode(), np.uint8)
         _write_durable(path, _npz_bytes(dict(arrays, header=blob)), pause_point="stage")
@@ -242,6 +280,8 @@ class ReplayStorage:
     def staged_headers(self) -> list[dict]:
         """Headers of every staged chunk on disk (reads only the small ``header`` member of each file)."""
         out = []
+        if not self.staging_dir.is_dir():  # a read-only open of a replay that never staged a chunk
+            return out
         for path in sorted(self.staging_dir.glob("*.npz")):
             with np.load(path, allow_pickle=False) as data:
                 out.append(json.loads(data["header"].tobytes()))
@@ -254,15 +294,32 @@ class ReplayStorage:
     def remove_staged(self, keys: list[str]) -> None:
         """Drop staged chunks whose episode the manifest now lists (removal order does not matter: any left behind
         by a crash are removed on the next open)."""
+        self._check_writable()
         for key in keys:
             self.staging_path(key).unlink(missing_ok=True)
+
+    def drop_staged(self, episode_key: str, keys: list[str], reason: str) -> None:
+        """Drop the staged chunks ``keys`` of ``episode_key`` (an episode that can never complete), durably:
+        manifest first (the key, ``reason`` and the counters), then the files (module docstring)."""
+        self._check_writable()
+        dropped = [d for d in self.manifest.get("dropped_staged", []) if d[0] != episode_key]
+        dropped = (dropped + [[episode_key, reason]])[-DROPPED_KEYS_KEPT:]
+        manifest = dict(self.manifest, dropped_staged=dropped,
+                        staged_chunks_dropped=self.staged_chunks_dropped + len(keys),
+                        staged_episodes_dropped=self.staged_episodes_dropped + 1)
+        self._replace_manifest(manifest)
+        self.manifest = manifest
+        for key in keys:
+            self.staging_path(key).unlink(missing_ok=True)
+        fsync_dir(self.staging_dir)
 
     def _remove_finished_staging(self) -> None:
         for path in self.staging_dir.iterdir():
             if path.suffix != ".npz":  # a torn write's temp file: that chunk was never acknowledged
                 path.unlink()
+        dropped = {d[0] for d in self.manifest.get("dropped_staged", [])}
         for header in self.staged_headers():
-            if header["episode_key"] in self._by_key:
+            if header["episode_key"] in self._by_key or header["episode_key"] in dropped:
                 self.staging_path(header["key"]).unlink()
 
     def _remove_unlisted_files(self) -> None:

@@ -85,7 +85,7 @@ class ReplayNode(Node):
                              float(p["max_delta_m"]), seed=int(p["seed"]))
         if p["demo_store"]:
             self.fill_demos(p["demo_store"], p["task"])
-        self.chunks = ChunkedInserts(self.replay, known_tasks=task_names())
+        self.chunks = ChunkedInserts(self.replay, known_tasks=task_names(), log=self.get_logger().warning)
         for ep_key, why in self.chunks.commit_errors.items():
             self.get_logger().error(f"staged episode {ep_key} could not be committed on open: {why}")
         self.limiter = SampleToInsertRatio.resumed(self.cfg.samples_per_insert, self.cfg.min_size_to_sample,
@@ -117,7 +117,7 @@ class ReplayNode(Node):
     def stats(self) -> dict:
         return {"episodes": len(self.replay), "steps": self.replay.num_steps(),
                 "demo_steps": self.replay.num_steps("demo"), "online_steps_inserted": self.replay.online_steps_inserted,
-                "staged_chunks": self.staged_chunks,
+                "staged_chunks": self.staged_chunks, "staged_chunks_dropped": self.chunks.dropped_chunks,
                 "inserts": self.counts["inserts"], "duplicates": self.counts["duplicates"],
                 "refusals": self.counts["refusals"], "rate_limited": self.counts["rate_limited"],
                 "samples": self.counts["samples"],
