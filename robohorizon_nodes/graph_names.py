@@ -47,3 +47,6 @@ def pair_namespace(index: int) -> str:
     if index < 0:
         raise ValueError(f"pair index must be >= 0, got {index}")
     return f"{DEFAULT_NAMESPACE}/pair{index}"
+
+
+EVAL_PAIR_NAMESPACE = f"{DEFAULT_NAMESPACE}/eval"   # the optional evaluation pair (graph_spec: sim_eval, actor_eval)

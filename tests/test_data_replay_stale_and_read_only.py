@@ -200,7 +200,8 @@ def test_a_read_only_copy_opens_and_samples_as_a_user_who_cannot_write_it(tmp_pa
         assert tree(copy) == before
         writable = subprocess.run(["setpriv", "--reuid=nobody", "--regid=nogroup", "--clear-groups",
                                    sys.executable, "-c", script.replace(", None,", ", lambda x: x,")],
-                                  cwd=ROOT, capture_output=True, text=True, timeout=120, env=dict(os.environ, HOME="/tmp"))
+                                  cwd=ROOT, capture_output=True, text=True, timeout=120,
+                                  env=dict(os.environ, HOME="/tmp"))
         assert writable.returncode != 0 and "Permission denied" in writable.stderr  # the copy really is read-only
     finally:
         subprocess.run(["chmod", "-R", "u+w", str(copy)], check=True)

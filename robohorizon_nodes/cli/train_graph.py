@@ -8,7 +8,8 @@ log per node, the run record) on the run directory ``out`` itself, then prints a
 ``steps`` or SIGINT/SIGTERM, and then stops the graph with ``launcher.stop`` (stop_graph.sh's logic: supervisord
 SIGINTs every node, so the learner checkpoints and the actors keep their spools; then any process left with the
 run's marker is killed). The run is resumable: ``--resume`` starts the graph again on the same directory.
-Not done in this mode: the periodic and final evaluations of the one-process loop (use ``--in-process``).
+Periodic evaluation only with ``--set graph_eval=true`` (the eval pair, graph/eval_rounds.py): each new record
+is printed as it lands and drawn into ``out/eval/curve.png``; no final evaluation (``eval.json``) in this mode.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ def run_graph(args, cfg, out: Path, mae: Path | str, demos: Path, stop_flag) -> 
     """Start the graph, report progress until ``cfg.steps`` env steps or ``stop_flag()``, stop it. Exit status:
     0 target reached, 130 interrupted (resumable), 1 the graph did not start or died, 2 one is already running."""
     from robohorizon_nodes.graph import launcher  # noqa: PLC0415
-    from robohorizon_nodes.graph.progress import GraphProgress, format_progress  # noqa: PLC0415
+    from robohorizon_nodes.graph.progress import GraphProgress  # noqa: PLC0415
 
     out = out.absolute()
     if launcher.supervisord_pid(out):
@@ -54,7 +55,7 @@ def run_graph(args, cfg, out: Path, mae: Path | str, demos: Path, stop_flag) -> 
             if code != 0:
                 print(f"robohorizon train: the graph did not start (exit {code}); see {out / 'logs'}", file=sys.stderr)
                 return 1
-            return _follow(out, cfg, progress, stop, format_progress, launcher)
+            return _follow(out, cfg, progress, stop, launcher)
     finally:
         launcher.stop(out)
 
@@ -62,7 +63,11 @@ def run_graph(args, cfg, out: Path, mae: Path | str, demos: Path, stop_flag) -> 
 RATE_WINDOW_S = 30.0   # our choice: rates over the last 30 s (the learner logs every 10 s, episodes end in bursts)
 
 
-def _follow(out: Path, cfg, progress, stop, format_progress, launcher) -> int:
+def _follow(out: Path, cfg, progress, stop, launcher) -> int:
+    from robohorizon_nodes.graph.progress import EVAL_RECORDS, format_eval, format_progress  # noqa: PLC0415
+    from robohorizon_nodes.train.metrics import plot_curve  # noqa: PLC0415
+
+    evals_shown = 0
     samples = deque([(time.monotonic(), progress.poll().env_steps, progress.snapshot.learner.updates)])
     _say(f"[graph] running; {progress.snapshot.env_steps} env steps so far, target {cfg.steps}; Ctrl-C stops the "
          f"graph and leaves a run that --resume continues")
@@ -78,6 +83,11 @@ def _follow(out: Path, cfg, progress, stop, format_progress, launcher) -> int:
         t0, env0, upd0 = samples[0]
         dt = max(now - t0, 1e-9)
         _say(format_progress(snap, cfg.steps, (snap.env_steps - env0) / dt, (snap.learner.updates - upd0) / dt))
+        for row in snap.evals[evals_shown:]:
+            _say(format_eval(row))
+        if len(snap.evals) > evals_shown:
+            evals_shown = len(snap.evals)
+            plot_curve(out / EVAL_RECORDS, out / "eval" / "curve.png", title=f"{out.name}: graph evaluations")
         if stop():
             print(f"robohorizon train: stopping the graph at {snap.env_steps} env steps, {snap.learner.updates} "
                   f"updates; continue with --resume --out {out}", file=sys.stderr, flush=True)

@@ -7,6 +7,10 @@ The graph (ARCHITECTURE.md "The graph"): one ``replay`` and one ``learner`` (glo
 ``recorder``, and per actor pair i a ``sim_<i>``, ``reward_<i>`` and ``actor_<i>`` under ``/robohorizon/pair<i>``
 (graph_names.pair_namespace). ``only`` picks a subset of the roles, e.g. ``("sim", "reward", "actor")`` on a second
 machine that adds actor pairs (``pair_offset`` keeps their names and actor ids distinct) to a graph elsewhere.
+With ``train.graph_eval`` the graph also runs the eval pair ``sim_eval``, ``reward_eval``, ``actor_eval`` under
+``/robohorizon/eval`` (graph_names.EVAL_PAIR_NAMESPACE): an actor in ``mode:=eval`` that never inserts and writes
+periodic evaluation records to ``RUN/eval/metrics.jsonl`` (graph/eval_rounds.py); it reads the learner's
+``RUN/learner/policy_versions.jsonl``, so it starts only where the ``learner`` role does.
 Every node is started through its launch script (``launch_scripts/<node>.sh``), which sources env.sh.
 """
 
@@ -16,6 +20,7 @@ import dataclasses
 from pathlib import Path
 
 from robohorizon_nodes import graph_names
+from robohorizon_nodes.graph.policy_versions import VERSIONS_FILE
 from robohorizon_nodes.graph.supervisor_config import ProgramSpec
 
 ROLES = ("replay", "learner", "recorder", "sim", "reward", "actor")
@@ -103,6 +108,11 @@ def _section(settings: GraphSettings, section: str) -> dict[str, object]:
     return {"preset": settings.presets.get(section) or "", **settings.section_overrides.get(section, {})}
 
 
+def _train_section(settings: GraphSettings) -> dict[str, object]:
+    """The ``train`` section as the learner and the eval actor declare it (prefix ``train.``)."""
+    return {f"train.{k}": v for k, v in _section(settings, "train").items()}
+
+
 def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
     """Every process of the graph as a ProgramSpec, in start order."""
     run = settings.run_dir.absolute()
@@ -127,33 +137,38 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
         programs.append(program("replay", "replay", replay_params))
     if "learner" in settings.only:
         programs.append(program("learner", "learner", {
-            **_section(settings, "agent"), "train.preset": settings.presets.get("train") or "",
-            **{f"train.{k}": v for k, v in settings.section_overrides.get("train", {}).items()},
-            "run_dir": run / "learner"}))
+            **_section(settings, "agent"), **_train_section(settings), "run_dir": run / "learner"}))
     if "recorder" in settings.only:
         programs.append(program("recorder", "recorder", {
             "output": run / "recording" / "graph.mcap", "topics": recorded_topics(settings),
             "image_every_n": settings.image_every_n}))
-    for i in settings.pair_indices:
-        ns = graph_names.pair_namespace(i)
+    # (program suffix, namespace, sim seed offset, policy seed offset, seed_base)
+    pairs = [(str(i), graph_names.pair_namespace(i), 1000 * (i + 1), i, 1_000_000 * (i + 1))
+             for i in settings.pair_indices]
+    if train.graph_eval and {"learner", "actor"} <= set(settings.only):
+        pairs.append(("eval", graph_names.EVAL_PAIR_NAMESPACE, 999, 999, 0))
+    for i, ns, sim_seed, policy_seed, seed_base in pairs:
         if "sim" in settings.only:
             sim_params: dict[str, object] = {**_section(settings, "sim"), "task": settings.task,
-                                             "seed": settings.seed + 1000 * (i + 1)}
+                                             "seed": settings.seed + sim_seed}
             if settings.resolution:
                 sim_params["resolution"] = settings.resolution
             programs.append(program("sim", f"sim_{i}", sim_params, ns))
         if "reward" in settings.only:
             programs.append(program("reward", f"reward_{i}", {
                 **_section(settings, "recognize"), "task": settings.task, "generate_on_start": True,
-                "run_dir": run / "reward" / f"pair{i}",
+                "run_dir": run / "reward" / ns.rsplit("/", 1)[-1],
                 **({"demo_store": settings.demos} if settings.demos else {})}, ns))
         if "actor" in settings.only:
             actor_params: dict[str, object] = {
                 **_section(settings, "agent"), "sim.preset": settings.presets.get("sim") or "", "actor_id": f"actor{i}",
-                "task": settings.task, "run_dir": run / "actors", "policy_seed": settings.seed + i,
+                "task": settings.task, "run_dir": run / "actors", "policy_seed": settings.seed + policy_seed,
                 "wait_for_weights": True,     # a (re)started actor's first episode runs on the learner's weights
-                "seed_base": 1_000_000 * (i + 1),
+                "seed_base": seed_base,
                 "max_episode_steps": train.max_episode_steps}   # the one-process loop's episode limit
+            if i == "eval":     # its seeds are train.eval_seed_base + k (graph/eval_rounds.py), never seed_base
+                actor_params |= {"mode": "eval", "eval_dir": run / "eval",
+                                 "learner_versions": run / "learner" / VERSIONS_FILE, **_train_section(settings)}
             if settings.mae:
                 actor_params |= {"mae_run": settings.mae, "sim.resolution": settings.resolution}
             programs.append(program("actor", f"actor_{i}", actor_params, ns))

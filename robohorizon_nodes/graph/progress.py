@@ -14,6 +14,10 @@ fails when they change):
 - learner_node, every ``log_every_s``: ``updates <u> (+<n> in <t> s), env steps <e>, version <v>, waiting for data
   <w>% of the time``
 
+With the eval pair (``train.graph_eval``), ``actor_eval.log`` is not a training actor's: its episodes are not
+counted; its records come from ``RUN/eval/metrics.jsonl`` (graph/eval_rounds.py), one ``eval`` row per round, into
+``ProgressSnapshot.evals``.
+
 A log that supervisord rotated (``logfile_maxbytes``) is noticed by its inode and read from the start of the new
 file; the episodes of the rotated-away part stay counted. On ``--resume`` the logs of the earlier run are read from
 their beginning, so the counts continue.
@@ -22,6 +26,7 @@ their beginning, so the counts continue.
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import re
 from collections import deque
@@ -32,6 +37,8 @@ EPISODE_LINE = re.compile(r"episode (?P<id>\d+): (?P<steps>\d+) steps, return (?
 LEARNER_LINE = re.compile(r"updates (?P<updates>\d+) \(\+\d+ in [0-9.]+ s\), env steps (?P<env>\d+), "
                           r"version (?P<version>\d+), waiting for data (?P<wait>\d+)% of the time")
 RECENT_EPISODES = 10     # the one-process loop's window for return / success
+EVAL_PROGRAM = "actor_eval"          # graph_spec's eval actor: its episodes are evaluations, not training
+EVAL_RECORDS = "eval/metrics.jsonl"  # graph/eval_rounds.py writes them there (RUN/...)
 
 
 @dataclasses.dataclass
@@ -54,6 +61,7 @@ class LearnerProgress:
 class ProgressSnapshot:
     actors: dict[str, ActorProgress]
     learner: LearnerProgress
+    evals: list[dict] = dataclasses.field(default_factory=list)   # eval rows (train/metrics.py), oldest first
 
     @property
     def env_steps(self) -> int:
@@ -68,7 +76,7 @@ class ProgressSnapshot:
         return [r for a in self.actors.values() for r in a.recent]
 
 
-class _LogTail:
+class LogTail:
     """The lines a growing (possibly rotated) text file gained since the last read; a partial last line waits."""
 
     def __init__(self, path: Path):
@@ -96,18 +104,27 @@ class GraphProgress:
 
     def __init__(self, run_dir: str | os.PathLike):
         self.log_dir = Path(run_dir) / "logs"
-        self.tails: dict[str, _LogTail] = {}
+        self.tails: dict[str, LogTail] = {}
+        self.eval_tail = LogTail(Path(run_dir) / EVAL_RECORDS)
         self.snapshot = ProgressSnapshot(actors={}, learner=LearnerProgress())
 
     def poll(self) -> ProgressSnapshot:
-        names = sorted(p.name.removesuffix(".log") for p in self.log_dir.glob("actor_*.log")) + ["learner"]
+        names = sorted(p.name.removesuffix(".log") for p in self.log_dir.glob("actor_*.log")
+                       if p.name != f"{EVAL_PROGRAM}.log") + ["learner"]
         for name in names:
-            tail = self.tails.setdefault(name, _LogTail(self.log_dir / f"{name}.log"))
+            tail = self.tails.setdefault(name, LogTail(self.log_dir / f"{name}.log"))
             for line in tail.new_lines():
                 if name == "learner":
                     self._learner_line(line)
                 else:
                     self._actor_line(name.removeprefix("actor_"), line)
+        for line in self.eval_tail.new_lines():
+            try:
+                row = json.loads(line)
+            except ValueError:
+                continue
+            if row.get("kind") == "eval":
+                self.snapshot.evals.append(row)
         return self.snapshot
 
     def _actor_line(self, pair: str, line: str) -> None:
@@ -136,6 +153,19 @@ def format_progress(s: ProgressSnapshot, target_steps: int, env_steps_per_s: flo
     suc = sum(ok for _, ok in recent) / len(recent) if recent else float("nan")
     wait = "n/a" if s.learner.wait_fraction is None else f"{100 * s.learner.wait_fraction:.0f}%"
     versions = " ".join(f"actor{k} v{a.policy_version}" for k, a in sorted(s.actors.items())) or "no episode yet"
+    last_eval = f" | last eval v{s.evals[-1]['policy_version']:.0f} success {s.evals[-1]['success_rate']:.2f}" \
+        if s.evals else ""
     return (f"[graph] env {s.env_steps}/{target_steps} upd {s.learner.updates} ep {s.episodes} | "
             f"return(last {len(recent)}) {ret:.2f} success {suc:.2f} | {updates_per_s:.2f} upd/s "
-            f"{env_steps_per_s:.1f} env/s | policy {versions} (learner v{s.learner.version}) | learner waiting {wait}")
+            f"{env_steps_per_s:.1f} env/s | policy {versions} (learner v{s.learner.version}) | learner waiting {wait}"
+            + last_eval)
+
+
+def format_eval(row: dict) -> str:
+    """One eval record (graph/eval_rounds.py) in the one-process loop's ``[eval periodic]`` shape."""
+    stages = [row[k] for k in sorted((k for k in row if k.startswith("stage_reached_")), key=lambda k: int(k[14:]))]
+    return (f"[eval periodic] policy v{row['policy_version']:.0f} (learner {row['updates']} updates, "
+            f"{row['env_steps']} env steps): {row['episodes']:.0f} episodes (seeds from {row['seed_first']:.0f}): "
+            f"success {100 * row['success_rate']:.0f}%, return {row['return_mean']:.2f}, furthest stage "
+            f"{row['max_stage_mean']:.2f} (reached per stage: {', '.join(f'{100 * x:.0f}%' for x in stages)}), "
+            f"{row['eval_s']:.0f} s")

@@ -12,14 +12,18 @@ All names above are relative: a pair runs under ``/robohorizon/pair<i>``.
 
 Weights: ``/robohorizon/policy`` (TRANSIENT_LOCAL) plus a ``/robohorizon/learner_node/get_weights`` poll every
 ``weights_poll_s``; loaded between episodes (or every ``swap_every_steps`` steps), only if the sha256 and the agent
-config match (else ignored, logged once per kind). ``mode:=eval``: no exploration, nothing inserted.
+config match (else ignored, logged once per kind). ``mode:=eval``: no exploration, nothing inserted; with
+``eval_dir`` it runs periodic evaluation rounds instead of free episodes (graph/eval_rounds.py: the newest weights,
+seeds ``train.eval_seed_base + i``, every ``train.eval_every`` learner env steps as ``learner_versions`` lists them;
+records in ``eval_dir/metrics.jsonl``) and waits between rounds.
 Until a driver answers ``reset`` the actor waits (its topics are up), logging that once.
 
 Parameters: ``actor_id`` (default: the namespace's last part), ``mode`` (train | eval), ``task``, ``mae_run``
 (a pretraining run or ``random:<seed>``), ``run_dir`` (spool + counters in ``run_dir/<actor_id>/``),
 ``chunk_steps``, ``spool_max_bytes``, ``spool_max_chunks``, ``seed_base``, ``policy_seed``, ``max_episode_steps``,
 ``reward_wait_s``, ``step_timeout_s``, ``service_deadline_s``, ``weights_poll_s``, ``swap_every_steps``,
-``wait_for_weights``, ``threads``; and the ``sim`` section (resolution, max_delta_m: the driver's) and ``agent``.
+``wait_for_weights``, ``threads``, ``eval_dir``, ``learner_versions``; and the ``sim`` section (resolution,
+max_delta_m: the driver's), ``agent``, and with ``eval_dir`` the ``train`` section (prefix ``train.``).
 """
 
 from __future__ import annotations
@@ -41,6 +45,8 @@ from robohorizon_nodes.config import ConfigError
 from robohorizon_nodes.graph.chunk_spool import ChunkSpool
 from robohorizon_nodes.graph.durable_counter import DurableCounter
 from robohorizon_nodes.graph.episode_recorder import EpisodeRecorder
+from robohorizon_nodes.graph.eval_rounds import EvalRounds
+from robohorizon_nodes.graph.policy_versions import PolicyVersionLog
 from robohorizon_nodes.ros import convert, qos
 from robohorizon_nodes.ros.chunk_sender import ChunkSender
 from robohorizon_nodes.ros.node_main import run_node
@@ -48,12 +54,14 @@ from robohorizon_nodes.ros.params import declare_node_parameters, declare_sectio
 from robohorizon_nodes.ros.service_call import DeadlineCall
 from robohorizon_nodes.ros.weights_follower import WeightsFollower
 from robohorizon_nodes.sense.front_encoder import FrontEncoder
+from robohorizon_nodes.sim.tasks import make_task
+from robohorizon_nodes.train.collect import episode_summary
 
 PARAMETERS = {"actor_id": "", "mode": "train", "task": "phone_on_base", "mae_run": "", "run_dir": "runs/actors",
               "chunk_steps": 100, "spool_max_bytes": 1 << 30, "spool_max_chunks": 10_000, "seed_base": 1_000_000,
               "policy_seed": 0, "max_episode_steps": 0, "reward_wait_s": 2.0, "step_timeout_s": 5.0,
               "service_deadline_s": 30.0, "weights_poll_s": 10.0, "swap_every_steps": 0, "wait_for_weights": False,
-              "threads": 1}
+              "threads": 1, "eval_dir": "", "learner_versions": ""}
 
 
 class ActorNode(Node):
@@ -80,6 +88,7 @@ class ActorNode(Node):
         self.sender = None if not self.explore else ChunkSender(
             self, ChunkSpool(home / "spool", p["spool_max_bytes"], p["spool_max_chunks"]), self.actor_id,
             p["chunk_steps"], p["service_deadline_s"])
+        self.rounds = None if not p["eval_dir"] else self.eval_rounds(p)
         self.reset_call = DeadlineCall(self, Reset, graph_names.RESET_SERVICE, p["service_deadline_s"])
         self.state, self.rec, self.driver_episode = "reset", None, -1
         self.last_action, self.last_action_t, self.resends, self.finish_by = None, 0.0, 0, 0.0
@@ -106,9 +115,13 @@ class ActorNode(Node):
                 return
             if self.sender is not None and self.sender.backpressure:
                 return  # the replay's rate limiter: no new episode until it accepts again (chunk_sender.py)
-            self.weights.swap()
+            eval_seed = None if self.rounds is None else self.rounds.next_seed(self.weights.newest, self.weights.swap)
+            if self.rounds is not None and eval_seed is None:
+                return  # no evaluation due yet
+            if self.rounds is None:
+                self.weights.swap()
             eid = self.episode_ids.next()
-            seed = self.p["seed_base"] + eid
+            seed = self.p["seed_base"] + eid if eval_seed is None else eval_seed
             self.rec = EpisodeRecorder(eid, seed, self.description(seed), meta={
                 "source": "policy", "explore": self.explore, "actor_id": self.actor_id,
                 "policy_version": self.weights.version, "max_delta_m": self.sim_cfg.max_delta_m})
@@ -140,9 +153,15 @@ class ActorNode(Node):
         elif self.state == "finish" and (not self.rec.missing_rewards() or now > self.finish_by):
             self.finish_episode()
 
-    def description(self, seed: int) -> str:
-        from robohorizon_nodes.sim.tasks import make_task
+    def eval_rounds(self, p: dict) -> EvalRounds:
+        if p["mode"] != "eval" or not p["learner_versions"]:
+            raise ConfigError("actor_node: eval_dir needs mode:=eval and learner_versions (the learner's "
+                              "policy_versions.jsonl)")
+        train_cfg = declare_section(self, "train", prefix="train.")
+        return EvalRounds(p["eval_dir"], PolicyVersionLog(p["learner_versions"]), train_cfg,
+                          make_task(p["task"]).spec.horizon)
 
+    def description(self, seed: int) -> str:
         descriptions = make_task(self.p["task"]).spec.descriptions if self.p["task"] else ()
         return descriptions[seed % len(descriptions)] if descriptions else ""
 
@@ -198,6 +217,10 @@ class ActorNode(Node):
         self.returns.append(float(episode.reward.sum()))
         if self.sender is not None:
             self.sender.ship(episode, self.rec.episode_id)
+        row = None if self.rounds is None else self.rounds.record(episode_summary(episode))
+        if row is not None:
+            self.get_logger().info(f"evaluation of policy version {row['policy_version']:.0f}: {row['episodes']:.0f} "
+                                   f"episodes, success {row['success_rate']:.2f}, return {row['return_mean']:.2f}")
         self.get_logger().info(f"episode {self.rec.episode_id}: {len(episode) - 1} steps, return "
                                f"{self.returns[-1]:.2f}, success {bool(episode.success.any())}, policy version "
                                f"{self.weights.version}" + (f", spool {len(self.sender.spool)}" if self.sender else ""))

@@ -6,8 +6,9 @@ per ``train.train_ratio`` env steps, env steps being the replies' ``online_steps
 replay ever committed: monotonic through eviction and restarts, demos not counted; a batch that arrives early
 waits, and a fresh one is asked for every ``wait_poll_s``). Every ``train.graph_publish_every`` updates it
 publishes ``PolicyWeights`` on ``/robohorizon/policy`` (RELIABLE + TRANSIENT_LOCAL, depth 1; version from a durable
-counter, so strictly increasing across restarts) and serves the latest through ``~/get_weights``. Every
-``train.checkpoint_every`` updates (and on shutdown) it writes ``run_dir/learner.pt`` atomically (model,
+counter, so strictly increasing across restarts; each version's update count and env steps appended to
+``run_dir/policy_versions.jsonl`` first, graph/policy_versions.py) and serves the latest through ``~/get_weights``.
+Every ``train.checkpoint_every`` updates (and on shutdown) it writes ``run_dir/learner.pt`` atomically (model,
 optimisers, RNG states, counters; never the replay) and resumes from it on start.
 
 Parameters: ``run_dir``, ``sample_deadline_s`` (per request; retried with backoff), ``wait_poll_s``,
@@ -32,6 +33,7 @@ from robohorizon_nodes.act.learner import Learner
 from robohorizon_nodes.data.atomic import atomic_torch_save
 from robohorizon_nodes.graph.durable_counter import DurableCounter
 from robohorizon_nodes.graph.policy_bundle import bundle_fields
+from robohorizon_nodes.graph.policy_versions import VERSIONS_FILE, PolicyVersionLog
 from robohorizon_nodes.graph.update_schedule import UpdateSchedule
 from robohorizon_nodes.ros import qos
 from robohorizon_nodes.ros.convert import fill_message
@@ -57,6 +59,7 @@ class LearnerNode(Node):
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.schedule = UpdateSchedule(self.train_cfg.pretrain_updates, self.train_cfg.train_ratio)
         self.versions = DurableCounter(self.run_dir / "policy_version.json")
+        self.version_log = PolicyVersionLog(self.run_dir / VERSIONS_FILE)
         self.learner: Learner | None = None
         self.env_steps = 0
         self.batch = None                # the prefetched batch waiting for its update
@@ -139,6 +142,7 @@ class LearnerNode(Node):
     def publish(self) -> None:
         bundle = self.learner.export_policy()
         msg = fill_message(PolicyWeights(), bundle_fields(bundle, self.versions.next(), self.agent_cfg))
+        self.version_log.append(msg.version, self.calls, self.env_steps)  # before it goes out (policy_versions.py)
         msg.header.stamp = self.get_clock().now().to_msg()
         self.latest = msg
         self.policy_pub.publish(msg)

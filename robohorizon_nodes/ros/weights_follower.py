@@ -40,11 +40,13 @@ class WeightsFollower:
     def ignored(self) -> int:
         return self.check.ignored
 
-    def _newest(self) -> int:
+    @property
+    def newest(self) -> int:
+        """The newest version held: the pending one if any, else the one the policy runs."""
         return max(self.check.version, self.pending.version if self.pending else 0)
 
     def offer(self, msg: PolicyWeights) -> None:
-        if msg.version <= self._newest():
+        if msg.version <= self.newest:
             return
         reason = self.check.reason(msg.version, msg.blob, msg.sha256, msg.config_yaml)
         if reason:
@@ -53,11 +55,13 @@ class WeightsFollower:
             return
         self.pending = msg
 
-    def swap(self) -> None:
+    def swap(self) -> int:
+        """Load the pending weights, if any; return the version the policy now runs."""
         if self.pending is not None:
             msg, self.pending = self.pending, None
             self.policy.load_weights(policy_bundle(msg.version, msg.blob, msg.sha256))
             self.check.version = int(msg.version)
+        return self.check.version
 
     def tick(self) -> None:
         response = self.call.poll()
@@ -66,4 +70,4 @@ class WeightsFollower:
         now = time.monotonic()
         if now >= self._next_poll and self.call.idle and self.call.ready():
             self._next_poll = now + self.poll_s
-            self.call.send(GetWeights.Request(min_version=self._newest() + 1))
+            self.call.send(GetWeights.Request(min_version=self.newest + 1))

@@ -37,6 +37,9 @@ class TrainConfig:
                                          # ~1 s per update (FINDINGS): ~5% of learner time and 9 MB/s per actor at
                                          # every update, while actors swap only between episodes (~10-20 s); every
                                          # 10 updates: ~0.5%, about one version per episode
+    graph_eval: bool = False             # graph mode: run the eval pair (sim_eval + reward_eval + actor_eval, graph/
+                                         # eval_rounds.py) for the periodic evaluations above. Off by default: see
+                                         # docs/graph_eval.md for its measured cost on the cpu preset
     threads: int = 1                     # torch CPU threads (FINDINGS: 1 thread next to a running simulator)
     num_demos: int = 50                  # demos generated when --demos is not given (MV-MWM: 50 per task)
     mae_preset: str = "cpu"              # sense preset for pretraining when --mae is not given

@@ -31,8 +31,13 @@ def check_disjoint(eval_seed_list, demo_seed_list) -> None:
 def evaluate(collector: Collector, seeds: list[int], num_stages: int | None = None) -> dict:
     """Run one eval-mode episode per seed with ``collector`` (its reward_fn gives the returns)."""
     per_episode = [episode_summary(collector.run_episode(seed, explore=False)) for seed in seeds]
-    stages = np.array([e["max_stage"] for e in per_episode])
     num_stages = int(num_stages if num_stages is not None else collector.env.task.spec.horizon)
+    return summarize(per_episode, seeds, num_stages)
+
+
+def summarize(per_episode: list[dict], seeds: list[int], num_stages: int) -> dict:
+    """The evaluation result (module docstring) of ``episode_summary`` dicts, one per seed of ``seeds``."""
+    stages = np.array([e["max_stage"] for e in per_episode])
     return {
         "episodes": len(per_episode),
         "success_rate": float(np.mean([e["success"] for e in per_episode])) if per_episode else 0.0,
