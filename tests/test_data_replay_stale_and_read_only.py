@@ -25,14 +25,6 @@ from tests.test_data_replay_chunks import chunks_of, disk_state, insert
 ROOT = Path(__file__).resolve().parents[1]
 
 
-class FakeClock:
-    def __init__(self):
-        self.t = 0.0
-
-    def __call__(self):
-        return self.t
-
-
 def staged_files(root):
     return sorted(p.name for p in (root / "staging").iterdir())
 
@@ -93,10 +85,8 @@ def test_what_a_restarted_actors_spool_resends_in_order_is_never_dropped_and_com
         insert(inserts, c, i, last, episode=eid)
         spool.ack(key)
     del inserts, spool
-    clock = FakeClock()
-    inserts = ChunkedInserts(open_replay(tmp_path / "replay"), log=pytest.fail, clock=clock)
+    inserts = ChunkedInserts(open_replay(tmp_path / "replay", stale_staged_after_chunks=1), log=pytest.fail)
     spool = ChunkSpool(tmp_path / "spool", max_bytes=1 << 30, max_chunks=100)
-    clock.t = 0.9 * inserts.stale_after_s     # a slow resend, still inside the window that started at open
     for key in spool.pending():
         eid, i, c, last = chunks[spool.read(key).decode()]
         insert(inserts, c, i, last, episode=eid)
@@ -104,35 +94,39 @@ def test_what_a_restarted_actors_spool_resends_in_order_is_never_dropped_and_com
     assert len(inserts.replay) == 2 and inserts.staged_chunks == 0 and inserts.dropped_chunks == 0
 
 
-def test_an_episode_idle_past_stale_staged_after_s_is_dropped_and_the_window_restarts_at_open(tmp_path):
-    clock, logged = FakeClock(), []
-    inserts = ChunkedInserts(open_replay(tmp_path, stale_staged_after_s=100.0), log=logged.append, clock=clock)
+def test_an_episode_idle_past_stale_staged_after_chunks_is_dropped_and_the_count_restarts_at_open(tmp_path):
+    logged = []
+    inserts = ChunkedInserts(open_replay(tmp_path, stale_staged_after_chunks=3), log=logged.append)
     (_, c0, _), _, _ = chunks_of(make_episode(12, tag=1))
     insert(inserts, c0, 0, False, actor="gone", episode=1)   # an actor that never comes back
-    ping = chunks_of(make_episode(12, tag=2))
-    clock.t = 99.0
-    insert(inserts, ping[0][1], 0, False, actor="a1", episode=1)
-    assert inserts.staged_chunks == 2 and logged == []
-    del inserts
-    clock.t = 10_000.0        # the replay was down: the window starts again at open
-    inserts = ChunkedInserts(open_replay(tmp_path, stale_staged_after_s=100.0), log=logged.append, clock=clock)
-    assert inserts.staged_chunks == 2
-    clock.t = 10_101.0
-    insert(inserts, ping[1][1], 1, False, actor="a1", episode=1)   # a1 still sending keeps its own episode
-    assert inserts.staged_chunks == 2 and inserts.dropped_chunks == 1 and len(logged) == 1
-    assert '["gone", 1]' in logged[0] and "stale_staged_after_s 100" in logged[0]
+    first, second = chunks_of(make_episode(12, tag=2)), chunks_of(make_episode(12, tag=3))
+    for index, chunk, last in first:                          # 3 chunks of others since: not more than 3
+        insert(inserts, chunk, index, last, actor="a1", episode=1)
+    assert inserts.staged_chunks == 1 and logged == []
+    del inserts                                               # the count restarts at open
+    inserts = ChunkedInserts(open_replay(tmp_path, stale_staged_after_chunks=3), log=logged.append)
+    insert(inserts, second[0][1], 0, False, actor="a1", episode=2)
+    insert(inserts, first[0][1], 0, False, actor="a2", episode=1)
+    insert(inserts, first[1][1], 1, False, actor="a2", episode=1)
+    assert inserts.staged_chunks == 4 and logged == []
+    insert(inserts, second[1][1], 1, False, actor="a1", episode=2)  # the 4th since open: "gone" is dropped
+    assert inserts.staged_chunks == 4 and inserts.dropped_chunks == 1 and len(logged) == 1
+    assert '["gone", 1]' in logged[0] and "stale_staged_after_chunks 3" in logged[0]
+    insert(inserts, second[0][1], 0, False, actor="a3", episode=1)
+    insert(inserts, second[1][1], 1, False, actor="a3", episode=1)  # a1's episode: 5 since its first chunk, 2
+    assert inserts.staged_chunks == 6 and inserts.dropped_chunks == 1  # since its last -- a live sender's, kept
     with pytest.raises(ValueError, match="can never complete.*no chunk of it"):
         insert(inserts, c0, 0, False, actor="gone", episode=1)
-    never = ChunkedInserts(open_replay(tmp_path / "b", stale_staged_after_s=0.0), log=pytest.fail, clock=clock)
+    never = ChunkedInserts(open_replay(tmp_path / "b", stale_staged_after_chunks=0), log=pytest.fail)
     insert(never, c0, 0, False, actor="gone", episode=1)
-    clock.t = 1e9
-    insert(never, ping[0][1], 0, False, actor="a1", episode=1)
-    assert never.staged_chunks == 2
+    for n, (index, chunk, last) in enumerate(first[:2] + second[:2]):
+        insert(never, chunk, index, last, actor=f"a{n}", episode=1)     # none completes, none is dropped
+    assert never.staged_chunks == 5
 
 
-def test_stale_staged_after_s_must_not_be_negative(tmp_path):
-    with pytest.raises(ValueError, match="stale_staged_after_s"):
-        open_replay(tmp_path, stale_staged_after_s=-1.0)
+def test_stale_staged_after_chunks_must_not_be_negative(tmp_path):
+    with pytest.raises(ValueError, match="stale_staged_after_chunks"):
+        open_replay(tmp_path, stale_staged_after_chunks=-1)
 
 
 # ---- read-only open --------------------------------------------------------------------------------------------

@@ -26,9 +26,9 @@ sends its chunks strictly in spool order, one at a time, the next only after the
 given up (ros/chunk_sender.py, graph/chunk_spool.py -- also after a restart, and episode ids never repeat:
 graph/durable_counter.py). So once an actor's episode n is committed, none of its episodes m < n can complete: their
 staged chunks are dropped at once, and a later chunk of one is refused naming the reason. An actor that never
-returns sends nothing newer; its unfinished episode is dropped after ``ReplayConfig.stale_staged_after_s`` seconds
-in which this process served and received no chunk of it (the clock starts at open: a replay that was down while
-an actor spooled gives the actor the whole window again to resend). Drops are durable and counted
+returns sends nothing newer; its unfinished episode is dropped once ``ReplayConfig.stale_staged_after_chunks``
+chunks of other episodes were staged by this process since its last chunk (a clock that stands still while the
+replay is down or the rate limiter holds every actor back; it restarts at open). Drops are durable and counted
 (``ReplayStorage.drop_staged``: manifest first, files after) and logged (``log``, default this module's logger).
 What is never dropped: an actor's newest episode while it is being sent, and a complete episode whose commit failed
 (``commit_errors``). The rule assumes one sender per ``actor_id`` (graph_spec gives each pair its own).
@@ -40,7 +40,6 @@ import dataclasses
 import hashlib
 import json
 import logging
-import time
 from typing import Callable, Collection
 
 import numpy as np
@@ -88,21 +87,22 @@ def chunk_sha256(chunk: Episode, demo: bool, last_chunk: bool) -> str:
 
 class ChunkedInserts:
     """Chunk staging and episode assembly over ``replay`` (which owns the root); ``known_tasks`` None = any task.
-    ``log`` gets one line per dropped stale episode; ``clock`` (seconds, monotonic) times staleness (tests)."""
+    ``log`` gets one line per dropped stale episode."""
 
     def __init__(self, replay: Replay, known_tasks: Collection[str] | None = None,
-                 log: Callable[[str], None] | None = None, clock: Callable[[], float] = time.monotonic):
+                 log: Callable[[str], None] | None = None):
         if replay.storage.read_only:
             raise ValueError("ChunkedInserts: the replay was opened read-only (no encoder); it cannot take chunks")
         self.replay, self.storage = replay, replay.storage
         self.known_tasks = None if known_tasks is None else set(known_tasks)
-        self.stale_after_s = float(replay.cfg.stale_staged_after_s)
-        self._log, self._clock = log or _LOG.warning, clock
+        self.stale_after_chunks = int(replay.cfg.stale_staged_after_chunks)
+        self._log = log or _LOG.warning
+        self._chunks_staged = 0  # chunks this object staged: the staleness clock
         self._newest_committed: dict[str, int] = {}  # actor_id -> its highest committed episode id
         for entry in self.storage.entries:
             self._note_committed(entry["key"])
         self._staged: dict[str, dict[int, dict]] = {}  # episode key -> chunk index -> staged header
-        self._touched: dict[str, float] = {}  # episode key -> clock() when its last chunk came (or at open)
+        self._touched: dict[str, int] = {}  # episode key -> _chunks_staged at its last chunk (0: at open)
         for header in self.storage.staged_headers():
             self._staged.setdefault(header["episode_key"], {})[header["chunk_index"]] = header
         self.commit_errors: dict[str, str] = {}  # episode key -> why its commit on open failed
@@ -112,9 +112,8 @@ class ChunkedInserts:
                     self._commit(ep_key)
                 except ValueError as exc:
                     self.commit_errors[ep_key] = str(exc)
-        now = clock()
-        self._touched = {ep_key: now for ep_key in self._staged}
-        self.drop_stale(now)
+        self._touched = {ep_key: 0 for ep_key in self._staged}
+        self.drop_stale()
 
     @property
     def staged_chunks(self) -> int:
@@ -148,7 +147,7 @@ class ChunkedInserts:
         if chunk_index in staged:
             if staged[chunk_index]["chunk_sha256"] != digest:
                 raise ValueError(f"chunk {key}: already staged with different content")
-            self._touched[ep_key] = self._clock()
+            self._touched[ep_key] = self._chunks_staged
             return self._commit_if_complete(ep_key, ChunkResult("duplicate", f"chunk {key}: already staged"))
         fields = {"task": chunk.task, "seed": int(chunk.seed), "demo": bool(demo), "view_names": list(chunk.view_names),
                   "state_names": list(chunk.state_names), "joint_dim": int(chunk.joint_pos.shape[1]),
@@ -159,18 +158,18 @@ class ChunkedInserts:
         feat = self.replay.encode(chunk, key)
         self.storage.stage(header, dict(chunk.arrays(), feat=feat))
         self._staged.setdefault(ep_key, {})[int(chunk_index)] = header
-        self._touched[ep_key] = self._clock()
+        self._chunks_staged += 1
+        self._touched[ep_key] = self._chunks_staged
         result = self._commit_if_complete(ep_key, ChunkResult("staged", f"chunk {key}: staged ({len(chunk)} steps)"))
         self.drop_stale()
         return result
 
     # ---- stale staged chunks (module docstring) --------------------------------------------------------------
-    def drop_stale(self, now: float | None = None) -> list[str]:
+    def drop_stale(self) -> list[str]:
         """Drop, durably, the staged chunks of every episode that can never complete; return their episode keys."""
-        now = self._clock() if now is None else now
         dropped = []
         for ep_key in list(self._staged):
-            reason = self._superseded(ep_key) or self._idle(ep_key, now)
+            reason = self._superseded(ep_key) or self._idle(ep_key)
             if reason is None or ep_key in self.commit_errors:
                 continue
             indices = sorted(self._staged[ep_key])
@@ -193,11 +192,12 @@ class ChunkedInserts:
         return (f"actor {actor!r} episode {newest} is committed, and an actor sends its episodes' chunks in order, "
                 f"so episode {episode_id} would have been complete before it")
 
-    def _idle(self, ep_key: str, now: float) -> str | None:
-        idle_s = now - self._touched.get(ep_key, now)
-        if self.stale_after_s <= 0 or idle_s <= self.stale_after_s:
+    def _idle(self, ep_key: str) -> str | None:
+        others = self._chunks_staged - self._touched.get(ep_key, self._chunks_staged)
+        if self.stale_after_chunks <= 0 or others <= self.stale_after_chunks:
             return None
-        return f"no chunk of it for {idle_s:.0f} s of serving (stale_staged_after_s {self.stale_after_s:g})"
+        return (f"no chunk of it while {others} chunks of other episodes were staged "
+                f"(stale_staged_after_chunks {self.stale_after_chunks})")
 
     def _note_committed(self, ep_key: str) -> None:
         actor_ep = actor_episode(ep_key)

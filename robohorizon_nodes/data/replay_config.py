@@ -40,11 +40,13 @@ class ReplayConfig:
     max_message_bytes: int = 64 * 2**20  # our choice: a chunk in (~1,300 four-view 64 px steps) or a batch out
     #                       larger than 64 MB is refused; 32 MB over DDS took ~180 ms (FINDINGS.md), more stalls the node
     # Staged chunks of an episode that can never complete (data/replay_chunks.py, "Stale staged chunks"): dropped
-    # at once when the same actor's newer episode is committed, and after this many seconds of this replay process
-    # receiving no chunk of that episode (0 = never by age). Our choice: an hour -- a live actor sends an episode's
-    # chunks back to back (its spool, in order) within seconds even through backoff; only an actor gone for an hour
-    # while the replay served loses its one unfinished episode.
-    stale_staged_after_s: float = 3600.0
+    # at once when the same actor's newer episode is committed, and once this many chunks of other episodes were
+    # staged since its last chunk (0 = never by count). A count, not seconds: it stands still while the replay is
+    # down or every actor is held back by the rate limiter, when a live actor cannot send either. Our choice: 10,000
+    # (~1e6 env steps of 100-step chunks); a live actor's next chunk follows within a few of the others' (its spool
+    # sends in order; ~200 at 8 actors through a 60 s backoff), so only an actor that never returns loses its one
+    # unfinished episode, at most one per actor id.
+    stale_staged_after_chunks: int = 10_000
     # --- samples-per-insert rate limiter (data/rate_limiter.py, Reverb's SampleToInsertRatio) ---
     # inserts count env steps committed to the replay, samples count sequences served
     samples_per_insert: float = 3.0  # MV-MWM: one update of 48 sequences every 16 env steps = 3 sequences per step
@@ -71,8 +73,9 @@ class ReplayConfig:
             raise ValueError(f"stored_views must include 'front' and name only {VIEW_NAMES}, got {self.stored_views}")
         if self.augmented_copies < 0 or self.shift_pad_px < 0 or self.encode_batch < 1:
             raise ValueError("augmented_copies and shift_pad_px must be >= 0, encode_batch >= 1")
-        if not self.stale_staged_after_s >= 0:
-            raise ValueError(f"stale_staged_after_s must be >= 0 (0 = never by age), got {self.stale_staged_after_s}")
+        if self.stale_staged_after_chunks < 0:
+            raise ValueError(f"stale_staged_after_chunks must be >= 0 (0 = never by count), got "
+                             f"{self.stale_staged_after_chunks}")
         if self.max_message_bytes < 1:
             raise ValueError(f"max_message_bytes must be >= 1, got {self.max_message_bytes}")
         if not self.samples_per_insert > 0 or self.min_size_to_sample < 1:
