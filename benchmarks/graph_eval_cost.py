@@ -6,7 +6,8 @@ Two supervised graphs (launcher ``start`` = start_graph.sh, 1 training pair, the
 generated demos), each measured for ``--seconds`` after a warm-up:
 1. ``rounds``: eval_every 40 env steps, 2 episodes a round -- the eval actor is never idle, so its pair's CPU per
    eval env step is measured next to the training pair's CPU per training env step;
-2. ``idle``: eval_every 10**9 -- no round is ever due: the eval pair's CPU per second while it waits.
+2. ``idle``: eval_every 10**9 -- no round is ever due: the eval pair's CPU per second while it waits (from the
+   eval actor's "ready" line on, whatever the training pair is doing meanwhile).
 CPU = utime + stime of each program's process tree (/proc), env steps from the actors' episode lines. From those,
 the share of CPU the eval pair adds at a preset's schedule: (eval_episodes x episode steps / eval_every) x
 (eval cost per step / training-pair cost per step) of the training pairs' CPU, plus the idle cost. Prints a table,
@@ -87,6 +88,12 @@ def measure(run: Path, argv: list[str], seconds: float, warm, timeout_s: float =
             "pair_cpu_s": {k: round(v, 2) for k, v in pair_cpu.items()}}
 
 
+def eval_ready(run: Path) -> bool:
+    """The eval actor is up and waiting (its first reset is never due here): measure from then on."""
+    log = run / "logs" / "actor_eval.log"
+    return log.exists() and "ready: mode=eval" in log.read_text(errors="replace")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--task", default="phone_on_base")
@@ -101,10 +108,9 @@ def main(argv: list[str] | None = None) -> int:
               "replay:stats_period_s:=0.0"]
     rounds = measure(root / "rounds", common + ["--set", "eval_every=40", "--set", "eval_episodes=2"], args.seconds,
                      warm=lambda run: (run / "eval" / "metrics.jsonl").is_file())
+    print("rounds", json.dumps(rounds), flush=True)
     demos = ["--demos", str(root / "rounds" / "demos")]
-    idle = measure(root / "idle", common + demos + ["--set", "eval_every=1000000000"], args.seconds,
-                   warm=lambda run: len(EPISODE_LINE.findall((run / "logs" / "actor_0.log").read_text(
-                       errors="replace"))) >= 2 if (run / "logs" / "actor_0.log").exists() else False)
+    idle = measure(root / "idle", common + demos + ["--set", "eval_every=1000000000"], args.seconds, warm=eval_ready)
     train_per_step = rounds["pair_cpu_s"]["train"] / max(rounds["steps"]["actor_0"], 1)
     eval_per_step = rounds["pair_cpu_s"]["eval"] / max(rounds["steps"]["actor_eval"], 1)
     idle_cpu_per_s = idle["pair_cpu_s"]["eval"] / idle["window_s"]

@@ -38,8 +38,12 @@ class TrainConfig:
                                          # every update, while actors swap only between episodes (~10-20 s); every
                                          # 10 updates: ~0.5%, about one version per episode
     graph_eval: bool = False             # graph mode: run the eval pair (sim_eval + reward_eval + actor_eval, graph/
-                                         # eval_rounds.py) for the periodic evaluations above. Off by default: see
-                                         # docs/graph_eval.md for its measured cost on the cpu preset
+                                         # eval_rounds.py) for the periodic evaluations above. Off by default, measured
+                                         # (benchmarks/graph_eval_cost.py, tiny agent, 40-step episodes, nice 15, load
+                                         # ~11, 2026-12-15): in a round the pair costs what a training pair does (26.4
+                                         # vs 26.5 ms CPU per env step), idle 6.6% of a core (its actor's 100 Hz tick).
+                                         # At the cpu preset (5 x 200-step phone_on_base episodes every 2,000 env steps)
+                                         # that is +50% of the training pairs' CPU, on 2 cores the learner needs
     threads: int = 1                     # torch CPU threads (FINDINGS: 1 thread next to a running simulator)
     num_demos: int = 50                  # demos generated when --demos is not given (MV-MWM: 50 per task)
     mae_preset: str = "cpu"              # sense preset for pretraining when --mae is not given
