@@ -118,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     for name, r in (("rounds", rounds), ("idle", idle)):
         print(f"{name:7s} {r['window_s']:6.1f} s  train pair {r['pair_cpu_s']['train']:6.1f} cpu-s "
               f"{r['steps']['actor_0']:5d} steps | eval pair {r['pair_cpu_s']['eval']:6.1f} cpu-s "
-              f"{r['steps']['actor_eval']:5d} steps | " + " ".join(f"{n} {v:.1f}" for n, v in sorted(r["cpu_s"].items())))
+              f"{r['steps']['actor_eval']:5d} steps | "
+              + " ".join(f"{n} {v:.1f}" for n, v in sorted(r["cpu_s"].items())))
     result = {"preset": args.preset, "episode_steps": args.episode_steps, "seconds": args.seconds,
               "train_pair_cpu_ms_per_step": round(1e3 * train_per_step, 1),
               "eval_pair_cpu_ms_per_step": round(1e3 * eval_per_step, 1),
