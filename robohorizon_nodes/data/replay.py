@@ -117,7 +117,7 @@ class Replay:
                   "augment_seed": cfg.augment_seed}
         if self.serve_frames:   # only then, so replays made before the option reopen unchanged
             layout["cached_features"] = "clean_only"
-        self.storage = ReplayStorage(root, layout, verify=cfg.verify_on_open)
+        self.storage = ReplayStorage(root, layout, verify=cfg.verify_on_open, read_only=encoder is None)
         self._loaded: dict[int, dict[str, Any]] = {}
         self._lock = threading.Lock()  # guards _loaded and the storage's entries against a concurrent commit
         for entry in self.storage.entries:

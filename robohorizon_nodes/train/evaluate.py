@@ -52,8 +52,13 @@ def evaluate(collector: Collector, seeds: list[int], num_stages: int | None = No
         if on_episode is not None:
             on_episode(i, episode)
         per_episode.append(episode_summary(episode))
-    stages = np.array([e["max_stage"] for e in per_episode])
     num_stages = int(num_stages if num_stages is not None else collector.env.task.spec.horizon)
+    return summarize(per_episode, seeds, num_stages)
+
+
+def summarize(per_episode: list[dict], seeds: list[int], num_stages: int) -> dict:
+    """The evaluation result (module docstring) of ``episode_summary`` dicts, one per seed of ``seeds``."""
+    stages = np.array([e["max_stage"] for e in per_episode])
     return {
         "episodes": len(per_episode),
         "success_rate": float(np.mean([e["success"] for e in per_episode])) if per_episode else 0.0,
