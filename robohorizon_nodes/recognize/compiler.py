@@ -68,7 +68,6 @@ def compile_reward_program(spec: Any, cfg: RecognizeConfig | None = None) -> str
     """Source of ``reward(state) -> (reward, completed_stages)`` for ``spec`` (see the module docstring)."""
     cfg = loaded_unless_given("recognize", cfg)
     entities = set(contract.position_entities(spec.state_names))
-    n = len(spec.stages)
     out = [
         f'"""Staged dense reward for "{task_title(spec)}", written by the offline plan compiler.',
         "",
