@@ -8,7 +8,9 @@ their averages, one column per agent, each cell the mean ± std over training se
 Short vs long: the paper's 4 short-horizon RLBench tasks (phone on base, take umbrella, put rubbish in bin, stack wine)
 are exactly the sim registry's tasks with ``TaskSpec.horizon`` 2 (two stages: grasp, then place/lift); its 6 long
 ones have 4-6 stages. So a task is short when its horizon is <= SHORT_HORIZON_MAX_STAGES, and a task added later
-(the furniture ones) falls where its stage count puts it. Layout: the paper lists models as rows and tasks as
+falls where its stage count puts it. The three furniture-assembly tasks (FURNITUREBENCH_TASKS: our PyBullet analogues
+of FurnitureBench's, 7-11 stages) are long-horizon tasks with their own block, as in the paper, whose long average
+is over its 9 long-horizon tasks (6 RLBench + 3 FurnitureBench). Layout: the paper lists models as rows and tasks as
 columns; with 10+ task columns a Markdown table no longer reads, so rows here are tasks (grouped short, then long,
 each group followed by its average) and columns are agents. A cell exists only where a JSON stands behind it; an
 average says over how many of its group's tasks it was taken when some are missing, and std there is not shown (the
@@ -23,6 +25,7 @@ import os
 from pathlib import Path
 
 SHORT_HORIZON_MAX_STAGES = 2
+FURNITUREBENCH_TASKS = ("lamp", "round_table", "cabinet")   # the paper's FurnitureBench block (issue 14's analogues)
 # Column order: the issue's agents first (the paper's RoboHorizon, its ablations, its baselines), then any other label.
 AGENT_ORDER = ("robohorizon", "robohorizon_wo_llm", "robohorizon_wo_key", "mv_mwm", "mwm", "tcn_wm", "mae_wm",
                "clip_wm", "dreamer", "bc")
@@ -62,10 +65,12 @@ def _agents(records: list[dict]) -> list[str]:
 
 
 def _tasks() -> tuple[list[str], list[str]]:
+    """(short tasks, long tasks): the long ones RLBench-style first, then the FurnitureBench block (registry order)."""
     from robohorizon_nodes.sim.tasks import TASKS  # noqa: PLC0415
 
     short = [t for t in TASKS if task_class(t) == "short"]
-    return short, [t for t in TASKS if t not in short]
+    long = [t for t in TASKS if t not in short]
+    return short, [t for t in long if t not in FURNITUREBENCH_TASKS] + [t for t in long if t in FURNITUREBENCH_TASKS]
 
 
 def cell_stats(records: list[dict]) -> dict[tuple[str, str], dict]:
@@ -132,7 +137,8 @@ def build_table(records: list[dict], generated_at: str | None = None) -> str:
            f"training-episode seed. An empty cell has no run behind it.", "",
            "**Budget per run** (as each run recorded it):", *(_budget_lines(records) or ["- (no runs)"]), "",
            f"Short-horizon tasks = the sim tasks with <= {SHORT_HORIZON_MAX_STAGES} stages (= the paper's 4 short "
-           f"RLBench tasks); long-horizon = more stages (the paper's 6 long RLBench tasks).", ""]
+           f"RLBench tasks); long-horizon = more stages (the paper's 6 long RLBench tasks, then its 3 FurnitureBench "
+           f"tasks: {', '.join(FURNITUREBENCH_TASKS)}, our PyBullet analogues; docs/sim.md).", ""]
     if not agents:
         return "\n".join(out + ["No results yet: `robohorizon eval --run DIR --results benchmarks/results`.", ""])
     out += ["| task | stages | " + " | ".join(agents) + " |", "|---|---|" + "---|" * len(agents)]
