@@ -10,6 +10,7 @@
 # KMV-MAE checkpoints, TensorBoard scalars, reconstruction PNGs, the training run in runs/<task>/train).
 #   bash launch_scripts/run.sh                       # default: phone_on_base
 #   TASK=put_item_in_drawer DEMOS=20 STEPS=1500 TRAIN_STEPS=5000 ACTORS=2 bash launch_scripts/run.sh
+#   4. evaluation on EVAL_EPISODES (50) held-out seeds -> runs/<task>/results (JSON, TABLE.md, curves.png, videos)
 # Ctrl-C during training stops the graph and leaves a run that the same command resumes.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -43,4 +44,20 @@ TRAIN_ARGS=(--task "$TASK" --preset "$PRESET" --mae "$OUT/kmv_mae" --demos "$OUT
 if [ "${IN_PROCESS:-0}" = "1" ]; then TRAIN_ARGS+=(--in-process); else TRAIN_ARGS+=(--actors "$ACTORS"); fi
 echo "== plan + act: robohorizon train ${TRAIN_ARGS[*]}"
 robohorizon train "${TRAIN_ARGS[@]}"
-echo "== done: $OUT"
+EVAL_EPISODES="${EVAL_EPISODES:-50}"
+echo "== evaluate: $EVAL_EPISODES held-out seeds, front camera, no exploration -> $OUT/results"
+mkdir -p "$OUT/results"
+robohorizon eval --run "$OUT/train" --episodes "$EVAL_EPISODES" --agent robohorizon --results "$OUT/results" \
+    --out "$OUT/results/eval.json" --video 2 --video-dir "$OUT/results/videos" --quiet
+robohorizon table --results "$OUT/results"
+robohorizon curves "$OUT/train" --out "$OUT/results/curves.png" --title "$TASK: training episodes"
+SUCCESS="$(python -c "import json,sys; print('%.0f%%' % (100 * json.load(open(sys.argv[1]))['runs'][0]['success_rate']))" "$OUT/results/eval.json")"
+echo "== done: $TASK success rate $SUCCESS over $EVAL_EPISODES held-out seeds"
+echo "   table:   $OUT/results/TABLE.md      (the repository's: benchmarks/results/TABLE.md)"
+echo "   plots:   $OUT/results/curves.png, $OUT/reward_check.png, $OUT/kmv_mae/"
+echo "   videos:  $OUT/results/videos/"
+if [ "${IN_PROCESS:-0}" = "1" ]; then
+  echo "   MCAP:    $OUT/demos (the demos' recording); the one-process loop records no MCAP"
+else
+  echo "   MCAP:    $OUT/train/recording/graph.mcap (observations, actions, rewards of every pair)"
+fi
