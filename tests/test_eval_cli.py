@@ -26,7 +26,7 @@ from robohorizon_nodes.train import session
 from robohorizon_nodes.train.collect import Collector
 from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds, evaluate
 from robohorizon_nodes.train.reference_policies import ScriptedExpertPolicy, UniformRandomPolicy
-from robohorizon_nodes.train.results_table import build_table, load_results, task_class
+from robohorizon_nodes.train.results_table import FURNITUREBENCH_TASKS, build_table, load_results, task_class
 from robohorizon_nodes.train.run_dirs import RunDirError, read_run
 from robohorizon_nodes.train.run_eval import RESULT_FORMAT, aggregate, evaluate_run, save_result
 
@@ -300,4 +300,6 @@ def test_short_tasks_are_the_papers_four_and_the_two_stage_tasks():
 
     short = [t for t in TASKS if task_class(t) == "short"]
     assert short == ["phone_on_base", "take_umbrella_out_of_stand", "put_rubbish_in_bin", "stack_wine"]
-    assert all(task_class(t) == "long" for t in TASKS if t not in short) and len(TASKS) - len(short) == 6
+    long = [t for t in TASKS if t not in short]
+    assert all(task_class(t) == "long" for t in long) and len(long) == 9     # 6 RLBench + 3 FurnitureBench
+    assert set(FURNITUREBENCH_TASKS) <= set(long)

@@ -10,19 +10,31 @@ import numpy as np
 import pytest
 
 from robohorizon_nodes.recognize.config import RecognizeConfig
+from robohorizon_nodes.recognize import hand_rewards
 from robohorizon_nodes.recognize.hand_rewards import manual_reward_source
 from robohorizon_nodes.recognize.label import gated_offline_program, label_episodes
 from robohorizon_nodes.recognize.stepwise import stage_bonus_of, without_stage_bonus
 from tests.recognize_demos import expert_demos, registered_tasks, task_spec
 
 TASKS = registered_tasks()
+# Tasks with a hand-written reward in config/rewards/manual/ (the ten RLBench analogues; the furniture tasks have
+# none yet and are refused by name: test below).
+MANUAL_TASKS = [t for t in TASKS if (hand_rewards.MANUAL_DIR / f"{t}.py").is_file()]
 
 
 def _program(task: str, variant: str):
     return gated_offline_program(task, list(expert_demos(task)), RecognizeConfig(reward_variant=variant))
 
 
-@pytest.mark.parametrize("task", TASKS)
+def test_the_ten_rlbench_analogues_have_manual_rewards_and_a_task_without_one_is_refused_by_name():
+    assert len(MANUAL_TASKS) >= 10
+    missing = [t for t in TASKS if t not in MANUAL_TASKS]
+    for task in missing:
+        with pytest.raises(ValueError, match=f"no hand-written reward for task {task!r}"):
+            manual_reward_source(task)
+
+
+@pytest.mark.parametrize("task", MANUAL_TASKS)
 def test_manual_reward_passes_the_gate_and_rises_stage_by_stage_along_the_expert_demos(task):
     program = _program(task, "manual")       # RewardProgramError if the gate rejects it
     assert program.source == manual_reward_source(task) and program.backend == "manual"
