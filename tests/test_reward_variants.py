@@ -1,6 +1,6 @@
 """The reward variants the results table compares (RecognizeConfig.reward_variant), each through the same gate:
 ``manual`` (hand-written per task, MV-MWM style), ``sparse`` (success only) and ``stepwise`` (the staged program
-without its stage bonuses, the paper's SPA-driven baselines), on real expert demos of all ten tasks."""
+without its stage bonuses, the paper's SPA-driven baselines), on real expert demos of every registered task."""
 
 from __future__ import annotations
 
@@ -17,8 +17,8 @@ from robohorizon_nodes.recognize.stepwise import stage_bonus_of, without_stage_b
 from tests.recognize_demos import expert_demos, registered_tasks, task_spec
 
 TASKS = registered_tasks()
-# Tasks with a hand-written reward in config/rewards/manual/ (the ten RLBench analogues; the furniture tasks have
-# none yet and are refused by name: test below).
+# Tasks with a hand-written reward in config/rewards/manual/ (all 13: the ten RLBench analogues and the three
+# furniture-assembly tasks); a task without one is refused by name (test below).
 MANUAL_TASKS = [t for t in TASKS if (hand_rewards.MANUAL_DIR / f"{t}.py").is_file()]
 
 
@@ -28,7 +28,8 @@ def _program(task: str, variant: str):
 
 def test_the_ten_rlbench_analogues_have_manual_rewards_and_a_task_without_one_is_refused_by_name():
     assert len(MANUAL_TASKS) >= 10
-    missing = [t for t in TASKS if t not in MANUAL_TASKS]
+    # every registered task has one now, so a name with no file stands in for "a task without one"
+    missing = [t for t in TASKS if t not in MANUAL_TASKS] + ["no_such_task"]
     for task in missing:
         with pytest.raises(ValueError, match=f"no hand-written reward for task {task!r}"):
             manual_reward_source(task)
