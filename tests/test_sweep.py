@@ -16,6 +16,8 @@ import json, signal, sys, time
 from pathlib import Path
 signal.signal(signal.SIGINT, lambda *a: sys.exit(130))     # as the trainer: SIGINT -> checkpoint, exit 130
 run, code_file = Path(sys.argv[1]), Path(sys.argv[2])
+assert not run.exists() or (run / "run.json").is_file() or "--resume" in sys.argv, "robohorizon train: not empty"
+run.mkdir(parents=True, exist_ok=True)
 (run / "run.json").write_text(json.dumps({"argv": sys.argv[3:]}))
 (run / "checkpoint").mkdir(exist_ok=True)
 (run / "checkpoint" / "learner.pt").write_text("stand-in")
@@ -98,3 +100,59 @@ def test_evaluations_are_written_per_run_and_not_repeated(tmp_path):
     assert json.loads(written[0].read_text())["eval"]["success_rate"] == 0.25
     assert sorted(calls) == [("seed0", 7, 20_000, "mv_mwm"), ("seed0", 7, 20_000, "robohorizon")]
     assert sweep.evaluate_all(evaluate, episodes=7, seed_base=20_000) == [] and len(calls) == 2
+
+
+FAKE_DEMOS = r'''
+import json, sys
+from pathlib import Path
+out = Path(sys.argv[1]); (out / "meta").mkdir(parents=True); (out / "meta" / "info.json").write_text("{}")
+(out / "demos.mcap").write_text("big"); (out / "labels").write_text("none")
+'''
+
+FAKE_EVAL = r'''
+import json, sys
+from pathlib import Path
+run_dir, agent, episodes, seed_base, out = sys.argv[1:]
+with open(Path(run_dir) / "evals.txt", "a") as f:
+    f.write(f"{episodes} {seed_base}\n")
+Path(out).parent.mkdir(parents=True, exist_ok=True)
+Path(out).write_text(json.dumps({"run_dir": run_dir, "agent": agent, "eval": {"success_rate": 0.5}}))
+'''
+
+
+class FakeEverythingSweep(FakeTrainerSweep):
+    def demos_argv(self, task):
+        with open(self.code_file.parent / "demo_starts.txt", "a") as f:
+            f.write(task + "\n")
+        return [sys.executable, "-c", FAKE_DEMOS, str(self.task_demos(task))]
+
+    def eval_argv(self, point):
+        real = super().eval_argv(point)
+        return [sys.executable, "-c", FAKE_EVAL, *real[3:]]
+
+
+def test_shared_demos_are_made_once_per_task_and_every_run_is_evaluated_in_its_slot(tmp_path):
+    grid = plan_grid(["robohorizon", "mv_mwm"], ["phone_on_base", "stack_wine"], 1, tmp_path / "runs")
+    code = tmp_path / "code"
+    sweep = FakeEverythingSweep(grid, results_dir=tmp_path / "res", code_file=code, printer=lambda _: None,
+                                demos=7, eval_episodes=3, eval_seed_base=20_000, parallel=2)
+    (tmp_path / "runs" / "stack_wine" / "demos").mkdir(parents=True)     # a demo run that died: made again
+    sweep.train_all()
+    assert sorted((tmp_path / "demo_starts.txt").read_text().split()) == ["phone_on_base", "stack_wine"]
+    for point in grid:
+        assert "--demos" not in _starts(point)[0] and _starts(point)[0].endswith("--resume")
+        assert (point.run_dir / "demos" / "meta" / "info.json").is_file()      # its own copy, without the MCAP
+        assert not (point.run_dir / "demos" / "demos.mcap").exists()
+    (grid[0].run_dir / "demos" / "labels").write_text("robohorizon's")       # labelled in place by one agent...
+    assert (grid[1].run_dir / "demos" / "labels").read_text() == "none"      # ...not the other's
+    for point in grid:
+        assert (point.run_dir / "evals.txt").read_text().split() == ["3", "20000"]
+        result = json.loads((tmp_path / "res" / f"{point.name}.json").read_text())
+        assert result["agent"] == point.agent and result["eval"]["success_rate"] == 0.5
+    sweep.train_all()                                  # all finished and evaluated: nothing runs again
+    assert sorted((tmp_path / "demo_starts.txt").read_text().split()) == ["phone_on_base", "stack_wine"]
+    assert all(len(_starts(p)) == 1 and len((p.run_dir / "evals.txt").read_text().split()) == 2 for p in grid)
+    (tmp_path / "res" / f"{grid[0].name}.json").unlink()   # a result lost: only that run is evaluated again
+    sweep.train_all()
+    assert len((grid[0].run_dir / "evals.txt").read_text().split()) == 4
+    assert len((grid[1].run_dir / "evals.txt").read_text().split()) == 2

@@ -4,13 +4,18 @@ Example:
     robohorizon sweep --agents robohorizon,mv_mwm --tasks phone_on_base,stack_wine --seeds 3 --preset cpu \\
         --budget-minutes 20                      # 12 runs of 20 min each = 4 h on one process at a time
 
-Each grid point is `robohorizon train --in-process --agent-config AGENT --task TASK --set seed=K` in
-OUT/<task>/<agent>/seed<K>/ (log: sweep.log there), under nice. --budget-minutes M stops a run after M minutes of
+First --demos N scripted-expert demos per task go into OUT/<task>/demos (every agent of a task trains on the same
+demos, each labelled by its own reward program; --demos 0: each agent's first seed makes its own). Each grid point
+is `robohorizon train --in-process --agent-config AGENT --task TASK --set seed=K` in OUT/<task>/<agent>/seed<K>/
+(log: OUT/<task>/<agent>/seed<K>.train.log), under nice; as soon as it finishes it is evaluated in its slot
+(log: seed<K>.eval.log). --budget-minutes M stops a run after M minutes of
 wall time (SIGINT: it checkpoints) and that checkpoint is evaluated; 0 runs the preset's whole schedule. Run the
 same command again to resume: finished runs (their sweep.json) are skipped, interrupted ones continue (--resume),
 and runs with a result JSON are not evaluated again. Then every finished run is evaluated on --episodes held-out
 seeds from --eval-seed-base (`robohorizon eval`'s evaluate_run), each result written to RESULTS/<task>__<agent>__
-seed<K>.json as it lands, and RESULTS/TABLE.md is rebuilt. Agents: config/agents/*.yaml (train/variants.py).
+seed<K>.json as it lands, and RESULTS/TABLE.md is rebuilt. A budget in env steps instead of wall time (the same
+for every agent whatever the machine's load): --set steps=N (the trainer's own final evaluation can be cut to
+--set final_eval_episodes=1, since the sweep evaluates every run itself). Agents: config/agents/*.yaml (train/variants.py).
 Exit status: 0 every run finished and evaluated, 1 some run failed (the others are kept), 2 bad input.
 """
 
@@ -29,6 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--budget-minutes", type=float, default=0.0, metavar="M",
                         help="wall-clock budget of each run (0 = the preset's full schedule)")
     parser.add_argument("--parallel", type=int, default=1, metavar="P", help="runs at once (default 1)")
+    parser.add_argument("--demos", type=int, default=50, metavar="N",
+                        help="expert demos per task shared by every run of it (default 50, MV-MWM's; 0: per agent)")
     parser.add_argument("--out", default="runs/sweep", metavar="DIR", help="root of the run directories")
     parser.add_argument("--results", default="benchmarks/results", metavar="DIR",
                         help="where the per-run result JSONs and TABLE.md go")
@@ -56,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
         grid = plan_grid(agents, tasks, args.seeds, Path(args.out))
         sweep = Sweep(grid, args.preset, args.budget_minutes, args.parallel, Path(args.results),
                       tuple(x for item in args.set for x in ("--set", item)),
-                      printer=lambda line: print(line, flush=True))
+                      printer=lambda line: print(line, flush=True), demos=args.demos,
+                      eval_episodes=0 if args.no_eval else args.episodes, eval_seed_base=args.eval_seed_base)
     except ValueError as exc:
         print(f"robohorizon sweep: {exc}", file=sys.stderr)
         return 2

@@ -5,14 +5,20 @@ in its own directory, then evaluated; resumable at every grid point.
     sweep = Sweep(grid, preset="cpu", budget_minutes=30, parallel=1)
     sweep.run(evaluate=evaluate_run)         # train what is not finished, then evaluate what has no result yet
 
-Layout: ``ROOT/<task>/<agent>/seed<k>/`` is one run (`robohorizon train`'s run directory); the first seed of each
-(task, agent) generates the demos and later seeds reuse them (``--demos``; the same expert demos, labelled by that
-agent's reward program). A run is finished when its ``sweep.json`` says so: ``done`` (the trainer's schedule ended)
+Layout: ``ROOT/<task>/<agent>/seed<k>/`` is one run (`robohorizon train`'s run directory; its log beside it,
+``seed<k>.train.log``). With ``demos=N`` the
+sweep first writes N scripted-expert demos per task into ``ROOT/<task>/demos`` (`robohorizon demos`, seeds 0..N-1)
+and every run of that task starts from a copy of them in its own ``RUN/demos`` (without the MCAP): the same
+expert trajectories for every agent, each copy labelled in place by that agent's own reward program (the KMV-MAE's
+reward head and the replay's demo pool read those labels, so agents with different rewards cannot share a store). With ``demos=0`` the first seed of each
+(task, agent) generates its own demos and later seeds reuse them. A run is finished when its ``sweep.json`` says so: ``done`` (the trainer's schedule ended)
 or ``budget`` (``budget_minutes`` of wall time ran out: the trainer is sent SIGINT, checkpoints and exits 130, and
 the checkpoint is what gets evaluated -- the budget is the table's stated budget; a budget that runs out before
 the first learner checkpoint marks nothing). A run that crashed or was
-interrupted otherwise has no ``sweep.json`` and is resumed (``--resume``) by the next sweep. Each evaluation is
-written to RESULTS/<task>__<agent>__seed<k>.json atomically as soon as it lands, so a stopped sweep loses nothing.
+interrupted otherwise has no ``sweep.json`` and is resumed (``--resume``) by the next sweep. With ``eval_episodes``
+set, a finished run is evaluated in its slot right away (a `python -m robohorizon_nodes.train.sweep` subprocess, log seed<k>.eval.log:
+`evaluate_run` on the held-out seeds), so both cores stay busy and each result lands as soon as its run ends, in
+RESULTS/<task>__<agent>__seed<k>.json (atomically); a stopped sweep loses nothing.
 """
 
 from __future__ import annotations
@@ -45,6 +51,10 @@ class GridPoint:
     def name(self) -> str:
         return f"{self.task}__{self.agent}__seed{self.seed}"
 
+    def log(self, phase: str) -> Path:
+        """The sweep's log of this run's ``phase`` ("train" or "eval"): ROOT/<task>/<agent>/seed<k>.<phase>.log."""
+        return self.run_dir.parent / f"{self.run_dir.name}.{phase}.log"
+
     def marker(self) -> dict | None:
         path = self.run_dir / MARKER
         return json.loads(path.read_text()) if path.is_file() else None
@@ -61,14 +71,19 @@ def plan_grid(agents: list[str], tasks: list[str], seeds: int, root: Path) -> li
 class Sweep:
     def __init__(self, grid: list[GridPoint], preset: str = "cpu", budget_minutes: float = 0.0, parallel: int = 1,
                  results_dir: Path = Path("benchmarks/results"), extra_train_args: tuple[str, ...] = (),
-                 printer: Callable[[str], None] = print, domain_base: int = 150):
+                 printer: Callable[[str], None] = print, domain_base: int = 180, demos: int = 0,
+                 eval_episodes: int = 0, eval_seed_base: int = 10_000):
         if parallel < 1:
             raise ValueError(f"parallel must be >= 1, got {parallel}")
         if budget_minutes < 0:
             raise ValueError(f"budget_minutes must be >= 0 (0 = the preset's schedule), got {budget_minutes}")
         self.grid, self.preset, self.budget_s = grid, preset, 60.0 * budget_minutes
         self.parallel, self.results_dir, self.extra = parallel, Path(results_dir), tuple(extra_train_args)
+        if demos < 0 or eval_episodes < 0:
+            raise ValueError(f"demos and eval_episodes must be >= 0, got {demos}, {eval_episodes}")
         self.say, self.domain_base = printer, domain_base
+        self.demos, self.eval_episodes, self.eval_seed_base = demos, eval_episodes, eval_seed_base
+        self.root = Path(grid[0].run_dir).parents[2] if grid else Path(".")
 
     # ---- training ---------------------------------------------------------------------------------------------
     def train_argv(self, point: GridPoint) -> list[str]:
@@ -77,11 +92,56 @@ class Sweep:
                 self.preset, "--in-process", "--agent-config", point.agent, "--out", str(point.run_dir),
                 "--set", f"seed={point.seed}", *self.extra]
         first = self.grid_point(point.agent, point.task, 0)
-        if point.seed != 0 and first is not None and (first.run_dir / "demos" / "meta" / "info.json").is_file():
+        if self.demos:
+            pass                                  # RUN/demos, the copy _start made: train's own demos path
+        elif point.seed != 0 and first is not None and (first.run_dir / "demos" / "meta" / "info.json").is_file():
             argv += ["--demos", str(first.run_dir / "demos")]
-        if (point.run_dir / "run.json").is_file():
-            argv.append("--resume")
+        if (point.run_dir / "run.json").is_file() or (point.run_dir / "demos").is_dir():
+            argv.append("--resume")               # (with only RUN/demos: "nothing to resume; starting fresh")
         return argv
+
+    def task_demos(self, task: str) -> Path:
+        """The demos every run of ``task`` shares (``demos`` > 0)."""
+        return self.root / task / "demos"
+
+    def demos_argv(self, task: str) -> list[str]:
+        return [sys.executable, "-m", "robohorizon_nodes.cli.main", "demos", "--task", task, "--num",
+                str(self.demos), "--out", str(self.task_demos(task)), "--seed", "0", "--no-progress"]
+
+    def eval_argv(self, point: GridPoint) -> list[str]:
+        """The in-slot evaluation of a finished run (this module's ``__main__``)."""
+        return [sys.executable, "-m", "robohorizon_nodes.train.sweep", str(point.run_dir), point.agent,
+                str(self.eval_episodes), str(self.eval_seed_base), str(self.result_path(point))]
+
+    def result_path(self, point: GridPoint) -> Path:
+        return self.results_dir / f"{point.name}.json"
+
+    def make_demos(self) -> list[str]:
+        """Write each task's shared demos (``parallel`` at a time); returns the tasks whose demos failed. A
+        directory without meta/info.json is a demo run that did not finish: it is deleted and made again."""
+        import shutil  # noqa: PLC0415
+
+        tasks = list(dict.fromkeys(p.task for p in self.grid)) if self.demos else []
+        todo = [t for t in tasks if not (self.task_demos(t) / "meta" / "info.json").is_file()]
+        running, failed = {}, []
+        while todo or running:
+            while todo and len(running) < self.parallel:
+                task = todo.pop(0)
+                shutil.rmtree(self.task_demos(task), ignore_errors=True)
+                self.task_demos(task).parent.mkdir(parents=True, exist_ok=True)
+                log = open(self.task_demos(task).parent / "demos.log", "a")
+                self.say(f"[sweep] demos {task}: {self.demos} expert demos -> {self.task_demos(task)}")
+                running[task] = subprocess.Popen(["nice", "-n", "15", *self.demos_argv(task)], stdout=log,
+                                                 stderr=subprocess.STDOUT)
+            time.sleep(1.0)
+            for task, proc in list(running.items()):
+                if proc.poll() is not None:
+                    del running[task]
+                    if proc.returncode != 0:
+                        failed.append(task)
+                        self.say(f"[sweep] demos {task}: exit {proc.returncode}; see "
+                                 f"{self.task_demos(task).parent / 'demos.log'}")
+        return failed
 
     def grid_point(self, agent: str, task: str, seed: int) -> GridPoint | None:
         return next((p for p in self.grid if (p.agent, p.task, p.seed) == (agent, task, seed)), None)
@@ -90,29 +150,71 @@ class Sweep:
         return [p for p in self.grid if p.marker() is None]
 
     def train_all(self) -> None:
-        """Train every unfinished grid point, ``parallel`` at a time, each under ``nice`` with its own log."""
-        todo, running = self.pending(), {}
-        self.say(f"[sweep] {len(self.grid)} runs, {len(self.grid) - len(todo)} finished, {len(todo)} to train "
-                 f"({'budget %.0f min each' % (self.budget_s / 60) if self.budget_s else 'the preset schedule'}, "
-                 f"{self.parallel} at a time)")
+        """Train every unfinished grid point, ``parallel`` at a time, each under ``nice`` with its own log; with
+        ``eval_episodes``, a run that finishes is evaluated next in its slot (unless its result is there)."""
+        failed_demos = set(self.make_demos())
+        todo = [p for p in self.pending() if p.task not in failed_demos]
+        evals = [p for p in self.grid if self.eval_episodes and p.marker() is not None
+                 and not self.result_path(p).is_file()]
+        running: dict = {}
+        self.say(f"[sweep] {len(self.grid)} runs, {len(self.grid) - len(self.pending())} finished, {len(todo)} to "
+                 f"train ({'budget %.0f min each' % (self.budget_s / 60) if self.budget_s else 'the preset schedule'}"
+                 f", {self.parallel} at a time)" + (f", {len(evals)} to evaluate" if evals else ""))
         slot = 0
-        while todo or running:
-            while todo and len(running) < self.parallel:
-                point = todo.pop(0)
-                running[point] = self._start(point, slot % self.parallel)
-                slot += 1
+        while todo or evals or running:
+            while (todo or evals) and len(running) < self.parallel:
+                if evals:
+                    point = evals.pop(0)
+                    running[(point, "eval")] = self._start_eval(point)
+                else:
+                    point = todo.pop(0)
+                    running[(point, "train")] = self._start(point, slot % self.parallel)
+                    slot += 1
             time.sleep(1.0)
-            for point, (proc, t0) in list(running.items()):
-                if proc.poll() is None and self.budget_s and time.monotonic() - t0 >= self.budget_s:
+            for (point, phase), (proc, t0) in list(running.items()):
+                if phase == "train" and proc.poll() is None and self.budget_s and \
+                        time.monotonic() - t0 >= self.budget_s:
                     proc.send_signal(signal.SIGINT)       # the trainer checkpoints and exits 130
-                    running[point] = (proc, float("inf"))
-                if proc.poll() is not None:
-                    del running[point]
+                    running[(point, phase)] = (proc, float("inf"))
+                if proc.poll() is None:
+                    continue
+                del running[(point, phase)]
+                if phase == "train":
                     self._finish(point, proc.returncode, t0)
+                    if self.eval_episodes and point.marker() is not None and not self.result_path(point).is_file():
+                        evals.insert(0, point)
+                elif proc.returncode == 0 and self.result_path(point).is_file():
+                    result = json.loads(self.result_path(point).read_text())
+                    self.say(f"[sweep] evaluated {point.name}: success "
+                             f"{100 * result['eval']['success_rate']:.0f}% -> {self.result_path(point)}")
+                else:
+                    self.say(f"[sweep] evaluating {point.name}: exit {proc.returncode}; see "
+                             f"{point.log('eval')}")
+
+    def _copy_demos(self, point: GridPoint) -> None:
+        import shutil  # noqa: PLC0415
+
+        target = point.run_dir / "demos"
+        if (target / "meta" / "info.json").is_file():
+            return
+        shutil.rmtree(target, ignore_errors=True)
+        partial = point.run_dir / "demos.copying"
+        shutil.rmtree(partial, ignore_errors=True)
+        point.run_dir.mkdir(parents=True, exist_ok=True)
+        shutil.copytree(self.task_demos(point.task), partial, ignore=shutil.ignore_patterns("*.mcap"))
+        partial.rename(target)
+
+    def _start_eval(self, point: GridPoint):
+        log = open(point.log("eval"), "a")
+        self.say(f"[sweep] evaluate {point.name}: {self.eval_episodes} episodes from seed {self.eval_seed_base}")
+        return subprocess.Popen(["nice", "-n", "15", *self.eval_argv(point)], stdout=log,
+                                stderr=subprocess.STDOUT), time.monotonic()
 
     def _start(self, point: GridPoint, slot: int):
-        point.run_dir.mkdir(parents=True, exist_ok=True)
-        log = open(point.run_dir / "sweep.log", "a")
+        point.run_dir.parent.mkdir(parents=True, exist_ok=True)
+        if self.demos and not (point.run_dir / "run.json").is_file():
+            self._copy_demos(point)
+        log = open(point.log("train"), "a")     # beside the run: `robohorizon train` wants an empty new DIR
         env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain_base + slot))
         argv = ["nice", "-n", "15", *self.train_argv(point)]
         self.say(f"[sweep] train {point.name}: {' '.join(argv[3:])}")
@@ -130,7 +232,7 @@ class Sweep:
                  "budget_minutes": self.budget_s / 60, "preset": self.preset}, indent=1) + "\n")
             self.say(f"[sweep] {point.name}: {status}")
         else:
-            self.say(f"[sweep] {point.name}: exit {code}; see {point.run_dir / 'sweep.log'} (the next sweep resumes it)")
+            self.say(f"[sweep] {point.name}: exit {code}; see {point.log('train')} (the next sweep resumes it)")
 
     # ---- evaluation -------------------------------------------------------------------------------------------
     def evaluate_all(self, evaluate: Callable[..., dict], episodes: int, seed_base: int) -> list[Path]:
@@ -138,7 +240,7 @@ class Sweep:
         self.results_dir.mkdir(parents=True, exist_ok=True)
         written = []
         for point in self.grid:
-            out = self.results_dir / f"{point.name}.json"
+            out = self.result_path(point)
             if point.marker() is None or out.is_file():
                 continue
             result = evaluate(point.run_dir, episodes=episodes, seed_base=seed_base, agent=point.agent)
@@ -146,3 +248,24 @@ class Sweep:
             self.say(f"[sweep] evaluated {point.name}: success {100 * result['eval']['success_rate']:.0f}% -> {out}")
             written.append(out)
         return written
+
+
+def _evaluate_main(argv: list[str]) -> int:
+    """``python -m robohorizon_nodes.train.sweep RUN_DIR AGENT EPISODES SEED_BASE OUT``: one run's evaluation
+    (the sweep's in-slot job), written to OUT atomically."""
+    import torch  # noqa: PLC0415
+
+    from robohorizon_nodes.train.run_eval import evaluate_run  # noqa: PLC0415
+
+    run_dir, agent, episodes, seed_base, out = argv
+    torch.set_num_threads(1)
+    result = evaluate_run(run_dir, episodes=int(episodes), seed_base=int(seed_base), agent=agent,
+                          printer=lambda line: print(line, flush=True))
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(Path(out), json.dumps(result, indent=1) + "\n")
+    print(f"success {100 * result['eval']['success_rate']:.0f}% -> {out}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_evaluate_main(sys.argv[1:]))
