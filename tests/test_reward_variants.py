@@ -86,3 +86,25 @@ def test_stepwise_refuses_a_program_whose_bonus_has_no_name():
 def test_an_unknown_variant_is_refused_naming_the_field():
     with pytest.raises(ValueError, match="reward_variant"):
         dataclasses.replace(RecognizeConfig(), reward_variant="shaped").validate()
+
+
+def test_the_results_table_names_a_runs_reward_from_its_program_file(tmp_path):
+    from robohorizon_nodes.config import load_section
+    from robohorizon_nodes.recognize.compiler import compile_reward_program
+    from robohorizon_nodes.recognize.hand_rewards import manual_reward_source, sparse_reward_source
+    from robohorizon_nodes.sim.tasks import make_task
+    from robohorizon_nodes.train.run_dirs import reward_source
+
+    spec = make_task("phone_on_base").spec
+    cases = {"manual": manual_reward_source("phone_on_base"), "sparse": sparse_reward_source(spec),
+             "compiler": compile_reward_program(spec, load_section("recognize"))}
+    labels = {}
+    for name, source in cases.items():
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "reward_program.py").write_text(source)
+        labels[name] = reward_source(tmp_path / name / "reward_program.py", "phone_on_base", None)["label"]
+    assert labels == {"manual": "hand-written (config/rewards/manual/phone_on_base.py)",
+                      "sparse": "sparse (success only)", "compiler": "offline plan compiler"}
+    (tmp_path / "edited").mkdir()                         # one character off: not called hand-written
+    (tmp_path / "edited" / "reward_program.py").write_text(cases["manual"] + "\n")
+    assert reward_source(tmp_path / "edited" / "reward_program.py", "phone_on_base", None)["label"] == "unknown unknown"

@@ -207,6 +207,23 @@ def _read_graph(run_dir: Path, run: dict | None) -> RunInfo:
                    training_seeds=sorted(actor_seeds | replay_online), notes=notes)
 
 
+def _hand_written_variant(source: str, task: str) -> str | None:
+    """"manual" / "sparse" when ``source`` is exactly that hand-written program of ``task`` (recognize/hand_rewards),
+    else None: a run's program file says which reward it trained with, whatever its run.json recorded."""
+    from robohorizon_nodes.recognize.hand_rewards import manual_reward_source, sparse_reward_source  # noqa: PLC0415
+    from robohorizon_nodes.sim.tasks import make_task  # noqa: PLC0415
+
+    candidates = {"manual": lambda: manual_reward_source(task), "sparse": lambda: sparse_reward_source(
+        make_task(task).spec)}
+    for name, make in candidates.items():
+        try:
+            if source == make():
+                return name
+        except ValueError:                       # no hand-written program of this task
+            continue
+    return None
+
+
 def _store_seeds(demos: str, task: str) -> list[int]:
     from robohorizon_nodes.data.episode_store import EpisodeStore  # noqa: PLC0415
 
@@ -277,13 +294,18 @@ def reward_source(program: Path, task: str, gate_report: dict | None, declared: 
            "is_plan_compiler_program": source == compiled}
     if declared:
         out |= {"declared": declared}
+    hand = _hand_written_variant(source, task)
     if gate_report:
         out |= {"backend": gate_report.get("backend"), "model": gate_report.get("model")}
     elif source == compiled:
         out |= {"backend": "offline", "model": "plan-compiler"}
+    elif hand:
+        out |= {"backend": hand, "model": "hand-written"}
     else:
         out |= {"backend": "unknown", "model": "unknown"}
     label = (declared or {}).get("label") or (
-        "offline plan compiler" if out["backend"] == "offline" else f"{out['backend']} {out['model']}")
+        "offline plan compiler" if out["backend"] == "offline" else
+        f"hand-written (config/rewards/manual/{task}.py)" if hand == "manual" else
+        "sparse (success only)" if hand == "sparse" else f"{out['backend']} {out['model']}")
     out["label"] = label
     return out
