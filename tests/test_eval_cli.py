@@ -303,3 +303,27 @@ def test_short_tasks_are_the_papers_four_and_the_two_stage_tasks():
     long = [t for t in TASKS if t not in short]
     assert all(task_class(t) == "long" for t in long) and len(long) == 9     # 6 RLBench + 3 FurnitureBench
     assert set(FURNITUREBENCH_TASKS) <= set(long)
+
+
+def test_table_shows_stage_by_stage_where_runs_stop_and_the_stage_plot_reads_training_episodes(tmp_path):
+    run = tmp_path / "drawer_run"
+    run.mkdir()
+    episodes = [{"kind": "episode", "env_steps": 300 * (i + 1), "max_stage": float(i % 3), "return": 1.0,
+                 "success": 0.0} for i in range(12)]
+    (run / "metrics.jsonl").write_text("".join(json.dumps(e) + "\n" for e in episodes))
+    r = record("put_item_in_drawer", "robohorizon", 0.0, 0, run="drawer_run")
+    r["run_dir"], r["horizon"] = str(run), 4
+    r["eval"]["stage_reached"] = [0.3, 0.05, 0.0, 0.0]
+    r["inputs"] = {"demos": 50, "mae_steps": 400}
+    (tmp_path / "r.json").write_text(json.dumps(r))
+    table = build_table(load_results(tmp_path), generated_at="T")
+    assert "| 0.50 | 30 / 5 / 0 / 0 | offline plan compiler |" in table    # stage 1 in 30%, stage 2 in 5%, ...
+    assert "50 expert demos, encoder pretrained 400 steps" in table
+    from robohorizon_nodes.train.stage_plot import plot_stage_profiles, trailing_mean, training_stages
+
+    steps, stage = training_stages(run)
+    assert list(steps[:3]) == [300, 600, 900] and list(stage[:3]) == [0, 1, 2]
+    assert np.allclose(trailing_mean(np.array([0.0, 2.0, 4.0]), window=2), [0.0, 1.0, 3.0])
+    assert cli_main(["table", "--results", str(tmp_path), "--stages"]) == 0
+    png = tmp_path / "stages.png"
+    assert png.is_file() and png.read_bytes()[:4] == b"\x89PNG"

@@ -76,6 +76,12 @@ def run(args: argparse.Namespace) -> int:
 
         sweep.evaluate_all(evaluate_run, args.episodes, args.eval_seed_base)
         print(f"[sweep] table: {write_table(Path(args.results))}", flush=True)
+        from robohorizon_nodes.train.results_table import load_results  # noqa: PLC0415
+        from robohorizon_nodes.train.stage_plot import plot_stage_profiles  # noqa: PLC0415
+
+        mine = [r for r in load_results(Path(args.results)) if r["task"] in tasks and r["agent"] in agents]
+        if mine:
+            print(f"[sweep] stages: {plot_stage_profiles(mine, Path(args.results) / 'stages.png')}", flush=True)
     if failed:
         print(f"robohorizon sweep: {len(failed)} run(s) did not finish: {', '.join(p.name for p in failed)}; "
               "run the same command again to resume them", file=sys.stderr)

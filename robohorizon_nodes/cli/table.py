@@ -3,6 +3,7 @@
 Example:
     robohorizon table                                     # benchmarks/results/*.json -> benchmarks/results/TABLE.md
     robohorizon table --results DIR --plot                # + DIR/success_vs_env_steps.png
+    robohorizon table --stages                            # + DIR/stages.png: stage by stage, where runs stop
 
 Reads every *.json in --results that `robohorizon eval --results DIR` (one per run) or `--out` (several runs) wrote;
 the same run evaluated twice counts once (the later evaluation). Rows: the short-horizon tasks (<= 2 stages in the
@@ -25,6 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default=None, metavar="FILE", help="table file (default DIR/TABLE.md)")
     parser.add_argument("--plot", nargs="?", const="", default=None, metavar="PNG",
                         help="also plot success vs env steps (default DIR/success_vs_env_steps.png)")
+    parser.add_argument("--stages", nargs="?", const="", default=None, metavar="PNG",
+                        help="also plot, per task, the stages eval episodes completed and the training episodes' "
+                             "furthest stage vs env steps (default DIR/stages.png; train/stage_plot.py)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -45,4 +49,8 @@ def run(args: argparse.Namespace) -> int:
         from robohorizon_nodes.train.results_plot import plot_success_curves  # noqa: PLC0415
 
         print(f"wrote {plot_success_curves(records, args.plot or folder / 'success_vs_env_steps.png')}")
+    if args.stages is not None and records:
+        from robohorizon_nodes.train.stage_plot import plot_stage_profiles  # noqa: PLC0415
+
+        print(f"wrote {plot_stage_profiles(records, args.stages or folder / 'stages.png')}")
     return 0

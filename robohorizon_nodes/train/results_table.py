@@ -116,8 +116,12 @@ def _budget_lines(records: list[dict]) -> list[str]:
         presets = ", ".join(sorted({str(r.get("preset")) for r in runs}))
         kinds = ", ".join(sorted({r["kind"] for r in runs}))
         rewards = "; ".join(sorted({r["reward_source"]["label"] for r in runs}))
+        demos = span([r.get("inputs", {}).get("demos") for r in runs], str)
+        mae = span([r.get("inputs", {}).get("mae_steps") for r in runs], lambda v: f"{v:,}")
+        mae = "encoder steps not recorded" if mae == "not recorded" else f"encoder pretrained {mae} steps"
         lines.append(f"- **{agent}**: {steps} env steps, {updates} learner updates, {wall} wall per run "
-                     f"({kinds}, preset {presets}); {episodes} evaluation episodes per run; reward: {rewards}")
+                     f"({kinds}, preset {presets}); {demos} expert demos, {mae}; "
+                     f"{episodes} evaluation episodes per run; reward: {rewards}")
     return lines
 
 
@@ -156,7 +160,7 @@ def build_table(records: list[dict], generated_at: str | None = None) -> str:
         out.append(f"| **{group} avg.** | | " + " | ".join(avg_cells) + " |")
     out += ["", "## Runs behind the cells", "",
             "| task | agent | run | kind | training seed | env steps | updates | wall | episodes | success % "
-            "(95% CI) | furthest stage (mean) | reward | JSON |", "|---" * 13 + "|"]
+            "(95% CI) | furthest stage (mean) | stage k reached (% of episodes) | reward | JSON |", "|---" * 14 + "|"]
     for r in sorted(records, key=lambda r: (r["task"], r["agent"], r["run_dir"])):
         b, e = r["budget"], r["eval"]
         lo, hi = r.get("success_ci95", [None, None])
@@ -164,9 +168,15 @@ def build_table(records: list[dict], generated_at: str | None = None) -> str:
         wall = f"{b['wall_s'] / 60:.0f} min" if b.get("wall_s") is not None else "—"
         out.append(f"| {r['task']} | {r['agent']} | `{r['run_name']}` | {r['kind']} | {r['training_seed']} | "
                    f"{b.get('env_steps', 0):,} | {b.get('updates', 0):,} | {wall} | {e['episodes']} | "
-                   f"{100 * e['success_rate']:.1f}{ci} | {e['max_stage_mean']:.2f} | {r['reward_source']['label']} | "
+                   f"{100 * e['success_rate']:.1f}{ci} | {e['max_stage_mean']:.2f} | {_stage_cell(e)} | "
+                   f"{r['reward_source']['label']} | "
                    f"{r.get('json_file', '')} |")
     return "\n".join(out) + "\n"
+
+
+def _stage_cell(e: dict) -> str:
+    """Stage 1, 2, ... reached by what % of the evaluation episodes, e.g. "30 / 8" (where a failing task stops)."""
+    return " / ".join(f"{100 * x:.0f}" for x in e.get("stage_reached") or []) or "—"
 
 
 def write_table(folder: str | os.PathLike, out: str | os.PathLike | None = None) -> Path:

@@ -110,6 +110,7 @@ def evaluate_run(run_dir: str | Path, episodes: int = 50, seed_base: int = 10_00
         "checkpoint": {"path": str(info.checkpoint), "updates": updates},
         "reward_source": info.reward_source, "budget": info.budget,
         "seeds_checked": {"demo": len(info.demo_seeds), "training_episodes": len(info.training_seeds)},
+        "inputs": {"demos": len(info.demo_seeds), "mae_steps": mae_steps(info.mae)},
         "eval": result, "videos": videos, "notes": info.notes,
         "evaluated_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "git_sha": git_sha(Path(__file__).resolve().parents[2]),
@@ -117,6 +118,18 @@ def evaluate_run(run_dir: str | Path, episodes: int = 50, seed_base: int = 10_00
             int(round(result["success_rate"] * result["episodes"])), result["episodes"]),
         "first_stage_rate": result["stage_reached"][0] if result["stage_reached"] else None,
     }
+
+
+def mae_steps(mae: str | Path) -> int | None:
+    """The pretraining steps of a run's frozen encoder (its eval.json, written when pretraining ends); None when
+    that is not recorded (a random or pre-trained encoder, or a checkpoint from before eval.json)."""
+    import json  # noqa: PLC0415
+
+    path = Path(str(mae)) / "eval.json"
+    try:
+        return int(json.loads(path.read_text())["step"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 def run_tag(run_dir: str | Path) -> str:
