@@ -182,6 +182,7 @@ def test_in_process_run_reevaluated_gives_the_trainers_own_final_evaluation(in_p
     assert result["eval"]["per_episode"] == own["per_episode"]         # the rebuilt policy is the trained one
     assert result["reward_source"]["is_plan_compiler_program"] and result["reward_source"]["backend"] == "offline"
     assert result["budget"]["source"] == "loop_state.json" and result["checkpoint"]["updates"] == state["updates"]
+    assert result["inputs"] == {"demos": 3, "mae_steps": None}          # a random encoder: no pretraining steps
     with pytest.raises(ValueError, match="training-episode seeds: \\[1000001"):
         evaluate_run(in_process_run, episodes=2, seed_base=1_000_001)   # before any episode runs
     with pytest.raises(ValueError, match="demo seeds"):
@@ -327,3 +328,20 @@ def test_table_shows_stage_by_stage_where_runs_stop_and_the_stage_plot_reads_tra
     assert cli_main(["table", "--results", str(tmp_path), "--stages"]) == 0
     png = tmp_path / "stages.png"
     assert png.is_file() and png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_encoder_steps_come_from_the_run_when_it_pretrained_the_encoder_else_from_the_encoders_eval(tmp_path):
+    import dataclasses
+
+    from robohorizon_nodes.train.config import TrainConfig
+    from robohorizon_nodes.train.run_eval import mae_steps
+
+    run = tmp_path / "run"
+    (run / "kmv_mae").mkdir(parents=True)
+    (tmp_path / "shared_mae").mkdir()
+    (tmp_path / "shared_mae" / "eval.json").write_text(json.dumps({"step": 4000}))
+    info = dataclasses.make_dataclass("Info", ["mae", "run_dir", "train_cfg"])
+    cfg = dataclasses.replace(TrainConfig(), mae_steps=400)
+    assert mae_steps(info(run / "kmv_mae", run, cfg)) == 400
+    assert mae_steps(info(tmp_path / "shared_mae", run, cfg)) == 4000
+    assert mae_steps(info("random:0", run, cfg)) is None

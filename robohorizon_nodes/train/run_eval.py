@@ -110,7 +110,7 @@ def evaluate_run(run_dir: str | Path, episodes: int = 50, seed_base: int = 10_00
         "checkpoint": {"path": str(info.checkpoint), "updates": updates},
         "reward_source": info.reward_source, "budget": info.budget,
         "seeds_checked": {"demo": len(info.demo_seeds), "training_episodes": len(info.training_seeds)},
-        "inputs": {"demos": len(info.demo_seeds), "mae_steps": mae_steps(info.mae)},
+        "inputs": {"demos": len(info.demo_seeds), "mae_steps": mae_steps(info)},
         "eval": result, "videos": videos, "notes": info.notes,
         "evaluated_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "git_sha": git_sha(Path(__file__).resolve().parents[2]),
@@ -120,15 +120,18 @@ def evaluate_run(run_dir: str | Path, episodes: int = 50, seed_base: int = 10_00
     }
 
 
-def mae_steps(mae: str | Path) -> int | None:
-    """The pretraining steps of a run's frozen encoder (its eval.json, written when pretraining ends); None when
-    that is not recorded (a random or pre-trained encoder, or a checkpoint from before eval.json)."""
+def mae_steps(info) -> int | None:
+    """The pretraining steps of a run's frozen encoder: the run's own ``mae_steps`` when it pretrained the encoder
+    into its directory, else the encoder's eval.json (written when `robohorizon pretrain` ends); None when neither
+    says (a random or pre-trained encoder, or a checkpoint from before eval.json)."""
     import json  # noqa: PLC0415
 
-    path = Path(str(mae)) / "eval.json"
+    mae = Path(str(info.mae))
     try:
-        return int(json.loads(path.read_text())["step"])
-    except (OSError, ValueError, KeyError, TypeError):
+        if mae.resolve().is_relative_to(Path(info.run_dir).resolve()):
+            return int(info.train_cfg.mae_steps)
+        return int(json.loads((mae / "eval.json").read_text())["step"])
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return None
 
 
