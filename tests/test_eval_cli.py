@@ -261,18 +261,20 @@ def test_table_layout_mean_std_over_seeds_and_missing_cells_left_empty(tmp_path)
     table = build_table(load_results(tmp_path), generated_at="T")
     lines = table.splitlines()
     header = next(line for line in lines if line.startswith("| task |"))
-    assert header == "| task | stages | robohorizon | mv_mwm |"            # the agent order
+    assert header == "| task | stages | robohorizon | mv_mwm | mae_wm | clip_wm |"   # the agent order,
+    assert "cannot be downloaded" in table                 # then the two that need weights, saying so
     rows = [line for line in lines if line.startswith("| ") and " | " in line][:17]
     names = [line.split(" | ")[0][2:] for line in rows[1:16]]
     assert names == ["phone_on_base", "take_umbrella_out_of_stand", "put_rubbish_in_bin", "stack_wine",
                      "**Short avg.**", "take_shoes_out_of_box", "put_shoes_in_box", "empty_container",
                      "put_books_on_bookshelf", "put_item_in_drawer", "slide_cabinet_open_and_place_cups",
                      "lamp", "round_table", "cabinet", "**Long avg.**"]  # the paper's 9 long: 6 RLBench, 3 Furniture
-    assert "| phone_on_base | 2 | 20.0 ± 10.0 (n=3) | 4.0 (n=1) |" in lines   # sample std over 3 training seeds
-    assert "| stack_wine | 2 |  |  |" in lines                               # no run: empty, not 0
-    assert "| put_item_in_drawer | 4 | 0.0 (n=1) |  |" in lines
-    assert "| **Short avg.** | | **20.0** (1/4 tasks) | **4.0** (1/4 tasks) |" in lines
-    assert "| **Long avg.** | | **0.0** (1/9 tasks) |  |" in lines
+    weights = " needs weights | needs weights |"
+    assert "| phone_on_base | 2 | 20.0 ± 10.0 (n=3) | 4.0 (n=1) |" + weights in lines   # sample std, 3 seeds
+    assert "| stack_wine | 2 |  |  |  |  |" in lines                         # no run: empty, not 0
+    assert "| put_item_in_drawer | 4 | 0.0 (n=1) |  |" + weights in lines
+    assert "| **Short avg.** | | **20.0** (1/4 tasks) | **4.0** (1/4 tasks) |  |  |" in lines
+    assert "| **Long avg.** | | **0.0** (1/9 tasks) |  |  |  |" in lines
     assert "20,000 env steps, 1,250 learner updates, 60 min wall per run" in table     # the budget in the header
     assert table.count("offline plan compiler") >= 5 and "r0.json" in table          # every run listed, with its JSON
 

@@ -30,6 +30,10 @@ FURNITUREBENCH_TASKS = ("lamp", "round_table", "cabinet")   # the paper's Furnit
 AGENT_ORDER = ("robohorizon", "robohorizon_wo_llm", "robohorizon_wo_key", "mv_mwm", "mwm", "tcn_wm", "mae_wm",
                "clip_wm", "dreamer", "bc")
 RESULT_FORMATS = ("robohorizon-eval-run/1",)
+# The paper's MAE+WM and CLIP+WM sit on frozen pre-trained weights that cannot be downloaded here: without a run of
+# theirs (a local checkpoint: config/agents/<name>.yaml) their columns say so instead of holding numbers.
+NEEDS_WEIGHTS = {"mae_wm": "MAE+WM", "clip_wm": "CLIP+WM"}
+NEEDS_WEIGHTS_CELL = "needs weights"
 
 
 def task_class(task: str) -> str:
@@ -145,19 +149,30 @@ def build_table(records: list[dict], generated_at: str | None = None) -> str:
            f"tasks: {', '.join(FURNITUREBENCH_TASKS)}, our PyBullet analogues; docs/sim.md).", ""]
     if not agents:
         return "\n".join(out + ["No results yet: `robohorizon eval --run DIR --results benchmarks/results`.", ""])
-    out += ["| task | stages | " + " | ".join(agents) + " |", "|---|---|" + "---|" * len(agents)]
+    weightless = [a for a in NEEDS_WEIGHTS if a not in agents]
+    if weightless:
+        out += [f"**{', '.join(NEEDS_WEIGHTS[a] for a in weightless)}** ({', '.join(weightless)}): not run -- "
+                f"{'they need' if len(weightless) > 1 else 'it needs'} frozen pre-trained weights that cannot be "
+                "downloaded on this machine; give a local checkpoint with `--agent-set sense.pretrained_checkpoint="
+                f"PATH` (config/agents/{weightless[0]}.yaml). Their cells say \"{NEEDS_WEIGHTS_CELL}\" where the "
+                "other agents have runs.", ""]
+    tasks_run = {r["task"] for r in records}
+    out += ["| task | stages | " + " | ".join(agents + weightless) + " |",
+            "|---|---|" + "---|" * (len(agents) + len(weightless))]
     from robohorizon_nodes.sim.tasks import TASKS, make_task  # noqa: PLC0415
 
     for group, tasks in (("Short", short), ("Long", long)):
         for task in tasks:
             horizon = make_task(task).spec.horizon if task in TASKS else "?"
-            out.append(f"| {task} | {horizon} | " + " | ".join(format_cell(stats.get((task, a))) for a in agents) + " |")
+            cells = [format_cell(stats.get((task, a))) for a in agents]
+            cells += [NEEDS_WEIGHTS_CELL if task in tasks_run else "" for _ in weightless]
+            out.append(f"| {task} | {horizon} | " + " | ".join(cells) + " |")
         avg_cells = []
         for a in agents:
             means = [stats[(t, a)]["mean"] for t in tasks if (t, a) in stats]
             cover = "" if len(means) == len(tasks) else f" ({len(means)}/{len(tasks)} tasks)"
             avg_cells.append(f"**{sum(means) / len(means):.1f}**{cover}" if means else "")
-        out.append(f"| **{group} avg.** | | " + " | ".join(avg_cells) + " |")
+        out.append(f"| **{group} avg.** | | " + " | ".join(avg_cells + [""] * len(weightless)) + " |")
     out += ["", "## Runs behind the cells", "",
             "| task | agent | run | kind | training seed | env steps | updates | wall | episodes | success % "
             "(95% CI) | furthest stage (mean) | stage k reached (% of episodes) | reward | JSON |", "|---" * 14 + "|"]
