@@ -107,9 +107,9 @@ def plot_curve(metrics_path: str | os.PathLike, out: str | os.PathLike, title: s
             ax.legend(fontsize=7, loc="upper left")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
+    from robohorizon_nodes.data.atomic import atomic_write  # noqa: PLC0415
+
     out = Path(out)
-    tmp = out.with_name(out.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=100)
+    atomic_write(out, lambda f: fig.savefig(f, format="png", dpi=100))   # a reader never sees half a PNG
     plt.close(fig)
-    os.replace(tmp, out)
     return out

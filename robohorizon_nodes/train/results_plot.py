@@ -51,10 +51,9 @@ def plot_success_curves(records: list[dict], out: str | os.PathLike) -> Path:
         ax.legend(fontsize=7, loc="upper left")
     axes[-1, 0].set_xlabel("env steps (open: the run's own periodic evaluations; filled: robohorizon eval)")
     fig.tight_layout()
+    from robohorizon_nodes.data.atomic import atomic_write  # noqa: PLC0415
+
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=100)
+    atomic_write(out, lambda f: fig.savefig(f, format="png", dpi=100))   # a reader never sees half a PNG
     plt.close(fig)
-    os.replace(tmp, out)
     return out

@@ -77,10 +77,9 @@ def plot_stage_profiles(records: list[dict], out: str | os.PathLike, tasks: list
         if ax_train.lines:
             ax_train.legend(fontsize=6, loc="upper left")
     fig.tight_layout()
+    from robohorizon_nodes.data.atomic import atomic_write  # noqa: PLC0415
+
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=90)
+    atomic_write(out, lambda f: fig.savefig(f, format="png", dpi=90))   # a reader never sees half a PNG
     plt.close(fig)
-    os.replace(tmp, out)
     return out
