@@ -12,7 +12,7 @@ from robohorizon_nodes.train.sweep import Sweep, plan_grid
 
 # Writes run.json, then: exit with the code in CODE_FILE (default 0), or wait for SIGINT and exit 130 ("sleep").
 FAKE_TRAIN = r'''
-import json, signal, sys, time
+import json, os, signal, sys, time
 from pathlib import Path
 signal.signal(signal.SIGINT, lambda *a: sys.exit(130))     # as the trainer: SIGINT -> checkpoint, exit 130
 run, code_file = Path(sys.argv[1]), Path(sys.argv[2])
@@ -24,8 +24,13 @@ run.mkdir(parents=True, exist_ok=True)
 with open(run / "starts.txt", "a") as f:
     f.write(" ".join(sys.argv[3:]) + "\n")
 code = code_file.read_text().strip() if code_file.is_file() else "0"
+t0 = time.time()
 if code == "sleep":
     time.sleep(60)
+if code.startswith("short"):             # "short 1.5": run 1.5 s (0.1 s with RUN/fast), then finish
+    time.sleep(0.1 if (run / "fast").is_file() else float(code.split()[1]))
+    code = "0"
+(run / "domain.txt").write_text(f"{os.environ['ROS_DOMAIN_ID']} {t0} {time.time()}")
 sys.exit(int(code))
 '''
 
@@ -156,3 +161,31 @@ def test_shared_demos_are_made_once_per_task_and_every_run_is_evaluated_in_its_s
     sweep.train_all()
     assert len((grid[0].run_dir / "evals.txt").read_text().split()) == 4
     assert len((grid[1].run_dir / "evals.txt").read_text().split()) == 2
+
+
+def test_graph_sweeps_train_graphs_and_graphs_running_at_once_never_share_a_ros_domain(tmp_path):
+    grid = plan_grid(["robohorizon", "mv_mwm", "robohorizon_wo_key"], ["phone_on_base", "stack_wine"], 1,
+                     tmp_path / "runs")
+    code = tmp_path / "code"
+    code.write_text("short 1.5")
+    sweep = FakeTrainerSweep(grid, results_dir=tmp_path / "res", code_file=code, printer=lambda _: None,
+                             parallel=2, mode="graph", actors=2, domain_base=190)
+    for point in grid[1:5:2]:                    # two runs that end fast: the slots free up out of order
+        point.run_dir.mkdir(parents=True)
+        (point.run_dir / "run.json").write_text("{}")
+        (point.run_dir / "fast").write_text("")
+    sweep.train_all()
+    spans = []
+    for point in grid:
+        argv = _starts(point)[-1]
+        assert "--in-process" not in argv and "--actors 2" in argv
+        domain, t0, t1 = (point.run_dir / "domain.txt").read_text().split()
+        spans.append((int(domain), float(t0), float(t1)))
+        assert point.marker()["mode"] == "graph"
+    assert {d for d, _, _ in spans} <= {190, 191}
+    for i, (d1, a1, b1) in enumerate(spans):
+        for d2, a2, b2 in spans[i + 1:]:
+            if a1 < b2 and a2 < b1:              # ran at the same time
+                assert d1 != d2, spans
+    with __import__("pytest").raises(ValueError, match="mode"):
+        Sweep(grid, mode="ros")

@@ -34,6 +34,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--budget-minutes", type=float, default=0.0, metavar="M",
                         help="wall-clock budget of each run (0 = the preset's full schedule)")
     parser.add_argument("--parallel", type=int, default=1, metavar="P", help="runs at once (default 1)")
+    parser.add_argument("--graph", action="store_true",
+                        help="train each run with the supervised actor/learner graph instead of --in-process (each "
+                             "graph of a --parallel sweep in its own ROS domain, from 180 up)")
+    parser.add_argument("--actors", type=int, default=1, metavar="N", help="actor pairs per graph (with --graph)")
     parser.add_argument("--demos", type=int, default=50, metavar="N",
                         help="expert demos per task shared by every run of it (default 50, MV-MWM's; 0: per agent)")
     parser.add_argument("--out", default="runs/sweep", metavar="DIR", help="root of the run directories")
@@ -64,7 +68,8 @@ def run(args: argparse.Namespace) -> int:
         sweep = Sweep(grid, args.preset, args.budget_minutes, args.parallel, Path(args.results),
                       tuple(x for item in args.set for x in ("--set", item)),
                       printer=lambda line: print(line, flush=True), demos=args.demos,
-                      eval_episodes=0 if args.no_eval else args.episodes, eval_seed_base=args.eval_seed_base)
+                      eval_episodes=0 if args.no_eval else args.episodes, eval_seed_base=args.eval_seed_base,
+                      mode="graph" if args.graph else "in-process", actors=args.actors)
     except ValueError as exc:
         print(f"robohorizon sweep: {exc}", file=sys.stderr)
         return 2

@@ -1,5 +1,7 @@
 """The results table's grid: agents x tasks x training seeds, each run trained by `robohorizon train --in-process`
-in its own directory, then evaluated; resumable at every grid point.
+(or, with ``mode="graph"``, by the supervised actor/learner graph) in its own directory, then evaluated; resumable at
+every grid point. Graphs that run at the same time each get their own ROS domain (``domain_base`` + slot, a slot
+being one of the ``parallel`` places a job runs in; the test suite keeps to domains 101-170).
 
     grid = plan_grid(["robohorizon", "mv_mwm"], ["phone_on_base", "stack_wine"], seeds=3, root=Path("runs/sweep"))
     sweep = Sweep(grid, preset="cpu", budget_minutes=30, parallel=1)
@@ -37,6 +39,7 @@ from robohorizon_nodes.data.atomic import atomic_write_text
 from robohorizon_nodes.train.loop import LEARNER_FILE
 
 MARKER = "sweep.json"
+GRAPH_LEARNER_FILE = "learner/learner.pt"   # learner_node's checkpoint in a graph run directory
 INTERRUPTED = 130           # `robohorizon train`'s exit status after SIGINT (a resumable checkpoint is written)
 
 
@@ -72,13 +75,16 @@ class Sweep:
     def __init__(self, grid: list[GridPoint], preset: str = "cpu", budget_minutes: float = 0.0, parallel: int = 1,
                  results_dir: Path = Path("benchmarks/results"), extra_train_args: tuple[str, ...] = (),
                  printer: Callable[[str], None] = print, domain_base: int = 180, demos: int = 0,
-                 eval_episodes: int = 0, eval_seed_base: int = 10_000):
+                 eval_episodes: int = 0, eval_seed_base: int = 10_000, mode: str = "in-process", actors: int = 1):
         if parallel < 1:
             raise ValueError(f"parallel must be >= 1, got {parallel}")
         if budget_minutes < 0:
             raise ValueError(f"budget_minutes must be >= 0 (0 = the preset's schedule), got {budget_minutes}")
         self.grid, self.preset, self.budget_s = grid, preset, 60.0 * budget_minutes
         self.parallel, self.results_dir, self.extra = parallel, Path(results_dir), tuple(extra_train_args)
+        if mode not in ("in-process", "graph") or actors < 1:
+            raise ValueError(f"mode must be 'in-process' or 'graph' and actors >= 1, got {mode!r}, {actors}")
+        self.mode, self.actors = mode, actors
         if demos < 0 or eval_episodes < 0:
             raise ValueError(f"demos and eval_episodes must be >= 0, got {demos}, {eval_episodes}")
         self.say, self.domain_base = printer, domain_base
@@ -89,8 +95,8 @@ class Sweep:
     def train_argv(self, point: GridPoint) -> list[str]:
         """The `robohorizon train` command of one grid point (resumes a run directory that has a run in it)."""
         argv = [sys.executable, "-m", "robohorizon_nodes.cli.main", "train", "--task", point.task, "--preset",
-                self.preset, "--in-process", "--agent-config", point.agent, "--out", str(point.run_dir),
-                "--set", f"seed={point.seed}", *self.extra]
+                self.preset, *(["--in-process"] if self.mode == "in-process" else ["--actors", str(self.actors)]),
+                "--agent-config", point.agent, "--out", str(point.run_dir), "--set", f"seed={point.seed}", *self.extra]
         first = self.grid_point(point.agent, point.task, 0)
         if self.demos:
             pass                                  # RUN/demos, the copy _start made: train's own demos path
@@ -160,22 +166,21 @@ class Sweep:
         self.say(f"[sweep] {len(self.grid)} runs, {len(self.grid) - len(self.pending())} finished, {len(todo)} to "
                  f"train ({'budget %.0f min each' % (self.budget_s / 60) if self.budget_s else 'the preset schedule'}"
                  f", {self.parallel} at a time)" + (f", {len(evals)} to evaluate" if evals else ""))
-        slot = 0
         while todo or evals or running:
             while (todo or evals) and len(running) < self.parallel:
+                slot = min(set(range(self.parallel)) - {job[2] for job in running.values()})   # a free one
                 if evals:
                     point = evals.pop(0)
-                    running[(point, "eval")] = self._start_eval(point)
+                    running[(point, "eval")] = (*self._start_eval(point), slot)
                 else:
                     point = todo.pop(0)
-                    running[(point, "train")] = self._start(point, slot % self.parallel)
-                    slot += 1
+                    running[(point, "train")] = (*self._start(point, slot), slot)
             time.sleep(1.0)
-            for (point, phase), (proc, t0) in list(running.items()):
+            for (point, phase), (proc, t0, slot) in list(running.items()):
                 if phase == "train" and proc.poll() is None and self.budget_s and \
                         time.monotonic() - t0 >= self.budget_s:
                     proc.send_signal(signal.SIGINT)       # the trainer checkpoints and exits 130
-                    running[(point, phase)] = (proc, float("inf"))
+                    running[(point, phase)] = (proc, float("inf"), slot)
                 if proc.poll() is None:
                     continue
                 del running[(point, phase)]
@@ -222,14 +227,15 @@ class Sweep:
 
     def _finish(self, point: GridPoint, code: int, t0: float) -> None:
         budget_hit = t0 == float("inf")
-        if budget_hit and code == INTERRUPTED and not (point.run_dir / LEARNER_FILE).is_file():
+        checkpoints = (point.run_dir / LEARNER_FILE, point.run_dir / GRAPH_LEARNER_FILE)
+        if budget_hit and code == INTERRUPTED and not any(path.is_file() for path in checkpoints):
             self.say(f"[sweep] {point.name}: the budget ran out before the first learner checkpoint (still making "
                      f"demos or the encoder?): nothing to evaluate; give more --budget-minutes (resumed next time)")
         elif code == 0 or (budget_hit and code == INTERRUPTED):
             status = "done" if code == 0 else "budget"
             atomic_write_text(point.run_dir / MARKER, json.dumps(
                 {"status": status, "agent": point.agent, "task": point.task, "seed": point.seed,
-                 "budget_minutes": self.budget_s / 60, "preset": self.preset}, indent=1) + "\n")
+                 "budget_minutes": self.budget_s / 60, "preset": self.preset, "mode": self.mode}, indent=1) + "\n")
             self.say(f"[sweep] {point.name}: {status}")
         else:
             self.say(f"[sweep] {point.name}: exit {code}; see {point.log('train')} (the next sweep resumes it)")
