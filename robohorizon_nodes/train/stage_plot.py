@@ -57,7 +57,10 @@ def plot_stage_profiles(records: list[dict], out: str | os.PathLike, tasks: list
             reached = np.array(r["eval"].get("stage_reached") or [0.0] * horizon, float)
             xs = np.arange(1, len(reached) + 1) - 0.4 + (i + 0.5) * width
             ax_bar.bar(xs, 100 * reached, width=width, color=colours[r["agent"]],
-                       label=f"{r['agent']} ({r['run_name']}, {r['eval']['episodes']} ep)")
+                       label=f"{r['agent']} ({r['run_name']}: {r['budget'].get('env_steps', 0):,} env steps, "
+                             f"{r['eval']['episodes']} ep)")
+            for x, value in zip(xs, reached):          # the number on each bar: a 0 is shown, not just absent
+                ax_bar.text(x, 100 * value + 1, f"{100 * value:.0f}", ha="center", fontsize=6)
             steps, stage = training_stages(r["run_dir"])
             if len(steps):
                 ax_train.plot(steps, trailing_mean(stage), "-", color=colours[r["agent"]], alpha=0.8,
