@@ -189,3 +189,23 @@ def test_graph_sweeps_train_graphs_and_graphs_running_at_once_never_share_a_ros_
                 assert d1 != d2, spans
     with __import__("pytest").raises(ValueError, match="mode"):
         Sweep(grid, mode="ros")
+
+
+def test_a_finished_run_is_kept_under_new_settings_unless_extend_reopens_it(tmp_path):
+    grid = plan_grid(["robohorizon"], ["phone_on_base"], 1, tmp_path / "runs")
+    code, lines = tmp_path / "code", []
+
+    def sweep(steps, extend=False):
+        return FakeEverythingSweep(grid, results_dir=tmp_path / "res", code_file=code, printer=lines.append,
+                                   eval_episodes=2, extra_train_args=("--set", f"steps={steps}"), extend=extend)
+
+    sweep(10).train_all()
+    assert _starts(grid[0])[0].endswith("--set steps=10") and grid[0].marker()["train_args"] == ["--set", "steps=10"]
+    sweep(20).train_all()                                   # other settings: named, not retrained
+    assert len(_starts(grid[0])) == 1 and any("finished with other settings" in line for line in lines)
+    sweep(20, extend=True).train_all()                      # reopened: resumed with the new budget, evaluated again
+    assert _starts(grid[0])[1].endswith("--set steps=20 --resume")
+    assert grid[0].marker()["train_args"] == ["--set", "steps=20"]
+    assert len((grid[0].run_dir / "evals.txt").read_text().split()) == 4
+    sweep(20, extend=True).train_all()                      # same settings now: nothing to do
+    assert len(_starts(grid[0])) == 2

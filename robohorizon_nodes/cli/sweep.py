@@ -11,7 +11,8 @@ is `robohorizon train --in-process --agent-config AGENT --task TASK --set seed=K
 (log: seed<K>.eval.log). --budget-minutes M stops a run after M minutes of
 wall time (SIGINT: it checkpoints) and that checkpoint is evaluated; 0 runs the preset's whole schedule. Run the
 same command again to resume: finished runs (their sweep.json) are skipped, interrupted ones continue (--resume),
-and runs with a result JSON are not evaluated again. Then every finished run is evaluated on --episodes held-out
+and runs with a result JSON are not evaluated again; a finished run recorded with other --set / --budget-minutes
+values is named and kept, or with --extend trained on from its checkpoint (a larger steps=N) and evaluated again. Then every finished run is evaluated on --episodes held-out
 seeds from --eval-seed-base (`robohorizon eval`'s evaluate_run), each result written to RESULTS/<task>__<agent>__
 seed<K>.json as it lands, and RESULTS/TABLE.md is rebuilt. A budget in env steps instead of wall time (the same
 for every agent whatever the machine's load): --set steps=N (the trainer's own final evaluation can be cut to
@@ -45,6 +46,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="where the per-run result JSONs and TABLE.md go")
     parser.add_argument("--episodes", type=int, default=50, help="evaluation episodes per run (default 50)")
     parser.add_argument("--eval-seed-base", type=int, default=10_000, help="first evaluation seed (default 10000)")
+    parser.add_argument("--extend", action="store_true",
+                        help="reopen finished runs whose --set / --budget-minutes differ from this command's: they "
+                             "resume from their checkpoint (e.g. a larger steps=N) and are evaluated again")
     parser.add_argument("--no-eval", action="store_true", help="train only")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="a train override passed to every run (repeatable)")
@@ -69,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
                       tuple(x for item in args.set for x in ("--set", item)),
                       printer=lambda line: print(line, flush=True), demos=args.demos,
                       eval_episodes=0 if args.no_eval else args.episodes, eval_seed_base=args.eval_seed_base,
-                      mode="graph" if args.graph else "in-process", actors=args.actors)
+                      mode="graph" if args.graph else "in-process", actors=args.actors, extend=args.extend)
     except ValueError as exc:
         print(f"robohorizon sweep: {exc}", file=sys.stderr)
         return 2

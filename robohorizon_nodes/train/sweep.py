@@ -75,7 +75,8 @@ class Sweep:
     def __init__(self, grid: list[GridPoint], preset: str = "cpu", budget_minutes: float = 0.0, parallel: int = 1,
                  results_dir: Path = Path("benchmarks/results"), extra_train_args: tuple[str, ...] = (),
                  printer: Callable[[str], None] = print, domain_base: int = 180, demos: int = 0,
-                 eval_episodes: int = 0, eval_seed_base: int = 10_000, mode: str = "in-process", actors: int = 1):
+                 eval_episodes: int = 0, eval_seed_base: int = 10_000, mode: str = "in-process", actors: int = 1,
+                 extend: bool = False):
         if parallel < 1:
             raise ValueError(f"parallel must be >= 1, got {parallel}")
         if budget_minutes < 0:
@@ -84,7 +85,7 @@ class Sweep:
         self.parallel, self.results_dir, self.extra = parallel, Path(results_dir), tuple(extra_train_args)
         if mode not in ("in-process", "graph") or actors < 1:
             raise ValueError(f"mode must be 'in-process' or 'graph' and actors >= 1, got {mode!r}, {actors}")
-        self.mode, self.actors = mode, actors
+        self.mode, self.actors, self.extend = mode, actors, extend
         if demos < 0 or eval_episodes < 0:
             raise ValueError(f"demos and eval_episodes must be >= 0, got {demos}, {eval_episodes}")
         self.say, self.domain_base = printer, domain_base
@@ -158,6 +159,7 @@ class Sweep:
     def train_all(self) -> None:
         """Train every unfinished grid point, ``parallel`` at a time, each under ``nice`` with its own log; with
         ``eval_episodes``, a run that finishes is evaluated next in its slot (unless its result is there)."""
+        self._settings_changed()
         failed_demos = set(self.make_demos())
         todo = [p for p in self.pending() if p.task not in failed_demos]
         evals = [p for p in self.grid if self.eval_episodes and p.marker() is not None
@@ -195,6 +197,26 @@ class Sweep:
                 else:
                     self.say(f"[sweep] evaluating {point.name}: exit {proc.returncode}; see "
                              f"{point.log('eval')}")
+
+    def _settings_changed(self) -> None:
+        """A finished run whose recorded settings (``train_args``, wall budget) differ from this sweep's is kept and
+        named, or with ``extend`` reopened: its marker and result go, the next start resumes it (--resume: a run
+        with a larger ``steps`` trains on from its checkpoint; its demos and frozen encoder stay as they are)."""
+        for point in self.grid:
+            marker = point.marker()
+            if marker is None or "train_args" not in marker:
+                continue
+            mine = {"train_args": list(self.extra), "budget_minutes": self.budget_s / 60}
+            theirs = {k: marker.get(k) for k in mine}
+            if theirs == mine:
+                continue
+            if self.extend:
+                (point.run_dir / MARKER).unlink()
+                self.result_path(point).unlink(missing_ok=True)
+                self.say(f"[sweep] {point.name}: finished with {theirs}; extending it with {mine} (resumed)")
+            else:
+                self.say(f"[sweep] {point.name}: finished with other settings {theirs} (now {mine}); kept as it is "
+                         f"(--extend trains it on with these)")
 
     def _copy_demos(self, point: GridPoint) -> None:
         import shutil  # noqa: PLC0415
@@ -235,7 +257,8 @@ class Sweep:
             status = "done" if code == 0 else "budget"
             atomic_write_text(point.run_dir / MARKER, json.dumps(
                 {"status": status, "agent": point.agent, "task": point.task, "seed": point.seed,
-                 "budget_minutes": self.budget_s / 60, "preset": self.preset, "mode": self.mode}, indent=1) + "\n")
+                 "budget_minutes": self.budget_s / 60, "preset": self.preset, "mode": self.mode,
+                 "train_args": list(self.extra)}, indent=1) + "\n")
             self.say(f"[sweep] {point.name}: {status}")
         else:
             self.say(f"[sweep] {point.name}: exit {code}; see {point.log('train')} (the next sweep resumes it)")
