@@ -4,19 +4,21 @@ Example:
     robohorizon sweep --agents robohorizon,mv_mwm --tasks phone_on_base,stack_wine --seeds 3 --preset cpu \\
         --budget-minutes 20                      # 12 runs of 20 min each = 4 h on one process at a time
 
-First --demos N scripted-expert demos per task go into OUT/<task>/demos (every agent of a task trains on the same
-demos, each labelled by its own reward program; --demos 0: each agent's first seed makes its own). Each grid point
-is `robohorizon train --in-process --agent-config AGENT --task TASK --set seed=K` in OUT/<task>/<agent>/seed<K>/
-(log: OUT/<task>/<agent>/seed<K>.train.log), under nice; as soon as it finishes it is evaluated in its slot
-(log: seed<K>.eval.log). --budget-minutes M stops a run after M minutes of
-wall time (SIGINT: it checkpoints) and that checkpoint is evaluated; 0 runs the preset's whole schedule. Run the
-same command again to resume: finished runs (their sweep.json) are skipped, interrupted ones continue (--resume),
-and runs with a result JSON are not evaluated again; a finished run recorded with other --set / --budget-minutes
-values is named and kept, or with --extend trained on from its checkpoint (a larger steps=N) and evaluated again. Then every finished run is evaluated on --episodes held-out
-seeds from --eval-seed-base (`robohorizon eval`'s evaluate_run), each result written to RESULTS/<task>__<agent>__
-seed<K>.json as it lands, and RESULTS/TABLE.md is rebuilt. A budget in env steps instead of wall time (the same
-for every agent whatever the machine's load): --set steps=N (the trainer's own final evaluation can be cut to
---set final_eval_episodes=1, since the sweep evaluates every run itself). Agents: config/agents/*.yaml (train/variants.py).
+1. demos: --demos N scripted-expert demos per task into OUT/<task>/demos, once; every run of the task starts from
+   its own copy, labelled by its own reward program (--demos 0: each agent's first seed makes its own).
+2. training: each grid point is `robohorizon train --in-process --agent-config AGENT --task TASK --set seed=K`
+   (--graph: the actor/learner graph, --actors N pairs, each graph in its own ROS domain) in
+   OUT/<task>/<agent>/seed<K>/, --parallel P at a time under nice; log OUT/<task>/<agent>/seed<K>.train.log.
+3. evaluation: as soon as a run finishes, in its slot: --episodes held-out seeds from --eval-seed-base
+   (`robohorizon eval`'s evaluate_run; log seed<K>.eval.log) into RESULTS/<task>__<agent>__seed<K>.json.
+4. at the end: RESULTS/TABLE.md and RESULTS/stages.png rebuilt (`robohorizon table --stages`).
+Budget: --set steps=N (env steps: the same for every agent whatever the machine's load; --set
+final_eval_episodes=1 skips the trainer's own final evaluation, since step 3 evaluates every run), and/or
+--budget-minutes M (wall time; SIGINT: the run checkpoints and that checkpoint is evaluated). Resume: run the same
+command again -- finished runs (their sweep.json) are skipped, interrupted ones continue (--resume), runs with a
+result JSON are not evaluated again; a finished run recorded with other --set / --budget-minutes values is named and
+kept, or with --extend trained on from its checkpoint (e.g. a larger steps=N) and evaluated again.
+Agents: config/agents/*.yaml (train/variants.py).
 Exit status: 0 every run finished and evaluated, 1 some run failed (the others are kept), 2 bad input.
 """
 
