@@ -324,8 +324,8 @@ def test_table_shows_stage_by_stage_where_runs_stop_and_the_stage_plot_reads_tra
     assert "50 expert demos, encoder pretrained 400 steps" in table
     from robohorizon_nodes.train.stage_plot import plot_stage_profiles, trailing_mean, training_stages
 
-    steps, stage = training_stages(run)
-    assert list(steps[:3]) == [300, 600, 900] and list(stage[:3]) == [0, 1, 2]
+    steps, stage, returns = training_stages(run)
+    assert list(steps[:3]) == [300, 600, 900] and list(stage[:3]) == [0, 1, 2] and list(returns[:2]) == [1.0, 1.0]
     assert np.allclose(trailing_mean(np.array([0.0, 2.0, 4.0]), window=2), [0.0, 1.0, 3.0])
     assert cli_main(["table", "--results", str(tmp_path), "--stages"]) == 0
     png = tmp_path / "stages.png"
