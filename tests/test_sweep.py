@@ -86,6 +86,7 @@ def test_the_budget_stops_a_run_by_sigint_and_counts_it_finished(tmp_path):
                              printer=lambda _: None)
     sweep.train_all()
     assert grid[0].marker()["status"] == "budget" and grid[0].marker()["budget_minutes"] == 6 / 60
+    assert 6 <= grid[0].marker()["wall_s"] < 30          # the whole run: up to the SIGINT and its exit
 
 
 def test_evaluations_are_written_per_run_and_not_repeated(tmp_path):

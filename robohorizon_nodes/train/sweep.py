@@ -173,21 +173,21 @@ class Sweep:
                 slot = min(set(range(self.parallel)) - {job[2] for job in running.values()})   # a free one
                 if evals:
                     point = evals.pop(0)
-                    running[(point, "eval")] = (*self._start_eval(point), slot)
+                    running[(point, "eval")] = (*self._start_eval(point), slot, time.monotonic())
                 else:
                     point = todo.pop(0)
-                    running[(point, "train")] = (*self._start(point, slot), slot)
+                    running[(point, "train")] = (*self._start(point, slot), slot, time.monotonic())
             time.sleep(1.0)
-            for (point, phase), (proc, t0, slot) in list(running.items()):
+            for (point, phase), (proc, t0, slot, started) in list(running.items()):
                 if phase == "train" and proc.poll() is None and self.budget_s and \
                         time.monotonic() - t0 >= self.budget_s:
                     proc.send_signal(signal.SIGINT)       # the trainer checkpoints and exits 130
-                    running[(point, phase)] = (proc, float("inf"), slot)
+                    running[(point, phase)] = (proc, float("inf"), slot, started)
                 if proc.poll() is None:
                     continue
                 del running[(point, phase)]
                 if phase == "train":
-                    self._finish(point, proc.returncode, t0)
+                    self._finish(point, proc.returncode, t0, started)
                     if self.eval_episodes and point.marker() is not None and not self.result_path(point).is_file():
                         evals.insert(0, point)
                 elif proc.returncode == 0 and self.result_path(point).is_file():
@@ -247,7 +247,8 @@ class Sweep:
         self.say(f"[sweep] train {point.name}: {' '.join(argv[3:])}")
         return subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=env), time.monotonic()
 
-    def _finish(self, point: GridPoint, code: int, t0: float) -> None:
+    def _finish(self, point: GridPoint, code: int, t0: float, started: float) -> None:
+        """``t0``: the start, or inf once the budget's SIGINT went out; ``started``: the start in any case."""
         budget_hit = t0 == float("inf")
         checkpoints = (point.run_dir / LEARNER_FILE, point.run_dir / GRAPH_LEARNER_FILE)
         if budget_hit and code == INTERRUPTED and not any(path.is_file() for path in checkpoints):
@@ -258,7 +259,7 @@ class Sweep:
             atomic_write_text(point.run_dir / MARKER, json.dumps(
                 {"status": status, "agent": point.agent, "task": point.task, "seed": point.seed,
                  "budget_minutes": self.budget_s / 60, "preset": self.preset, "mode": self.mode,
-                 "train_args": list(self.extra)}, indent=1) + "\n")
+                 "train_args": list(self.extra), "wall_s": round(time.monotonic() - started, 1)}, indent=1) + "\n")
             self.say(f"[sweep] {point.name}: {status}")
         else:
             self.say(f"[sweep] {point.name}: exit {code}; see {point.log('train')} (the next sweep resumes it)")
