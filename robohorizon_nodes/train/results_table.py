@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import datetime
 import json
+import re
 import os
 from pathlib import Path
 
@@ -111,7 +112,7 @@ def _budget_lines(records: list[dict]) -> list[str]:
             if not values:
                 return "not recorded"
             lo, hi = min(values), max(values)
-            return fmt(lo) if lo == hi else f"{fmt(lo)}–{fmt(hi)}"
+            return fmt(lo) if fmt(lo) == fmt(hi) else f"{fmt(lo)}–{fmt(hi)}"
 
         steps = span([r["budget"].get("env_steps") for r in runs], lambda v: f"{v:,}")
         updates = span([r["budget"].get("updates") for r in runs], lambda v: f"{v:,}")
@@ -119,12 +120,15 @@ def _budget_lines(records: list[dict]) -> list[str]:
         episodes = span([r["eval"]["episodes"] for r in runs], str)
         presets = ", ".join(sorted({str(r.get("preset")) for r in runs}))
         kinds = ", ".join(sorted({r["kind"] for r in runs}))
-        rewards = "; ".join(sorted({r["reward_source"]["label"] for r in runs}))
+        # one entry per kind of reward: a hand-written program per task reads as config/rewards/manual/<task>.py
+        rewards = "; ".join(sorted({re.sub(r"manual/[\w]+\.py", "manual/<task>.py", r["reward_source"]["label"])
+                                    for r in runs}))
         demos = span([r.get("inputs", {}).get("demos") for r in runs], str)
         mae = span([r.get("inputs", {}).get("mae_steps") for r in runs], lambda v: f"{v:,}")
         mae = "encoder steps not recorded" if mae == "not recorded" else f"encoder pretrained {mae} steps"
+        demos = "expert demos not recorded" if demos == "not recorded" else f"{demos} expert demos"
         lines.append(f"- **{agent}**: {steps} env steps, {updates} learner updates, {wall} wall per run "
-                     f"({kinds}, preset {presets}); {demos} expert demos, {mae}; "
+                     f"({kinds}, preset {presets}); {demos}, {mae}; "
                      f"{episodes} evaluation episodes per run; reward: {rewards}")
     return lines
 
