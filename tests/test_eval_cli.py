@@ -322,7 +322,7 @@ def test_table_shows_stage_by_stage_where_runs_stop_and_the_stage_plot_reads_tra
     table = build_table(load_results(tmp_path), generated_at="T")
     assert "| 0.50 | 30 / 5 / 0 / 0 | offline plan compiler |" in table    # stage 1 in 30%, stage 2 in 5%, ...
     assert "50 expert demos, encoder pretrained 400 steps" in table
-    from robohorizon_nodes.train.stage_plot import plot_stage_profiles, trailing_mean, training_stages
+    from robohorizon_nodes.train.stage_plot import trailing_mean, training_stages
 
     steps, stage, returns = training_stages(run)
     assert list(steps[:3]) == [300, 600, 900] and list(stage[:3]) == [0, 1, 2] and list(returns[:2]) == [1.0, 1.0]
@@ -330,6 +330,31 @@ def test_table_shows_stage_by_stage_where_runs_stop_and_the_stage_plot_reads_tra
     assert cli_main(["table", "--results", str(tmp_path), "--stages"]) == 0
     png = tmp_path / "stages.png"
     assert png.is_file() and png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_stage_plot_tells_two_seeds_of_one_agent_apart_by_line_style_and_hatch(tmp_path, monkeypatch):
+    import matplotlib.figure
+
+    for seed in (0, 1):
+        run = tmp_path / f"seed{seed}"
+        run.mkdir()
+        (run / "metrics.jsonl").write_text("".join(json.dumps(
+            {"kind": "episode", "env_steps": 100 * (i + 1), "max_stage": 1.0, "return": 1.0}) + "\n" for i in range(3)))
+        r = record("take_umbrella_out_of_stand", "robohorizon", 0.1, seed, run=f"seed{seed}")
+        r["run_dir"], r["horizon"] = str(run), 2
+        r["eval"]["stage_reached"] = [0.2, 0.1]
+        (tmp_path / f"r{seed}.json").write_text(json.dumps(r))
+    figures = []
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", lambda self, *a, **k: figures.append(self))
+    from robohorizon_nodes.train.stage_plot import plot_stage_profiles
+
+    plot_stage_profiles(load_results(tmp_path), tmp_path / "stages.png")
+    ax_bar, ax_train, ax_return = figures[0].axes[:3]
+    for ax in (ax_train, ax_return):
+        styles = [line.get_linestyle() for line in ax.lines]
+        colours = [line.get_color() for line in ax.lines]
+        assert len(styles) == 2 and styles[0] != styles[1] and colours[0] == colours[1]
+    assert len({p.get_hatch() or "" for p in ax_bar.patches}) == 2
 
 
 def test_encoder_steps_come_from_the_run_when_it_pretrained_the_encoder_else_from_the_encoders_eval(tmp_path):

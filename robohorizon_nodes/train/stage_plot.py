@@ -21,6 +21,8 @@ from pathlib import Path
 import numpy as np
 
 TRAIL = 10
+LINESTYLES = ("-", "--", ":", "-.")
+HATCHES = ("", "//", "..", "xx")
 
 
 def training_stages(run_dir: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -56,19 +58,22 @@ def plot_stage_profiles(records: list[dict], out: str | os.PathLike, tasks: list
         runs = sorted((r for r in records if r["task"] == task), key=lambda r: (r["agent"], r["run_dir"]))
         horizon = max([int(r.get("horizon") or len(r["eval"].get("stage_reached") or [])) for r in runs] + [1])
         width = 0.8 / max(len(runs), 1)
+        nth_of_agent: dict[str, int] = {}
         for i, r in enumerate(runs):
+            k = nth_of_agent[r["agent"]] = nth_of_agent.get(r["agent"], -1) + 1   # seeds of one agent: one colour,
+            style, hatch = LINESTYLES[k % len(LINESTYLES)], HATCHES[k % len(HATCHES)]  # told apart by line/hatch
             reached = np.array(r["eval"].get("stage_reached") or [0.0] * horizon, float)
             xs = np.arange(1, len(reached) + 1) - 0.4 + (i + 0.5) * width
-            ax_bar.bar(xs, 100 * reached, width=width, color=colours[r["agent"]],
+            ax_bar.bar(xs, 100 * reached, width=width, color=colours[r["agent"]], hatch=hatch, edgecolor="white",
                        label=f"{r['agent']} ({r['run_name']}: {r['budget'].get('env_steps', 0):,} env steps, "
                              f"{r['eval']['episodes']} ep)")
             for x, value in zip(xs, reached):          # the number on each bar: a 0 is shown, not just absent
                 ax_bar.text(x, 100 * value + 1, f"{100 * value:.0f}", ha="center", fontsize=6)
             steps, stage, returns = training_stages(r["run_dir"])
             if len(steps):
-                ax_train.plot(steps, trailing_mean(stage), "-", color=colours[r["agent"]], alpha=0.8,
+                ax_train.plot(steps, trailing_mean(stage), style, color=colours[r["agent"]], alpha=0.8,
                               label=f"{r['agent']} ({r['run_name']})")
-                ax_return.plot(steps, trailing_mean(returns), "-", color=colours[r["agent"]], alpha=0.8,
+                ax_return.plot(steps, trailing_mean(returns), style, color=colours[r["agent"]], alpha=0.8,
                                label=f"{r['agent']} ({r['run_name']}; {r['reward_source']['label']})")
         ax_bar.set_xticks(range(1, horizon + 1))
         ax_bar.set_xlabel("stage (the last = success)")
