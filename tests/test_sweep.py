@@ -5,7 +5,12 @@ The trainer is a stand-in script here (the real one is tested in test_train_loop
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 from robohorizon_nodes.train.sweep import Sweep, plan_grid
@@ -21,14 +26,18 @@ run.mkdir(parents=True, exist_ok=True)
 (run / "run.json").write_text(json.dumps({"argv": sys.argv[3:]}))
 (run / "checkpoint").mkdir(exist_ok=True)
 (run / "checkpoint" / "learner.pt").write_text("stand-in")
+(run / "pid.txt").write_text(f"{os.getpid()} {os.getsid(0)}")
 with open(run / "starts.txt", "a") as f:
     f.write(" ".join(sys.argv[3:]) + "\n")
 code = code_file.read_text().strip() if code_file.is_file() else "0"
 t0 = time.time()
 if code == "sleep":
     time.sleep(60)
+if code == "stubborn":                   # ignores SIGINT: only SIGKILL ends it
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    time.sleep(60)
 if code.startswith("short"):             # "short 1.5": run 1.5 s (0.1 s with RUN/fast), then finish
-    time.sleep(0.1 if (run / "fast").is_file() else float(code.split()[1]))
+    time.sleep(0.1 if (run / "fast").is_file() or Path(f"{run}.fast").is_file() else float(code.split()[1]))
     code = "0"
 (run / "domain.txt").write_text(f"{os.environ['ROS_DOMAIN_ID']} {t0} {time.time()}")
 sys.exit(int(code))
@@ -210,3 +219,120 @@ def test_a_finished_run_is_kept_under_new_settings_unless_extend_reopens_it(tmp_
     assert len((grid[0].run_dir / "evals.txt").read_text().split()) == 4
     sweep(20, extend=True).train_all()                      # same settings now: nothing to do
     assert len(_starts(grid[0])) == 2
+
+
+def _alive(pid: int) -> bool:
+    """Running (a zombie, exited but not yet reaped, counts as ended)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (FileNotFoundError, IndexError):
+        return False
+
+
+def _pid(point) -> int:
+    return int((point.run_dir / "pid.txt").read_text().split()[0])
+
+
+def test_stop_now_interrupts_the_running_trainers_starts_nothing_and_the_next_sweep_resumes_them(tmp_path):
+    grid = plan_grid(["robohorizon"], ["phone_on_base"], 3, tmp_path / "runs")
+    code = tmp_path / "code"
+    code.write_text("sleep")                      # each run waits for SIGINT (-> checkpoint, exit 130)
+    lines = []
+    sweep = FakeTrainerSweep(grid, parallel=2, results_dir=tmp_path / "res", code_file=code, printer=lines.append)
+    threading.Timer(2.0, sweep.request_stop).start()
+    t0 = time.monotonic()
+    sweep.train_all()
+    assert time.monotonic() - t0 < 20
+    assert [len(_starts(p)) for p in grid] == [1, 1, 0]         # the third never started
+    assert all(p.marker() is None for p in grid)                 # interrupted is not finished
+    assert any("stopping: SIGINT to 2 trainer(s)" in line for line in lines), lines
+    assert not any(_alive(_pid(p)) for p in grid[:2])
+    code.write_text("0")
+    FakeTrainerSweep(grid, parallel=2, results_dir=tmp_path / "res", code_file=code,
+                     printer=lambda _: None).train_all()
+    assert [p.marker()["status"] for p in grid] == ["done"] * 3
+    assert all(_starts(p)[-1].endswith("--resume") for p in grid[:2])
+
+
+def test_drain_lets_the_running_runs_finish_and_be_evaluated_and_starts_no_new_run(tmp_path):
+    grid = plan_grid(["robohorizon"], ["phone_on_base"], 3, tmp_path / "runs")
+    code = tmp_path / "code"
+    code.write_text("short 3")
+    grid[0].run_dir.parent.mkdir(parents=True)
+    Path(f"{grid[0].run_dir}.fast").write_text("")    # seed0 ends (and is evaluated) while seed1 still runs
+    evaluated = []
+
+    class EvalSweep(FakeTrainerSweep):
+        def _start(self, point, slot):
+            started = super()._start(point, slot)
+            if point.seed == 1:
+                self.request_stop(drain=True)      # as `kill -USR1` right after the second run started
+            return started
+
+        def eval_argv(self, point):
+            evaluated.append(point.name)
+            return [sys.executable, "-c", "import sys, json; open(sys.argv[1], 'w').write(json.dumps("
+                    "{'eval': {'success_rate': 0.5}}))", str(self.result_path(point))]
+
+    (tmp_path / "res").mkdir()
+    sweep = EvalSweep(grid, parallel=2, results_dir=tmp_path / "res", code_file=code, printer=lambda _: None,
+                      eval_episodes=3)
+    sweep.train_all()
+    assert [p.marker() is not None for p in grid] == [True, True, False]
+    assert _starts(grid[2]) == [] and sorted(evaluated) == sorted(p.name for p in grid[:2])
+
+
+def test_a_trainer_that_ignores_sigint_is_killed_after_the_grace_time(tmp_path):
+    grid = plan_grid(["robohorizon"], ["phone_on_base"], 1, tmp_path / "runs")
+    code = tmp_path / "code"
+    code.write_text("stubborn")
+    sweep = FakeTrainerSweep(grid, results_dir=tmp_path / "res", code_file=code, printer=lambda _: None,
+                             stop_grace_s=1.0)
+    threading.Timer(1.5, sweep.request_stop).start()
+    t0 = time.monotonic()
+    sweep.train_all()
+    assert time.monotonic() - t0 < 15 and not _alive(_pid(grid[0])) and grid[0].marker() is None
+
+
+SWEEP_PROCESS = r"""
+import sys
+sys.path.insert(0, sys.argv[1])
+from pathlib import Path
+from test_sweep import FakeTrainerSweep
+from robohorizon_nodes.train.sweep import install_stop_handlers, plan_grid
+root = Path(sys.argv[2])
+sweep = FakeTrainerSweep(plan_grid(["robohorizon"], ["phone_on_base"], 3, root / "runs"), parallel=2,
+                         results_dir=root / "res", code_file=root / "code", printer=print)
+install_stop_handlers(sweep)
+sweep.train_all()
+sys.exit(130 if sweep.stopping else 0)
+"""
+
+
+def test_sigterm_to_the_sweep_process_ends_its_trainers_instead_of_orphaning_them(tmp_path):
+    """`kill <sweep pid>` (a nohup'd sweep, a job scheduler): before, the sweep died and its trainers ran on."""
+    (tmp_path / "code").write_text("sleep")
+    grid = plan_grid(["robohorizon"], ["phone_on_base"], 3, tmp_path / "runs")
+    proc = subprocess.Popen([sys.executable, "-c", SWEEP_PROCESS, str(Path(__file__).parent), str(tmp_path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    pids = []
+    try:
+        deadline = time.monotonic() + 30
+        while not all((p.run_dir / "pid.txt").is_file() for p in grid[:2]) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        pids = [_pid(p) for p in grid[:2]]
+        for p in grid[:2]:
+            pid, sid = map(int, (p.run_dir / "pid.txt").read_text().split())
+            assert sid == pid               # its own session: a terminal's Ctrl-C reaches only the sweep
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=30)
+        assert proc.returncode == 130, out
+        assert "stopping: SIGINT to 2 trainer(s)" in out
+        assert not any(_alive(pid) for pid in pids), out
+    finally:
+        for pid in pids:                    # ours: the stand-in trainers this test's sweep started
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()

@@ -18,8 +18,14 @@ final_eval_episodes=1 skips the trainer's own final evaluation, since step 3 eva
 command again -- finished runs (their sweep.json) are skipped, interrupted ones continue (--resume), runs with a
 result JSON are not evaluated again; a finished run recorded with other --set / --budget-minutes values is named and
 kept, or with --extend trained on from its checkpoint (e.g. a larger steps=N) and evaluated again.
+Stopping: Ctrl-C or SIGTERM stops now -- each running trainer gets one SIGINT, checkpoints and exits (its run is
+resumed next time, not counted finished), evaluations are ended (redone next time); a second signal, or 300 s
+without exit, SIGKILLs what is left. `kill -USR1 <sweep pid>` drains instead: the running runs (and their
+evaluations) finish, nothing new starts -- for a session that has an hour left. Either way the table is rebuilt
+from what is evaluated.
 Agents: config/agents/*.yaml (train/variants.py).
-Exit status: 0 every run finished and evaluated, 1 some run failed (the others are kept), 2 bad input.
+Exit status: 0 every run finished and evaluated, 1 some run failed (the others are kept), 2 bad input, 130 stopped
+on request.
 """
 
 from __future__ import annotations
@@ -58,7 +64,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from robohorizon_nodes.sim.tasks import TASKS  # noqa: PLC0415
-    from robohorizon_nodes.train.sweep import Sweep, plan_grid  # noqa: PLC0415
+    from robohorizon_nodes.train.sweep import Sweep, install_stop_handlers, plan_grid  # noqa: PLC0415
     from robohorizon_nodes.train.variants import load_variant  # noqa: PLC0415
 
     agents = [a for a in args.agents.split(",") if a]
@@ -79,8 +85,17 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"robohorizon sweep: {exc}", file=sys.stderr)
         return 2
+    install_stop_handlers(sweep)
     sweep.train_all()
     failed = sweep.pending()
+    if sweep.stopping:
+        from robohorizon_nodes.train.results_table import write_table  # noqa: PLC0415
+
+        if not args.no_eval and Path(args.results).is_dir():
+            print(f"[sweep] table (what is evaluated so far): {write_table(Path(args.results))}", flush=True)
+        print(f"robohorizon sweep: stopped on request ({'the running runs finished and were evaluated first' if sweep.stopping == 'drain' else 'running trainers checkpointed'}); "
+              f"{len(failed)} run(s) not finished; run the same command again to go on", file=sys.stderr)
+        return 130
     if not args.no_eval:
         from robohorizon_nodes.train.results_table import write_table  # noqa: PLC0415  (robohorizon eval's)
         from robohorizon_nodes.train.run_eval import evaluate_run  # noqa: PLC0415

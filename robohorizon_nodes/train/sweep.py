@@ -76,7 +76,7 @@ class Sweep:
                  results_dir: Path = Path("benchmarks/results"), extra_train_args: tuple[str, ...] = (),
                  printer: Callable[[str], None] = print, domain_base: int = 180, demos: int = 0,
                  eval_episodes: int = 0, eval_seed_base: int = 10_000, mode: str = "in-process", actors: int = 1,
-                 extend: bool = False):
+                 extend: bool = False, stop_grace_s: float = 300.0):
         if parallel < 1:
             raise ValueError(f"parallel must be >= 1, got {parallel}")
         if budget_minutes < 0:
@@ -91,6 +91,43 @@ class Sweep:
         self.say, self.domain_base = printer, domain_base
         self.demos, self.eval_episodes, self.eval_seed_base = demos, eval_episodes, eval_seed_base
         self.root = Path(grid[0].run_dir).parents[2] if grid else Path(".")
+        self.stopping: str | None = None    # None, "drain" (start nothing new) or "now" (interrupt what runs)
+        self.stop_grace_s = stop_grace_s    # after a "now" stop, jobs still running this long later get SIGKILL
+        self._kill_now = False
+
+    # ---- stopping -------------------------------------------------------------------------------------------------
+    def request_stop(self, drain: bool = False) -> None:
+        """Safe from a signal handler. ``drain``: no new run starts; the running ones end as they would (marked
+        finished) and are evaluated, then ``train_all`` returns. Otherwise stop now: every running
+        trainer gets SIGINT (it checkpoints and exits 130; the run is *not* marked finished and the next sweep
+        resumes it), evaluations and demo jobs SIGTERM (they write their outputs atomically at their end, so nothing
+        half-written stays); whatever still runs ``stop_grace_s`` later, or at a second stop-now, gets SIGKILL."""
+        if drain:
+            self.stopping = self.stopping or "drain"
+        elif self.stopping == "now":
+            self._kill_now = True
+        else:
+            self.stopping = "now"
+
+    def _stop_jobs(self, jobs: list[tuple[subprocess.Popen, bool]], deadline: float | None) -> float | None:
+        """Stop-now handling inside a wait loop: jobs = (process, is_trainer) still to end; returns the deadline
+        (set at the first call) after which the survivors are killed."""
+        if self.stopping != "now":
+            return deadline
+        jobs = [(proc, trainer) for proc, trainer in jobs if proc.poll() is None]
+        if deadline is None:
+            for proc, trainer in jobs:
+                proc.send_signal(signal.SIGINT if trainer else signal.SIGTERM)
+            self.say(f"[sweep] stopping: SIGINT to {sum(t for _, t in jobs)} trainer(s) (they checkpoint; the next "
+                     f"sweep resumes them), SIGTERM to {sum(not t for _, t in jobs)} other job(s); SIGKILL in "
+                     f"{self.stop_grace_s:.0f} s or at the next stop signal")
+            deadline = time.monotonic() + self.stop_grace_s
+        if self._kill_now or time.monotonic() >= deadline:
+            for proc, _ in jobs:
+                proc.kill()
+                proc.wait()
+                self.say(f"[sweep] killed pid {proc.pid} (it did not stop in time)")
+        return deadline
 
     # ---- training ---------------------------------------------------------------------------------------------
     def train_argv(self, point: GridPoint) -> list[str]:
@@ -131,16 +168,18 @@ class Sweep:
         tasks = list(dict.fromkeys(p.task for p in self.grid)) if self.demos else []
         todo = [t for t in tasks if not (self.task_demos(t) / "meta" / "info.json").is_file()]
         running, failed = {}, []
-        while todo or running:
-            while todo and len(running) < self.parallel:
+        deadline = None
+        while (todo and not self.stopping) or running:
+            while todo and len(running) < self.parallel and not self.stopping:
                 task = todo.pop(0)
                 shutil.rmtree(self.task_demos(task), ignore_errors=True)
                 self.task_demos(task).parent.mkdir(parents=True, exist_ok=True)
                 log = open(self.task_demos(task).parent / "demos.log", "a")
                 self.say(f"[sweep] demos {task}: {self.demos} expert demos -> {self.task_demos(task)}")
                 running[task] = subprocess.Popen(["nice", "-n", "15", *self.demos_argv(task)], stdout=log,
-                                                 stderr=subprocess.STDOUT)
+                                                 stderr=subprocess.STDOUT, start_new_session=True)
             time.sleep(1.0)
+            deadline = self._stop_jobs([(proc, False) for proc in running.values()], deadline)
             for task, proc in list(running.items()):
                 if proc.poll() is not None:
                     del running[task]
@@ -161,6 +200,8 @@ class Sweep:
         ``eval_episodes``, a run that finishes is evaluated next in its slot (unless its result is there)."""
         self._settings_changed()
         failed_demos = set(self.make_demos())
+        if self.stopping:
+            return
         todo = [p for p in self.pending() if p.task not in failed_demos]
         evals = [p for p in self.grid if self.eval_episodes and p.marker() is not None
                  and not self.result_path(p).is_file()]
@@ -168,18 +209,22 @@ class Sweep:
         self.say(f"[sweep] {len(self.grid)} runs, {len(self.grid) - len(self.pending())} finished, {len(todo)} to "
                  f"train ({'budget %.0f min each' % (self.budget_s / 60) if self.budget_s else 'the preset schedule'}"
                  f", {self.parallel} at a time)" + (f", {len(evals)} to evaluate" if evals else ""))
-        while todo or evals or running:
-            while (todo or evals) and len(running) < self.parallel:
+        deadline = None
+        while (todo and not self.stopping) or (evals and self.stopping != "now") or running:
+            while len(running) < self.parallel:
                 slot = min(set(range(self.parallel)) - {job[2] for job in running.values()})   # a free one
-                if evals:
+                if evals and self.stopping != "now":          # draining still evaluates what finished
                     point = evals.pop(0)
                     running[(point, "eval")] = (*self._start_eval(point), slot, time.monotonic())
-                else:
+                elif todo and not self.stopping:
                     point = todo.pop(0)
                     running[(point, "train")] = (*self._start(point, slot), slot, time.monotonic())
+                else:
+                    break
             time.sleep(1.0)
+            deadline = self._stop_jobs([(job[0], phase == "train") for (_, phase), job in running.items()], deadline)
             for (point, phase), (proc, t0, slot, started) in list(running.items()):
-                if phase == "train" and proc.poll() is None and self.budget_s and \
+                if phase == "train" and proc.poll() is None and self.budget_s and self.stopping != "now" and \
                         time.monotonic() - t0 >= self.budget_s:
                     proc.send_signal(signal.SIGINT)       # the trainer checkpoints and exits 130
                     running[(point, phase)] = (proc, float("inf"), slot, started)
@@ -188,7 +233,8 @@ class Sweep:
                 del running[(point, phase)]
                 if phase == "train":
                     self._finish(point, proc.returncode, t0, started)
-                    if self.eval_episodes and point.marker() is not None and not self.result_path(point).is_file():
+                    if self.eval_episodes and point.marker() is not None and not self.result_path(point).is_file() \
+                            and self.stopping != "now":
                         evals.insert(0, point)
                 elif proc.returncode == 0 and self.result_path(point).is_file():
                     result = json.loads(self.result_path(point).read_text())
@@ -235,7 +281,7 @@ class Sweep:
         log = open(point.log("eval"), "a")
         self.say(f"[sweep] evaluate {point.name}: {self.eval_episodes} episodes from seed {self.eval_seed_base}")
         return subprocess.Popen(["nice", "-n", "15", *self.eval_argv(point)], stdout=log,
-                                stderr=subprocess.STDOUT), time.monotonic()
+                                stderr=subprocess.STDOUT, start_new_session=True), time.monotonic()
 
     def _start(self, point: GridPoint, slot: int):
         point.run_dir.parent.mkdir(parents=True, exist_ok=True)
@@ -245,7 +291,8 @@ class Sweep:
         env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain_base + slot))
         argv = ["nice", "-n", "15", *self.train_argv(point)]
         self.say(f"[sweep] train {point.name}: {' '.join(argv[3:])}")
-        return subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=env), time.monotonic()
+        return subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=env,
+                                start_new_session=True), time.monotonic()
 
     def _finish(self, point: GridPoint, code: int, t0: float, started: float) -> None:
         """``t0``: the start, or inf once the budget's SIGINT went out; ``started``: the start in any case."""
@@ -278,6 +325,15 @@ class Sweep:
             self.say(f"[sweep] evaluated {point.name}: success {100 * result['eval']['success_rate']:.0f}% -> {out}")
             written.append(out)
         return written
+
+
+def install_stop_handlers(sweep: Sweep) -> None:
+    """SIGINT (Ctrl-C) and SIGTERM: ``sweep.request_stop()`` (a second one kills what still runs); SIGUSR1:
+    ``request_stop(drain=True)``. The jobs run in their own sessions, so a terminal's Ctrl-C reaches the sweep only
+    and each trainer gets exactly one SIGINT from it (a second SIGINT could cut a trainer's checkpoint short)."""
+    signal.signal(signal.SIGINT, lambda *_: sweep.request_stop())
+    signal.signal(signal.SIGTERM, lambda *_: sweep.request_stop())
+    signal.signal(signal.SIGUSR1, lambda *_: sweep.request_stop(drain=True))
 
 
 def _evaluate_main(argv: list[str]) -> int:
