@@ -275,11 +275,13 @@ def test_drain_lets_the_running_runs_finish_and_be_evaluated_and_starts_no_new_r
                     "{'eval': {'success_rate': 0.5}}))", str(self.result_path(point))]
 
     (tmp_path / "res").mkdir()
-    sweep = EvalSweep(grid, parallel=2, results_dir=tmp_path / "res", code_file=code, printer=lambda _: None,
+    lines = []
+    sweep = EvalSweep(grid, parallel=2, results_dir=tmp_path / "res", code_file=code, printer=lines.append,
                       eval_episodes=3)
     sweep.train_all()
     assert [p.marker() is not None for p in grid] == [True, True, False]
     assert _starts(grid[2]) == [] and sorted(evaluated) == sorted(p.name for p in grid[:2])
+    assert sum("[sweep] draining: 2 running job(s)" in line for line in lines) == 1, lines
 
 
 def test_a_trainer_that_ignores_sigint_is_killed_after_the_grace_time(tmp_path):

@@ -94,6 +94,7 @@ class Sweep:
         self.stopping: str | None = None    # None, "drain" (start nothing new) or "now" (interrupt what runs)
         self.stop_grace_s = stop_grace_s    # after a "now" stop, jobs still running this long later get SIGKILL
         self._kill_now = False
+        self._drain_said = False
 
     # ---- stopping -------------------------------------------------------------------------------------------------
     def request_stop(self, drain: bool = False) -> None:
@@ -222,6 +223,10 @@ class Sweep:
                 else:
                     break
             time.sleep(1.0)
+            if self.stopping == "drain" and not self._drain_said:   # said here: a signal handler must not print
+                self._drain_said = True
+                self.say(f"[sweep] draining: {len(running)} running job(s) finish (finished runs are evaluated); "
+                         f"{len(todo)} run(s) not started (the same command goes on with them)")
             deadline = self._stop_jobs([(job[0], phase == "train") for (_, phase), job in running.items()], deadline)
             for (point, phase), (proc, t0, slot, started) in list(running.items()):
                 if phase == "train" and proc.poll() is None and self.budget_s and self.stopping != "now" and \
