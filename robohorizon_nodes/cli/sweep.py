@@ -88,13 +88,15 @@ def run(args: argparse.Namespace) -> int:
     install_stop_handlers(sweep)
     sweep.train_all()
     failed = sweep.pending()
-    if sweep.stopping:
+    if sweep.stopping == "now" or (sweep.stopping and failed):   # a drain that left nothing undone ends as usual
         from robohorizon_nodes.train.results_table import write_table  # noqa: PLC0415
 
         if not args.no_eval and Path(args.results).is_dir():
             print(f"[sweep] table (what is evaluated so far): {write_table(Path(args.results))}", flush=True)
-        print(f"robohorizon sweep: stopped on request ({'the running runs finished and were evaluated first' if sweep.stopping == 'drain' else 'running trainers checkpointed'}); "
-              f"{len(failed)} run(s) not finished; run the same command again to go on", file=sys.stderr)
+        how = ("the running runs finished and were evaluated first" if sweep.stopping == "drain"
+               else "running trainers checkpointed")
+        print(f"robohorizon sweep: stopped on request ({how}); {len(failed)} run(s) not finished; run the same "
+              "command again to go on", file=sys.stderr)
         return 130
     if not args.no_eval:
         from robohorizon_nodes.train.results_table import write_table  # noqa: PLC0415  (robohorizon eval's)
