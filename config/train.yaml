@@ -31,6 +31,6 @@ presets:
     mae_steps: 3
     agent_preset: tiny
     replay_preset: cpu
-    bc_hidden: [32, 32]
+    bc_preset: tiny
     bc_updates: 4
     bc_eval_every_updates: 2

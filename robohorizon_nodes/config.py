@@ -37,6 +37,7 @@ SECTIONS: dict[str, str] = {
     "recognize": "robohorizon_nodes.recognize.config:RecognizeConfig",
     "sense": "robohorizon_nodes.sense.config:SenseConfig",
     "agent": "robohorizon_nodes.act.config:AgentConfig",
+    "bc": "robohorizon_nodes.act.bc_agent:BCConfig",
     "replay": "robohorizon_nodes.data.replay_config:ReplayConfig",
     "train": "robohorizon_nodes.train.config:TrainConfig",
     "franka": "robohorizon_nodes.hardware.config:FrankaConfig",

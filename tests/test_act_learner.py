@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 
+from robohorizon_nodes.act.action_space import to_policy, to_sim
 from robohorizon_nodes.act.learner import Learner
 from robohorizon_nodes.act.policy import Policy
 from tests.agent_batches import FEAT_SHAPE, make_batch, tiny_config
@@ -119,7 +120,8 @@ def test_exported_policy_loads_checks_its_sha256_and_acts_in_range():
 
 
 def test_policy_eval_matches_the_learners_actor_mode_on_the_same_states():
-    """The policy's recurrent step is the learner's posterior step (same weights, latent mode, action mode)."""
+    """The policy's recurrent step is the learner's posterior step (same weights, latent mode, action mode), fed
+    the previous action as the replay serves it to the learner (sim units and back: the gripper at exactly +-1)."""
     learner = Learner(tiny_config(), FEAT_SHAPE, seed=0)
     learner.update(make_batch())
     policy = Policy(tiny_config(), FEAT_SHAPE, max_delta_m=1.0)
@@ -130,10 +132,12 @@ def test_policy_eval_matches_the_learners_actor_mode_on_the_same_states():
     with torch.no_grad():
         for f in feats:
             state, _ = wm.rssm.obs_step(state, prev, wm.encoder(torch.as_tensor(f)[None]), sample=False)
-            prev = actor(wm.rssm.features(state)).mode()
+            mode = actor(wm.rssm.features(state)).mode()
             got = policy.act(f, explore=False)
-            np.testing.assert_allclose(got[:3], prev[0, :3].numpy(), rtol=1e-5, atol=1e-6)
-            assert got[3] == float(prev[0, 3] > 0)
+            np.testing.assert_allclose(got[:3], mode[0, :3].numpy(), rtol=1e-5, atol=1e-6)
+            assert got[3] == float(mode[0, 3] > 0)
+            prev = torch.from_numpy(to_policy(to_sim(mode[0].numpy(), 1.0), 1.0))[None]
+            assert abs(float(prev[0, 3])) == 1.0
 
 
 def test_bf16_autocast_updates_with_finite_losses():

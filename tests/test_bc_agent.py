@@ -1,5 +1,7 @@
 """The BC-alone baseline's Learner/Policy: learns the expert actions of a fixed demo batch, refuses non-finite
-batches without changing anything, resumes bit-identically, and only ever emits actions the driver accepts."""
+batches without changing anything, resumes bit-identically, only ever emits actions the driver accepts, feeds
+the previous action as the replay stores it, carries its feature standardisation in the exported weights, and
+follows its one-cycle learning-rate schedule."""
 
 from __future__ import annotations
 
@@ -7,7 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from robohorizon_nodes.act.bc_agent import BCConfig, BCLearner, BCPolicy
+from robohorizon_nodes.act.action_space import to_policy
+from robohorizon_nodes.act.bc_agent import BCConfig, BCLearner, BCPolicy, one_cycle_lr
 
 torch.set_num_threads(1)
 FEAT = (4, 8)
@@ -77,6 +80,84 @@ def test_policy_loads_exported_weights_and_emits_valid_sim_actions():
     for explore in (False, True):
         a = policy.act(feat, explore)
         assert a.shape == (4,) and np.all(np.abs(a[:3]) <= 0.02) and a[3] in (0.0, 1.0)
-    np.testing.assert_array_equal(policy.act(feat, False), policy.act(feat, False))   # eval mode: the mean
+    policy.reset()
+    first = policy.act(feat, False)
+    policy.reset()
+    np.testing.assert_array_equal(first, policy.act(feat, False))   # eval mode: the mean
     with pytest.raises(ValueError, match="sha256"):
         policy.load_weights(bundle | {"weights": bundle["weights"][:-1] + b"x"})
+
+
+def repeat_batch(seed=0, b=16, t=12):
+    """Features that say nothing; the expert repeats its previous action (74% of the scripted expert's steps do)."""
+    rng = np.random.default_rng(seed)
+    first = np.concatenate([rng.uniform(-0.9, 0.9, (b, 3)), rng.choice([-1.0, 1.0], (b, 1))], axis=1)
+    action = np.repeat(first[:, None], t, axis=1).astype(np.float32)
+    action[:, 0] = 0.0                                # the replay's zeros at is_first
+    is_first = np.zeros((b, t), bool)
+    is_first[:, 0] = True
+    return {"feat": rng.normal(size=(b, t, *FEAT)).astype(np.float32), "action": action, "is_first": is_first,
+            "is_demo": np.ones((b, t), bool), "reward": np.zeros((b, t), np.float32)}
+
+
+def test_previous_action_input_lets_bc_learn_what_the_features_cannot_tell():
+    """feat[t] carries nothing, action[t + 1] = action[t]: only the previous action (action[:, t], aligned with
+    feat[:, t]) predicts the target. Without the input (or with it misaligned) held-out MSE stays near chance."""
+    errors = {}
+    for prev in (True, False):
+        learner = BCLearner(BCConfig(hidden=(64,), prev_action=prev, schedule_updates=300), FEAT, seed=0)
+        for i in range(300):
+            learner.update(repeat_batch(i % 8))
+        errors[prev] = learner.loss(repeat_batch(99))[1]["bc_mse"]
+    # 1 of the 11 targets follows the zeros of an episode start and stays unpredictable either way
+    assert errors[True] < 0.3 * errors[False], errors
+
+
+def test_policy_feeds_its_own_last_action_as_the_replay_stores_it():
+    learner = BCLearner(BCConfig(hidden=(16,)), FEAT, seed=0)
+    learner.update(demo_batch())
+    policy = BCPolicy(BCConfig(hidden=(16,)), FEAT, max_delta_m=0.02)
+    policy.load_weights(learner.export_policy())
+    feat = np.random.default_rng(2).normal(size=FEAT).astype(np.float32)
+    assert torch.count_nonzero(policy.prev_action) == 0
+    a = policy.act(feat, explore=True)
+    np.testing.assert_array_equal(policy.prev_action[0].numpy(), to_policy(a, 0.02))   # gripper exactly +-1
+    policy.reset()
+    assert torch.count_nonzero(policy.prev_action) == 0
+
+
+def test_standardisation_moments_travel_with_the_exported_weights():
+    learner = BCLearner(BCConfig(hidden=(16,)), FEAT, seed=0)
+    for i in range(5):
+        batch = demo_batch(i)
+        batch["feat"] = batch["feat"] * 10.0 + 50.0
+        learner.update(batch)
+    norm = learner.actor.norm
+    assert abs(float(norm.mean.mean()) - 50.0) < 1.5
+    assert abs(float(torch.sqrt(norm.m2 / (norm.count - 1)).mean()) - 10.0) < 1.0
+    policy = BCPolicy(BCConfig(hidden=(16,)), FEAT, max_delta_m=0.02)
+    policy.load_weights(learner.export_policy())
+    feat = (np.random.default_rng(3).normal(size=FEAT) * 10 + 50).astype(np.float32)
+    with torch.no_grad():
+        mean, _ = learner.actor.eval()(torch.from_numpy(feat)[None], torch.zeros(1, 4))
+    expected = mean[0].numpy().copy()
+    expected[3] = float(expected[3] > 0) * 2 - 1
+    np.testing.assert_allclose(to_policy(policy.act(feat, False), 0.02)[:3], np.clip(expected[:3], -1, 1), atol=1e-5)
+
+
+def test_one_cycle_schedule_rises_then_falls_and_the_optimiser_follows_it():
+    cfg = BCConfig(hidden=(16,), learning_rate=1e-3, schedule_updates=100, warmup_fraction=0.3)
+    lrs = [one_cycle_lr(cfg, i) for i in range(100)]
+    assert lrs[0] == pytest.approx(1e-3 / 25) and max(lrs) == pytest.approx(1e-3)
+    assert int(np.argmax(lrs)) == 30 and lrs[-1] < 1e-5
+    assert one_cycle_lr(BCConfig(learning_rate=2e-4), 12345) == 2e-4          # no schedule: constant
+    learner = BCLearner(cfg, FEAT, seed=0)
+    seen = [learner.update(demo_batch(i % 3))["bc_lr"] for i in range(40)]
+    assert seen == pytest.approx(lrs[:40])
+    assert learner.opt.param_groups[0]["lr"] == pytest.approx(lrs[39])
+
+
+def test_a_stored_config_without_the_new_inputs_rebuilds_its_own_network():
+    old = BCConfig.from_dict({"hidden": [16], "learning_rate": 3e-4, "min_std": 0.1, "max_std": 1.0,
+                              "grad_clip": 100.0, "explore_scale": 1.0})
+    assert old.prev_action is False and old.standardize is False and old.hidden == (16,)

@@ -11,8 +11,17 @@ FINDINGS.md's probe: flattened tokens (they beat mean-pooling) -> MLP 512-512 ->
 mean tanh(.) and std (max - min) * sigmoid(.) + min (MV-MWM's actor std: 0.9 sigmoid + 0.1). The loss is the
 BC term of §3.5, -ln p(a_e | feat_t), on every step whose next action is an expert's (Gaussian log-density of
 the expert action clipped into [-1, 1]; the truncation's normaliser is left out, our choice: it only reweights
-steps near the bounds). No previous action as input: FINDINGS.md saw such a policy learn to copy "stand still".
-Time alignment (CONTRACT.md): feat[:, t] is the state before the action that batch["action"][:, t + 1] holds.
+steps near the bounds). Time alignment (CONTRACT.md): feat[:, t] is the state before the action that
+batch["action"][:, t + 1] holds, so batch["action"][:, t] is the action before it (zeros at an episode start).
+
+Inputs and training are what a probe on these features measured to work (FINDINGS.md, "Behaviour cloning on
+frozen features", phone_on_base, 50 held-out seeds): the previous action beside the tokens (``prev_action``:
+without it the gripper chatters, 25.6 toggles per failed episode against 3.8, and success fell from 36% to 2%),
+tokens standardised per dimension (``standardize``: running moments over every training batch, exported with the
+weights so the policy normalises as training did), AdamW at 1e-3 with a one-cycle schedule over the run's
+``schedule_updates`` (with every choice of the earlier BC at once, Adam 3e-4 constant and neither input change,
+the probe fell to 0%). The previous action the policy feeds at run time is its own last action as the replay
+stores it (sim units and back: the gripper at exactly +-1), so training and acting see the same values.
 """
 
 from __future__ import annotations
@@ -20,43 +29,132 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import io
+import math
 import os
 
 import numpy as np
 import torch
 from torch import nn
 
-from robohorizon_nodes.act.action_space import ACTION_DIM, to_sim
+from robohorizon_nodes.act.action_space import ACTION_DIM, to_policy, to_sim
+from robohorizon_nodes.config import register_section
 from robohorizon_nodes.data.atomic import atomic_torch_save
 
 BUNDLE_VERSION = 1
 
 
+@register_section("bc")
 @dataclasses.dataclass
 class BCConfig:
+    """The BC-alone baseline's network and training (config/bc.yaml holds presets)."""
+
     hidden: tuple[int, ...] = (512, 512)   # FINDINGS.md's probe
-    learning_rate: float = 3e-4            # the probe's Adam learning rate
+    prev_action: bool = True               # the previous action as an input (probe: 36% with it, 2% without)
+    standardize: bool = True               # tokens standardised per dimension by running moments (the probe's)
+    learning_rate: float = 1e-3            # the probe's AdamW peak learning rate
+    weight_decay: float = 1e-2             # AdamW's default, as the probe
+    schedule_updates: int = 0              # one-cycle schedule over this many updates; 0 = constant learning_rate
+    warmup_fraction: float = 0.3           # one-cycle: share of schedule_updates rising to learning_rate
     min_std: float = 0.1                   # MV-MWM actor: std = 0.9 * sigmoid + 0.1
     max_std: float = 1.0
     grad_clip: float = 100.0               # MV-MWM: clip 100
     explore_scale: float = 1.0             # exploration samples the normal (eval uses its mean)
 
+    def __post_init__(self):
+        self.hidden = tuple(int(h) for h in self.hidden)
+
+    def validate(self) -> None:
+        if not self.hidden or any(h < 1 for h in self.hidden):
+            raise ValueError(f"hidden must be positive layer widths, got {self.hidden}")
+        if self.learning_rate <= 0 or self.weight_decay < 0:
+            raise ValueError(f"learning_rate must be > 0 and weight_decay >= 0, got {self.learning_rate}, "
+                             f"{self.weight_decay}")
+        if self.schedule_updates < 0 or not 0.0 < self.warmup_fraction < 1.0:
+            raise ValueError(f"schedule_updates must be >= 0 and warmup_fraction in (0, 1), got "
+                             f"{self.schedule_updates}, {self.warmup_fraction}")
+        if not 0 < self.min_std < self.max_std:
+            raise ValueError(f"need 0 < min_std < max_std, got {self.min_std}, {self.max_std}")
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "BCConfig":
+        """A stored config; fields it predates take the values that reproduce its network (no new inputs)."""
+        legacy = {"prev_action": False, "standardize": False}
+        fields = {f.name for f in dataclasses.fields(cls)}
+        return cls(**(legacy | {k: v for k, v in d.items() if k in fields}))
+
+
+def one_cycle_lr(cfg: BCConfig, update: int) -> float:
+    """The learning rate of update ``update`` (0-based): constant without a schedule, else a cosine rise from
+    learning_rate / 25 to learning_rate over the warm-up and a cosine fall to learning_rate / 1e4 after it
+    (torch's OneCycleLR shape, as a pure function of the update count so a resumed run needs no scheduler
+    state)."""
+    if cfg.schedule_updates <= 0:
+        return cfg.learning_rate
+    peak, start, end = cfg.learning_rate, cfg.learning_rate / 25.0, cfg.learning_rate / 1e4
+    up = max(1, int(cfg.warmup_fraction * cfg.schedule_updates))
+    if update < up:
+        return start + (peak - start) * (1 - math.cos(math.pi * update / up)) / 2
+    frac = min(1.0, (update - up) / max(1, cfg.schedule_updates - up))
+    return end + (peak - end) * (1 + math.cos(math.pi * frac)) / 2
+
+
+class RunningNorm(nn.Module):
+    """Per-dimension standardisation by the running mean and variance of every vector it was updated with
+    (Chan et al.'s parallel merge of batch moments), held in buffers so the exported weights carry them."""
+
+    def __init__(self, dim: int, eps: float = 1e-3):
+        super().__init__()
+        self.eps = eps
+        self.register_buffer("count", torch.zeros((), dtype=torch.float64))
+        self.register_buffer("mean", torch.zeros(dim, dtype=torch.float64))
+        self.register_buffer("m2", torch.zeros(dim, dtype=torch.float64))
+
+    @torch.no_grad()
+    def update(self, x: torch.Tensor) -> None:
+        x = x.reshape(-1, self.mean.shape[0]).double()
+        n = x.shape[0]
+        if n == 0:
+            return
+        b_mean = x.mean(0)
+        b_m2 = ((x - b_mean) ** 2).sum(0)
+        total = self.count + n
+        delta = b_mean - self.mean
+        self.mean += delta * n / total
+        self.m2 += b_m2 + delta ** 2 * self.count * n / total
+        self.count.copy_(total)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.count < 2:
+            return x
+        std = torch.sqrt(self.m2 / (self.count - 1)).float() + self.eps
+        return (x - self.mean.float()) / std
+
 
 class BCActor(nn.Module):
-    """(B, N, D) features -> mean (B, 4) in (-1, 1) and std (B, 4)."""
+    """(B, N, D) features [, (B, 4) previous action] -> mean (B, 4) in (-1, 1) and std (B, 4)."""
 
     def __init__(self, cfg: BCConfig, feat_shape: tuple[int, int]):
         super().__init__()
         self.cfg = cfg
-        layers, width = [], int(feat_shape[0] * feat_shape[1])
+        feat_dim = int(feat_shape[0] * feat_shape[1])
+        self.norm = RunningNorm(feat_dim) if cfg.standardize else None
+        layers, width = [], feat_dim + (ACTION_DIM if cfg.prev_action else 0)
         for h in cfg.hidden:
             layers += [nn.Linear(width, h), nn.LayerNorm(h), nn.ELU()]
             width = h
         layers.append(nn.Linear(width, 2 * ACTION_DIM))
         self.net = nn.Sequential(*layers)
 
-    def forward(self, feat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        out = self.net(feat.flatten(start_dim=-2))
+    def forward(self, feat: torch.Tensor, prev_action: torch.Tensor | None = None
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        x = feat.flatten(start_dim=-2)
+        if self.norm is not None:
+            x = self.norm(x)
+        if self.cfg.prev_action:
+            if prev_action is None:
+                raise ValueError("this BC actor takes the previous action as an input")
+            x = torch.cat([x, prev_action], dim=-1)
+        out = self.net(x)
         mean_raw, std_raw = out.split(ACTION_DIM, dim=-1)
         std = (self.cfg.max_std - self.cfg.min_std) * torch.sigmoid(std_raw + 2.0) + self.cfg.min_std
         return torch.tanh(mean_raw), std
@@ -75,7 +173,8 @@ class BCLearner:
         self.cfg, self.feat_shape, self.seed = cfg, tuple(int(x) for x in feat_shape), int(seed)
         torch.manual_seed(self.seed)
         self.actor = BCActor(cfg, self.feat_shape)
-        self.opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.learning_rate, eps=1e-5)
+        self.opt = torch.optim.AdamW(self.actor.parameters(), lr=one_cycle_lr(cfg, 0), eps=1e-5,
+                                     weight_decay=cfg.weight_decay)
         self.updates = 0
         self.skipped_updates = 0
 
@@ -99,13 +198,17 @@ class BCLearner:
         if "is_demo" in batch:
             demo = np.asarray(batch["is_demo"], bool)
             valid &= demo[:, :-1] & demo[:, 1:]
+        prev = np.clip(action[:, :-1], -1.0, 1.0).astype(np.float32)
+        prev[np.asarray(batch["is_first"], bool)[:, :-1]] = 0.0      # no action before an episode's first step
         return (torch.from_numpy(np.ascontiguousarray(feat[:, :-1], np.float32)),
                 torch.from_numpy(np.clip(action[:, 1:], -1.0, 1.0).astype(np.float32)),
-                torch.from_numpy(valid))
+                torch.from_numpy(valid), torch.from_numpy(prev))
 
-    def loss(self, batch: dict) -> tuple[torch.Tensor, dict]:
-        feat, target, valid = self._check(batch)
-        mean, std = self.actor(feat)
+    def loss(self, batch: dict, update_norm: bool = False) -> tuple[torch.Tensor, dict]:
+        feat, target, valid, prev = self._check(batch)
+        if update_norm and self.actor.norm is not None:
+            self.actor.norm.update(feat.flatten(start_dim=-2)[valid])
+        mean, std = self.actor(feat, prev)
         logp = torch.distributions.Normal(mean, std).log_prob(target).sum(-1)  # (B, T-1)
         count = valid.sum().clamp(min=1)
         loss = -(logp * valid).sum() / count
@@ -115,13 +218,17 @@ class BCLearner:
 
     def update(self, batch: dict) -> dict[str, float]:
         self.actor.train()
-        loss, metrics = self.loss(batch)
+        loss, metrics = self.loss(batch, update_norm=True)
         if not torch.isfinite(loss):
             self.skipped_updates += 1
             return metrics | {"skipped_updates": float(self.skipped_updates)}
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         metrics["grad_norm"] = float(nn.utils.clip_grad_norm_(self.actor.parameters(), self.cfg.grad_clip))
+        lr = one_cycle_lr(self.cfg, self.updates)
+        for group in self.opt.param_groups:
+            group["lr"] = lr
+        metrics["bc_lr"] = lr
         self.opt.step()
         self.updates += 1
         return metrics | {"updates": float(self.updates), "skipped_updates": float(self.skipped_updates)}
@@ -153,9 +260,7 @@ class BCLearner:
     @classmethod
     def load(cls, path: str | os.PathLike) -> "BCLearner":
         state = torch.load(path, map_location="cpu", weights_only=False)
-        cfg = state["config"]
-        learner = cls(BCConfig(**(cfg | {"hidden": tuple(cfg["hidden"])})), tuple(state["feat_shape"]),
-                      state["seed"])
+        learner = cls(BCConfig.from_dict(state["config"]), tuple(state["feat_shape"]), state["seed"])
         learner.restore(path)
         return learner
 
@@ -168,6 +273,7 @@ class BCPolicy:
         self.actor = BCActor(cfg, self.feat_shape).eval()
         self.generator = torch.Generator().manual_seed(int(seed))
         self.version = -1
+        self.reset()
 
     def load_weights(self, bundle: dict) -> None:
         if hashlib.sha256(bundle["weights"]).hexdigest() != bundle["sha256"]:
@@ -180,16 +286,19 @@ class BCPolicy:
         self.version = int(bundle.get("updates", 0))
 
     def reset(self) -> None:
-        """No recurrent state (the interface's episode start)."""
+        """The interface's episode start: no previous action yet (the replay's zeros at is_first)."""
+        self.prev_action = torch.zeros(1, ACTION_DIM)
 
     def act(self, feat: np.ndarray, explore: bool) -> np.ndarray:
         feat = np.asarray(feat, np.float32)
         if feat.shape != self.feat_shape:
             raise ValueError(f"feat: expected {self.feat_shape}, got {feat.shape}")
         with torch.inference_mode():
-            mean, std = self.actor(torch.from_numpy(feat)[None])
+            mean, std = self.actor(torch.from_numpy(feat)[None], self.prev_action)
             a = mean
             if explore:
                 noise = torch.randn(mean.shape, generator=self.generator)
                 a = (mean + self.cfg.explore_scale * std * noise).clamp(-1.0, 1.0)
-        return to_sim(a[0].numpy(), self.max_delta_m)
+        action_sim = to_sim(a[0].numpy(), self.max_delta_m)
+        self.prev_action = torch.from_numpy(to_policy(action_sim, self.max_delta_m))[None]
+        return action_sim

@@ -288,7 +288,8 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float
                                  **session.replay_serving(args.agent, cfg, agent_overrides))
     session.fill_demo_pool(replay, demos, args.task, program, recognize_cfg, printer=_say)
     learner, policy = session.build_agent(args.agent, cfg, encoder.feat_shape, sim_cfg.max_delta_m, agent_overrides,
-                                          mae=getattr(encoder, "model", None))
+                                          mae=getattr(encoder, "model", None),
+                                          bc_overrides=variant.section_overrides("bc"))
     # agent.mae_online: act on the encoder of the policy's current weights (the MAE the learner trains)
     act_encoder = getattr(policy, "front_encoder", None) or encoder
     collector = Collector(env, act_encoder, policy,

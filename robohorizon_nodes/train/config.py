@@ -50,9 +50,9 @@ class TrainConfig:
     mae_steps: int = 2_000               # pretraining steps then (the sense cpu preset's default)
     agent_preset: str = "cpu"            # preset of the `agent` section (plan engineer's) for --agent dreamer
     replay_preset: str = "cpu"           # preset of the `replay` section (replay engineer's)
-    # BC-alone baseline (--agent bc): FINDINGS.md's probe, a 512-512 MLP on the flattened frozen tokens.
-    bc_hidden: tuple[int, ...] = (512, 512)
-    bc_learning_rate: float = 3e-4       # MV-MWM's actor learning rate scale (Adam 3e-4 as the probe)
+    # BC-alone baseline (--agent bc): network and optimiser in the `bc` section (act/bc_agent.py: BCConfig),
+    # its one-cycle schedule spans bc_updates.
+    bc_preset: str = "cpu"               # preset of the `bc` section for --agent bc
     bc_updates: int = 5_000              # our choice: BC updates of the baseline (its loss flattens by then on 50 demos)
     bc_eval_every_updates: int = 1_000   # our choice: periodic evaluation of the BC baseline, in updates
 
@@ -72,7 +72,3 @@ class TrainConfig:
             raise ValueError("eval_seed_base and train_seed_base must be >= 1000 (demos use seeds 0..N-1)")
         if abs(self.eval_seed_base - self.train_seed_base) < 100_000:
             raise ValueError("eval_seed_base and train_seed_base must be >= 100000 apart (disjoint seed ranges)")
-        if not self.bc_hidden or any(h < 1 for h in self.bc_hidden):
-            raise ValueError(f"bc_hidden must be positive layer widths, got {self.bc_hidden}")
-        if self.bc_learning_rate <= 0:
-            raise ValueError(f"bc_learning_rate must be positive, got {self.bc_learning_rate}")

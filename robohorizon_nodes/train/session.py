@@ -18,9 +18,11 @@ AGENTS = ("dreamer", "bc")
 
 
 def build_agent(kind: str, cfg: TrainConfig, feat_shape: tuple[int, int], max_delta_m: float,
-                agent_overrides: dict | None = None, mae=None):
+                agent_overrides: dict | None = None, mae=None, bc_overrides: dict | None = None):
     """(learner, policy) with CONTRACT.md's interface; the policy has random weights until ``load_weights``.
-    ``agent_overrides``: fields of the `agent` section over its preset (an agent variant's, train/variants.py).
+    ``agent_overrides`` / ``bc_overrides``: fields of the `agent` / `bc` section over its preset (an agent
+    variant's, train/variants.py, or ``--agent-set``). BC's one-cycle schedule spans ``cfg.bc_updates`` unless
+    the overrides set ``schedule_updates``.
 
     mae: the pretrained KMVMAE; with agent.mae_online the learner trains a copy of it and the policy holds the
     encoder of every exported version (``policy.front_encoder``); otherwise it is not used."""
@@ -38,9 +40,10 @@ def build_agent(kind: str, cfg: TrainConfig, feat_shape: tuple[int, int], max_de
                 Policy(agent_cfg, feat_shape, max_delta_m, seed=cfg.seed + 1,
                        mae_cfg=online.cfg if online is not None else None))
     if kind == "bc":
-        from robohorizon_nodes.act.bc_agent import BCConfig, BCLearner, BCPolicy  # noqa: PLC0415
+        from robohorizon_nodes.act.bc_agent import BCLearner, BCPolicy  # noqa: PLC0415
 
-        bc_cfg = BCConfig(hidden=tuple(cfg.bc_hidden), learning_rate=cfg.bc_learning_rate)
+        bc_cfg = load_section("bc", preset=cfg.bc_preset,
+                              overrides={"schedule_updates": cfg.bc_updates} | dict(bc_overrides or {}))
         return BCLearner(bc_cfg, feat_shape, cfg.seed), BCPolicy(bc_cfg, feat_shape, max_delta_m, seed=cfg.seed + 1)
     raise ValueError(f"agent must be one of {AGENTS}, got {kind!r}")
 
