@@ -1,5 +1,7 @@
 """Behaviour pins: expert actions and task states, gate verdicts on the attack suite, the compiler's programs and
-the first KMV-MAE losses are bit-identical to tests/golden/behaviour_pins.json.
+the first KMV-MAE losses match tests/golden/behaviour_pins.json within the measured tolerances of
+``make_behaviour_pins.TOLERANCES`` (values, not hashes: float bits differ between CPU models of one machine kind;
+``tests/golden/pin_spread.py`` shows by how much).
 
 A refactor must keep this green. For an intended behaviour change, regenerate with
 ``python tests/golden/make_behaviour_pins.py --write`` and say which pins changed, and why, in the commit.
@@ -18,7 +20,7 @@ GOLDEN = json.loads(pins.GOLDEN_PATH.read_text())
 
 
 def _assert_same(section: str, actual) -> None:
-    diff = pins.differences(GOLDEN[section], actual, section)
+    diff = pins.differences(GOLDEN[section], actual, section, pins.TOLERANCES[section])
     assert not diff, ("behaviour changed (regenerate the pins only if that is intended):\n"
                       + "\n".join(diff[:40]))
 

@@ -269,37 +269,46 @@ def full_graph(tmp_path_factory, demos):
 
 def test_full_graph_learns_and_a_kill9d_learner_resumes_with_increasing_versions(full_graph):
     graph, ros, policy = full_graph
-    wait_for(lambda: "demo pool: 3 demos added" in graph.log("replay"), 120, "the demo pool filled")
+    wait_for(lambda: "demo pool: 3 demos added" in graph.log("replay"), 240, "the demo pool filled")
     learner_lines = lambda: [tuple(map(int, m)) for m in LEARNER_LINE.findall(graph.log("learner"))]  # noqa: E731
     # past the 2 demo-only updates into the ratio phase (1 update / 8 env steps of the actors' episodes)
-    wait_for(lambda: any(u > 2 and env > 0 for u, env, _ in learner_lines()), 120, "updates in the ratio phase")
-    wait_for(lambda: (graph.run_dir / "learner" / "learner.pt").is_file(), 60, "a learner checkpoint")
-    wait_for(lambda: policy.latest() >= 2, 60, "published weights", ros)
+    wait_for(lambda: any(u > 2 and env > 0 for u, env, _ in learner_lines()), 240, "updates in the ratio phase")
+    ckpt_path = graph.run_dir / "learner" / "learner.pt"
+
+    def checkpointed_updates() -> int:                       # written by rename: a complete file or none
+        if not ckpt_path.is_file():
+            return 0
+        return int(__import__("torch").load(ckpt_path, weights_only=False)["updates"])
+
+    # The kill must hit a learner whose checkpoint is past the demo-only updates, else "resumed with more than
+    # 2 updates" cannot hold; on a loaded machine that checkpoint comes late, so wait for it, not for a window.
+    wait_for(lambda: checkpointed_updates() > 2, 240, "a learner checkpoint past the demo-only updates")
+    wait_for(lambda: policy.latest() >= 2, 180, "published weights", ros)
     assert all(ok for _, ok, _ in policy.seen)
     versions = [v for v, _, _ in policy.seen]
     assert versions == sorted(set(versions))               # each message newer than the last
     for updates, env_steps, _ in learner_lines():
         assert updates <= 2 + env_steps // 8 + 1            # the ratio holds (+1: the update being logged)
 
-    checkpoint = __import__("torch").load(graph.run_dir / "learner" / "learner.pt", weights_only=False)
+    checkpoint = __import__("torch").load(ckpt_path, weights_only=False)
     old, log_offset = graph.pid("learner"), len(graph.log("learner"))
     before = max(published_version(graph.run_dir), policy.latest())
     killed_at = time.time()                                 # the stamps are the learner's wall clock (same host)
     os.kill(old, signal.SIGKILL)
-    graph.wait_restarted("learner", old, timeout_s=90)
-    wait_for(lambda: "resumed" in graph.log("learner")[log_offset:], 60, "the resume line")
+    graph.wait_restarted("learner", old, timeout_s=180)
+    wait_for(lambda: "resumed" in graph.log("learner")[log_offset:], 180, "the resume line")
     resumed = re.search(r"resumed .*: (\d+) updates, env steps (\d+), last version (\d+)",
                         graph.log("learner")[log_offset:])
     assert resumed, graph.log("learner")[log_offset:]
     updates, _env, last_version = map(int, resumed.groups())
     assert updates >= checkpoint["updates"] + checkpoint.get("skipped_updates", 0) and updates > 2
     assert last_version >= before                           # the durable counter survived the kill
-    wait_for(lambda: policy.published_after(killed_at), 120, "weights from the restarted learner", ros)
+    wait_for(lambda: policy.published_after(killed_at), 240, "weights from the restarted learner", ros)
     resume_version = policy.published_after(killed_at)[0]   # published on resume; then it trains on
     assert resume_version > before, (resume_version, before)
     new_lines = lambda: [tuple(map(int, m)) for m in LEARNER_LINE.findall(graph.log("learner")[log_offset:])]  # noqa
-    wait_for(lambda: any(u > updates for u, _, _ in new_lines()), 120, "updates after resuming")
-    wait_for(lambda: policy.latest() > resume_version, 120, "a version published by the resumed learner's updates",
+    wait_for(lambda: any(u > updates for u, _, _ in new_lines()), 240, "updates after resuming")
+    wait_for(lambda: policy.latest() > resume_version, 240, "a version published by the resumed learner's updates",
              ros)
     after = policy.published_after(killed_at)
     assert after == sorted(set(after)) and after[0] > before and all(ok for _, ok, _ in policy.seen)

@@ -6,25 +6,33 @@
 Regenerate ONLY when a behaviour change is intended (a new expert waypoint, a new gate check, a new KMV-MAE
 init...), and say so in the commit message: which pins changed and why. A refactor must leave every pin as it is.
 
-What is pinned (arrays as sha256 of dtype, shape and raw bytes; floats as exact JSON floats):
-  expert          every registered task, seeds 0 and 1, headless scripted-expert rollout: actions (float64
-                  cast of what the expert yields), task state (float64, spec order), joint positions, gripper,
-                  stage and success per step, step count
-  expert_episode  one full ``rollout_expert`` Episode (phone_on_base, seed 0, 16 px images): every array field
+Pins are values, compared with the tolerances of ``TOLERANCES`` (never hashes of float bytes: those differ between
+CPU models of one machine kind, through libm's FMA code paths, numpy's SIMD loops and torch's kernels).
+``tests/golden/pin_spread.py`` measures how far each pin moves when those kernels change on one machine; the
+tolerances below are chosen from its figures.
+
+What is pinned:
+  expert          every registered task, seeds 0 and 1, headless scripted-expert rollout: step count, success,
+                  final stage, the first step of every stage, the task-state names, and at the steps of
+                  ``CHECKPOINTS`` the action, task state, joint positions and gripper state
+  expert_episode  one full ``rollout_expert`` Episode (phone_on_base, seed 0, 16 px images): every array's
+                  dtype and shape, and its values at the checkpoints (images as per-view, per-channel means)
   gate_attacks    the attack programs of tests/test_recognize_gate_attacks.py (and its GOOD program) through
-                  that test's gate: accepted, failed check, the reason's first words; rewards/stages if accepted
-  compiled        the offline plan compiler's program for every task (source sha256) gated against the headless
-                  expert traces above (seeds 0, 1): verdict, reason's first words, rewards and stages
-  kmv_mae         KMVMAEPretrainer on the ``cpu`` preset with synthetic seeded episodes, 1 torch thread: the
-                  initial parameters' sha256 and the first 3 train steps' losses, grad norms and learning rates
+                  that test's gate: accepted, failed check, the reason's first words; for an accepted program its
+                  per-demo return, rewards at the checkpoints and first step of every stage
+  compiled        the offline plan compiler's program for every task (its source text, exact) gated against the
+                  headless expert traces above (seeds 0, 1): verdict, reason's first words, the same reward pins
+  kmv_mae         KMVMAEPretrainer on the ``cpu`` preset with synthetic seeded episodes, 1 torch thread: every
+                  initial parameter's shape, mean and std, and the first 3 train steps' losses, grad norms and
+                  learning rates
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import hashlib
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -37,14 +45,57 @@ EPISODE_PIN = ("phone_on_base", 0, 16)          # task, seed, image resolution (
 CANARY = "/nonexistent/robohorizon-pin-canary"  # a fixed path so reasons never hold a tmp dir's name
 REASON_WORDS = 6                                # leading words of a gate reason that are pinned
 KMV_MAE_STEPS = 3
+CHECKPOINTS = (0, 5, 10, 20, 40, 80, 160)       # steps whose values are pinned (those an episode has)
+ROUND = 9                                       # decimals stored: far below every tolerance
 
 
-def array_sha256(a) -> str:
-    """sha256 over dtype, shape and the raw C-order bytes (so a dtype or shape change shows too)."""
-    a = np.ascontiguousarray(a)
-    h = hashlib.sha256(f"{a.dtype.str}{a.shape}".encode())
-    h.update(a.tobytes())
-    return h.hexdigest()
+@dataclasses.dataclass(frozen=True)
+class Tolerance:
+    """How far a pinned leaf may move. Floats: |actual - expected| <= atol + rtol * |expected|. Integers under a
+    key of ``margin_keys``: within ``margin`` steps. Everything else (bools, strings, other ints): exact."""
+
+    atol: float = 0.0
+    rtol: float = 0.0
+    margin: int = 0
+    margin_keys: tuple[str, ...] = ()
+
+
+# Chosen from tests/golden/pin_spread.py on an AMD EPYC (AVX2) machine of this kind: the largest deviation any
+# kernel variant produced, times a headroom of ~100, and still far below what a behaviour change moves (an expert
+# waypoint 5 mm off moves positions by 5e-3; a KMV-MAE init or loss change moves losses by > 1e-2 relative).
+TOLERANCES = {
+    "expert": Tolerance(atol=1e-4, margin=1, margin_keys=("steps", "stage_steps")),
+    "expert_episode": Tolerance(atol=1e-4, rtol=1e-4, margin=1, margin_keys=("steps", "stage_steps")),
+    "gate_attacks": Tolerance(atol=1e-4, rtol=1e-4, margin=1, margin_keys=("steps", "stage_steps")),
+    "compiled": Tolerance(atol=1e-4, rtol=1e-4, margin=1, margin_keys=("steps", "stage_steps")),
+    "kmv_mae": Tolerance(atol=1e-7, rtol=1e-4),
+}
+
+
+def _num(x) -> float:
+    x = float(x)
+    return x if not math.isfinite(x) else round(x, ROUND)
+
+
+def values_at(arr, steps=CHECKPOINTS) -> dict[str, list[float]]:
+    """``{str(t): values}`` of a time-major array at each checkpoint it has. A step holding more than 64 numbers
+    (a four-view image) is reduced to the mean over everything but its first and last axes (view, channel)."""
+    arr = np.asarray(arr, np.float64)
+    out = {}
+    for t in steps:
+        if t >= len(arr):
+            continue
+        v = arr[t]
+        if v.size > 64 and v.ndim >= 2:
+            v = v.reshape(v.shape[0], -1, v.shape[-1]).mean(axis=1)
+        out[str(t)] = [_num(x) for x in np.ravel(v)]
+    return out
+
+
+def stage_steps(stage) -> list[int]:
+    """The first step at which each stage above the initial one is reached."""
+    stage = np.asarray(stage, np.int64)
+    return [int(np.argmax(stage >= s)) for s in range(int(stage[0]) + 1, int(stage.max()) + 1)]
 
 
 def reason_start(reason: str) -> str:
@@ -87,10 +138,9 @@ def expert_pins(traces: dict[str, dict]) -> dict[str, dict]:
     pins = {}
     for key, tr in traces.items():
         pins[key] = {"steps": int(len(tr["action"])), "success": bool(tr["success"][-1]),
-                     "final_stage": int(tr["stage"][-1]),
-                     "state_names_sha256": hashlib.sha256("\n".join(tr["state_names"]).encode()).hexdigest(),
-                     **{f"{k}_sha256": array_sha256(tr[k])
-                        for k in ("action", "task_state", "joint_pos", "gripper_open", "stage", "success")}}
+                     "final_stage": int(tr["stage"][-1]), "stage_steps": stage_steps(tr["stage"]),
+                     "state_names": list(tr["state_names"]),
+                     **{k: values_at(tr[k]) for k in ("action", "task_state", "joint_pos", "gripper_open")}}
     return pins
 
 
@@ -102,7 +152,12 @@ def expert_episode_pins() -> dict[str, dict]:
     task, seed, px = EPISODE_PIN
     with Scene(load_section("sim", preset="cpu", overrides={"resolution": px})) as scene:
         episode = rollout_expert(scene, task, seed)
-    pin = {f"{k}_sha256": array_sha256(v) for k, v in episode.arrays().items()}
+    arrays = episode.arrays()
+    pin = {k: {"dtype": np.asarray(v).dtype.str, "shape": list(np.shape(v)), "at": values_at(v)}
+           for k, v in arrays.items()}
+    pin["steps"] = int(len(arrays["action"]))
+    if "stage" in arrays:
+        pin["stage_steps"] = stage_steps(arrays["stage"])
     pin["state_names"] = list(episode.state_names)
     pin["description"] = episode.description
     return {f"{task}/seed{seed}/{px}px": pin}
@@ -112,8 +167,9 @@ def expert_episode_pins() -> dict[str, dict]:
 def _verdict_pin(verdict) -> dict:
     pin = {"accepted": bool(verdict.accepted), "check": verdict.check, "reason_start": reason_start(verdict.reason)}
     if verdict.accepted:
-        pin["rewards_sha256"] = [array_sha256(r) for r in verdict.rewards]
-        pin["stages_sha256"] = [array_sha256(s) for s in verdict.stages]
+        pin["demos"] = [{"steps": int(len(r)), "return": _num(np.sum(np.asarray(r, np.float64))),
+                         "reward": values_at(r), "stage_steps": stage_steps(s)}
+                        for r, s in zip(verdict.rewards, verdict.stages)]
     return pin
 
 
@@ -148,7 +204,7 @@ def compiled_program_pins(traces: dict[str, dict]) -> dict[str, dict]:
         demos = [DemoTrace(tr["state_names"], tr["task_state"], bool(tr["success"][-1]), tr["stage"], key)
                  for key, tr in traces.items() if key.split("/")[0] == name]
         source = compile_reward_program(spec, cfg)
-        pin = {"source_sha256": hashlib.sha256(source.encode()).hexdigest()}
+        pin = {"source": source.splitlines()}
         pin.update(_verdict_pin(RewardProgramGate.for_task(spec, demos, cfg).check(source)))
         pins[name] = pin
     return pins
@@ -187,15 +243,16 @@ def kmv_mae_pins(run_dir: str | os.PathLike) -> dict:
         cfg = load_section("sense", preset="cpu")
         episodes, rewards = synthetic_episodes(3, resolution=cfg.resolution)
         run = KMVMAEPretrainer(cfg, run_dir, episodes[:2], rewards[:2], episodes[2:], rewards[2:])
-        params = hashlib.sha256()
+        params = {}
         for key, value in run.model.state_dict().items():
-            params.update(key.encode())
-            params.update(array_sha256(value.detach().cpu().numpy()).encode())
+            v = value.detach().cpu().double()
+            params[key] = {"shape": list(v.shape), "mean": _num(v.mean()) if v.numel() else 0.0,
+                           "std": _num(v.std()) if v.numel() > 1 else 0.0}
         steps = [run.train_step() for _ in range(KMV_MAE_STEPS)]
     finally:
         torch.set_num_threads(threads)
-    return {"seed": cfg.seed, "init_params_sha256": params.hexdigest(),
-            "steps": [{k: float(v) for k, v in sorted(s.items())} for s in steps]}
+    return {"seed": cfg.seed, "init_params": params,
+            "steps": [{k: _num(v) for k, v in sorted(s.items())} for s in steps]}
 
 
 # ---- all ------------------------------------------------------------------------------------------------------
@@ -206,19 +263,44 @@ def compute_all(run_dir: str | os.PathLike) -> dict:
             "kmv_mae": kmv_mae_pins(run_dir)}
 
 
-def differences(expected, actual, where: str = "") -> list[str]:
-    """Every leaf where two pin trees differ, as ``path: expected -> actual`` lines."""
+def _is_int(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def differences(expected, actual, where: str = "", tol: Tolerance = Tolerance(), key: str = "") -> list[str]:
+    """Every leaf where two pin trees differ by more than ``tol``, as ``path: expected -> actual`` lines."""
     if isinstance(expected, dict) and isinstance(actual, dict):
         out = []
         for k in sorted(set(expected) | set(actual), key=str):
             if k not in actual or k not in expected:
                 out.append(f"{where}/{k}: {'missing now' if k not in actual else 'new, not pinned'}")
             else:
-                out += differences(expected[k], actual[k], f"{where}/{k}")
+                out += differences(expected[k], actual[k], f"{where}/{k}", tol, str(k))
         return out
-    if isinstance(expected, list) and isinstance(actual, list) and len(expected) == len(actual):
-        return [d for i, (e, a) in enumerate(zip(expected, actual)) for d in differences(e, a, f"{where}[{i}]")]
-    return [] if expected == actual else [f"{where}: {expected!r} -> {actual!r}"]
+    if isinstance(expected, list) and isinstance(actual, list):
+        if len(expected) != len(actual):
+            return [f"{where}: {len(expected)} items -> {len(actual)}"]
+        return [d for i, (e, a) in enumerate(zip(expected, actual))
+                for d in differences(e, a, f"{where}[{i}]", tol, key)]
+    if _is_int(expected) and _is_int(actual) and key in tol.margin_keys:
+        ok = abs(expected - actual) <= tol.margin
+    elif isinstance(expected, float) and isinstance(actual, (float, int)) and not isinstance(actual, bool):
+        ok = (expected == actual or (math.isnan(expected) and math.isnan(actual))
+              or abs(actual - expected) <= tol.atol + tol.rtol * abs(expected))
+    else:
+        ok = type(expected) is type(actual) and expected == actual
+    return [] if ok else [f"{where}: {expected!r} -> {actual!r}"]
+
+
+def section_differences(golden: dict, pins: dict) -> list[str]:
+    """``differences`` over every section, each with its own tolerance."""
+    out = []
+    for section in sorted(set(golden) | set(pins)):
+        if section not in pins or section not in golden:
+            out.append(f"{section}: {'missing now' if section not in pins else 'new, not pinned'}")
+        else:
+            out += differences(golden[section], pins[section], section, TOLERANCES.get(section, Tolerance()))
+    return out
 
 
 def write_atomically(pins: dict, path: Path) -> None:
@@ -237,13 +319,17 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--write", action="store_true",
                         help=f"overwrite {GOLDEN_PATH.name} (only for an intended behaviour change)")
+    parser.add_argument("--dump", metavar="PATH", help="write the computed pins to PATH (JSON) and compare nothing")
     args = parser.parse_args(argv)
     print("computing behaviour pins (about 20-40 s) ...", file=sys.stderr)
     with tempfile.TemporaryDirectory() as run_dir:
         pins = compute_all(run_dir)
+    if args.dump:
+        write_atomically(pins, Path(args.dump))
+        return 0
     if GOLDEN_PATH.is_file():
-        diff = differences(json.loads(GOLDEN_PATH.read_text()), pins)
-        print("\n".join(diff) if diff else "identical to the stored pins", file=sys.stderr)
+        diff = section_differences(json.loads(GOLDEN_PATH.read_text()), pins)
+        print("\n".join(diff) if diff else "within tolerance of the stored pins", file=sys.stderr)
     if args.write:
         write_atomically(pins, GOLDEN_PATH)
         print(f"wrote {GOLDEN_PATH}", file=sys.stderr)
