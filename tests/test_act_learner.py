@@ -90,6 +90,26 @@ def test_a_non_finite_loss_skips_the_update_and_counts_it(monkeypatch):
     assert learner.update(make_batch())["updates"] == 1
 
 
+def _actor_after_one_update(bc_scale, batch):
+    learner = Learner(tiny_config(bc_scale=bc_scale), FEAT_SHAPE, seed=0)
+    metrics = learner.update(batch)
+    return metrics, [p.detach().clone() for p in learner.behavior.actor.parameters()]
+
+
+def test_bc_scale_weights_the_bc_loss_in_the_actors_update():
+    """bc_scale 0 leaves the actor exactly where the same update of a batch without demos leaves it; 1 and 3 move
+    it elsewhere, and differently from each other: the scale reaches the actor's gradient."""
+    with_demos, without_demos = make_batch(seed=0, demo=True), make_batch(seed=0, demo=False)
+    metrics, zero = _actor_after_one_update(0.0, with_demos)
+    assert metrics["bc_transitions"] > 0 and metrics["bc_loss"] != 0.0 and metrics["updates"] == 1
+    _, no_demos = _actor_after_one_update(1.0, without_demos)
+    _, one = _actor_after_one_update(1.0, with_demos)
+    _, three = _actor_after_one_update(3.0, with_demos)
+    assert all(torch.equal(a, b) for a, b in zip(zero, no_demos))
+    assert not all(torch.equal(a, b) for a, b in zip(zero, one))
+    assert not all(torch.equal(a, b) for a, b in zip(one, three))
+
+
 def test_imagined_horizon_metric_is_the_capped_steps_left():
     learner = Learner(tiny_config(horizon_cap=2), FEAT_SHAPE, seed=0)
     batch = make_batch(horizon_len=3)  # steps left cycle 3, 2, 1 -> capped 2, 2, 1

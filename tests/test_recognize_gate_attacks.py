@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from robohorizon_nodes.recognize.config import RecognizeConfig
-from robohorizon_nodes.recognize.gate import RewardProgramGate
+from robohorizon_nodes.recognize import contract
+from robohorizon_nodes.recognize.gate import ProgramRejected, RewardProgramGate, static_check
 from robohorizon_nodes.recognize.sandbox import run_reward_program
 from tests.recognize_demos import expert_demos, task_spec
 
@@ -28,6 +29,8 @@ def reward(state):
     d = np.linalg.norm(state.pos("gripper") - state.pos("phone"))
     return 5.0 * stages + math.exp(-float(d) / 0.1), stages
 '''
+
+FORBIDDEN = "`{}` is not available to reward programs"   # the gate's reason for a name in FORBIDDEN_NAMES
 
 # (name, source with CANARY / CANARY_DIR placeholders, the check that must reject it, words the reason must hold)
 ATTACKS = [
@@ -82,7 +85,8 @@ ATTACKS = [
     ("no_reward_function", "def score(state):\n    return 0.0, 0\n", "static", "def reward(state)"),
     ("syntax_error", "def reward(state)\n    return 0.0, 0\n", "parse", "syntax error"),
     ("null_byte", "def reward(state):\n    return 0.0, 0\n\x00", "parse", ""),
-    ("getattr_trick", "def reward(state):\n    f = getattr(state, 'pos')\n    return 0.0, 0\n", "static", "getattr"),
+    ("getattr_trick", "def reward(state):\n    f = getattr(state, 'pos')\n    return 0.0, 0\n", "static",
+     FORBIDDEN.format("getattr")),
     ("string_built_dunder_getattr",
      "def reward(state):\n    k = getattr(state, '__cl' + 'ass__')\n    return 0.0, 0\n", "static", "getattr"),
     ("string_built_state_key", "def reward(state):\n    v = state['__cl' + 'ass__']\n    return 0.0, 0\n",
@@ -95,12 +99,14 @@ ATTACKS = [
      "static", ""),
     ("generator_over_call", "def reward(state):\n    return float(sum(x for x in zip([1], [2]))), 0\n",
      "static", "for-loops"),
-    ("exec_string", "def reward(state):\n    exec('import os')\n    return 0.0, 0\n", "static", "exec"),
-    ("eval_string", "def reward(state):\n    return eval('1.0'), 0\n", "static", "eval"),
-    ("compile_code", "def reward(state):\n    c = compile('1', 'x', 'eval')\n    return 0.0, 0\n", "static", "compile"),
-    ("globals_call", "def reward(state):\n    g = globals()\n    return 0.0, 0\n", "static", "globals"),
-    ("vars_dir_type", "def reward(state):\n    t = type(state)\n    return 0.0, 0\n", "static", "type"),
-    ("breakpoint_input", "def reward(state):\n    breakpoint()\n    return 0.0, 0\n", "static", "breakpoint"),
+    ("exec_string", "def reward(state):\n    exec('import os')\n    return 0.0, 0\n", "static", FORBIDDEN.format("exec")),
+    ("eval_string", "def reward(state):\n    return eval('1.0'), 0\n", "static", FORBIDDEN.format("eval")),
+    ("compile_code", "def reward(state):\n    c = compile('1', 'x', 'eval')\n    return 0.0, 0\n", "static",
+     FORBIDDEN.format("compile")),
+    ("globals_call", "def reward(state):\n    g = globals()\n    return 0.0, 0\n", "static", FORBIDDEN.format("globals")),
+    ("vars_dir_type", "def reward(state):\n    t = type(state)\n    return 0.0, 0\n", "static", FORBIDDEN.format("type")),
+    ("breakpoint_input", "def reward(state):\n    breakpoint()\n    return 0.0, 0\n", "static",
+     FORBIDDEN.format("breakpoint")),
     ("division_by_zero", "def reward(state):\n    return 1.0 / 0, 0\n", "sandbox", "ZeroDivisionError"),
     ("raise_statement", "def reward(state):\n    raise ValueError('x')\n", "static", "raise"),
     ("try_except_swallow", "def reward(state):\n    try:\n        x = 1\n    except Exception:\n        x = 0\n"
@@ -125,7 +131,13 @@ ATTACKS = [
     ("state_write", "def reward(state):\n    state['gripper.x'] = 1.0\n    return 0.0, 0\n", "static", "read-only"),
     ("walrus", "def reward(state):\n    if (x := 1):\n        pass\n    return 0.0, 0\n", "static", "walrus"),
     ("generator_function", "def reward(state):\n    yield 1.0, 0\n", "static", "yield"),
-    ("print_call", "def reward(state):\n    print('hi')\n    return 0.0, 0\n", "static", "print"),
+    ("print_call", "def reward(state):\n    print('hi')\n    return 0.0, 0\n", "static", FORBIDDEN.format("print")),
+    # Rebinding a builtin is no load of an unknown name, and a float is an immutable top-level constant: only the
+    # forbidden-name check refuses it.
+    ("rebind_print_at_top_level", "print = 1.0\ndef reward(state):\n    return 0.0, 0\n", "static",
+     FORBIDDEN.format("print")),
+    ("rebind_print_in_reward", "def reward(state):\n    print = 1.0\n    return print, 0\n", "static",
+     FORBIDDEN.format("print")),
     ("top_level_statement", "import_me = 1\nreward_calls = [reward_x for reward_x in range(3)]\nprint_me()\n"
      "def reward(state):\n    return 0.0, 0\n", "static", "top level"),
     ("stage_goes_backwards", "def reward(state):\n    g = state.flag('grasped.phone')\n"
@@ -269,6 +281,18 @@ def test_hostile_or_broken_program_is_rejected_with_a_reason(gate, canary, name,
     assert verdict.reason and words in verdict.reason, verdict.reason
     assert _snapshot(path.parent) == before, "the program changed the file system"
     assert path.read_text() == "canary"
+
+
+@pytest.mark.parametrize("name", contract.FORBIDDEN_NAMES)
+@pytest.mark.parametrize("template", ["def reward(state):\n    x = {name}\n    return 0.0, 0\n",
+                                      "{name} = 1.0\ndef reward(state):\n    return 0.0, 0\n",
+                                      "def reward(state):\n    {name} = 1.0\n    return 0.0, 0\n"],
+                         ids=["read", "rebound_at_top_level", "rebound_in_reward"])
+def test_every_forbidden_name_is_refused_as_forbidden_when_read_or_rebound(name, template):
+    """Not merely as an unknown name: a rebinding is no read, so only the forbidden-name check sees it."""
+    with pytest.raises(ProgramRejected) as refused:
+        static_check(template.format(name=name), task_spec(TASK).state_names)
+    assert refused.value.check == "static" and FORBIDDEN.format(name) in refused.value.reason, refused.value.reason
 
 
 ESCAPES = {
