@@ -1,8 +1,10 @@
-"""sim_node in-process: reset, lock-step actions with matching step ids, bad actions rejected, node keeps serving."""
+"""sim_node in-process: reset, lock-step actions with matching step ids, bad actions rejected (also before the
+first reset and after an episode ended), node keeps serving."""
 
 import numpy as np
 import pytest
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from robohorizon_msgs.msg import MultiViewObservation
 from robohorizon_msgs.srv import Reset
@@ -65,7 +67,12 @@ def assert_gripper_follows(reset_obs: MultiViewObservation, step_obs: list, comm
 
 @pytest.fixture
 def sim_and_actor(ros):
-    sim = ros.add(SimNode(context=ros.context))
+    return start_sim_and_actor(ros)
+
+
+def start_sim_and_actor(ros, **parameters):
+    sim = ros.add(SimNode(context=ros.context,
+                          parameter_overrides=[Parameter(k, value=v) for k, v in parameters.items()]))
     actor = Actor(ros)
     ros.spin_until(lambda: sim.obs_pub.get_subscription_count() > 0 and actor.pub.get_subscription_count() > 0,
                    what="discovery between sim_node and the test actor")
@@ -125,3 +132,28 @@ def test_reset_with_unknown_task_fails_with_reason_and_node_keeps_serving(sim_an
     bad = actor.ros.call(actor.reset_client, Reset.Request(task="make_coffee", seed=0), timeout_s=10)
     assert not bad.ok and "unknown task 'make_coffee'" in bad.message
     assert actor.reset(seed=2).ok
+
+
+def test_an_action_before_the_first_reset_is_refused_and_steps_nothing(sim_and_actor):
+    sim, actor = sim_and_actor
+    # episode 0, step 0 is what the gate holds before any reset: only "no episode running" can refuse it
+    actor.pub.publish(convert.action_to_msg(np.array([0.0, 0.0, 0.01, 1.0]), episode_id=0, step_id=0))
+    actor.ros.spin_until(lambda: sim.gate.rejected == 1, timeout_s=10, what="the refusal of the early action")
+    assert sim.gate.accepted == 0 and sim.last_msg is None     # no physics step, nothing to answer with
+    assert actor.reset(seed=1).ok
+    assert [m.step_id for m in actor.observations] == [0]       # the refused action published no observation
+    assert actor.send([0.0, 0.0, 0.01, 1.0]).step_id == 1       # the first episode runs from step 0 as usual
+
+
+def test_an_action_after_the_episode_ended_is_refused_with_its_reason_and_reset_starts_the_next(ros):
+    sim, actor = start_sim_and_actor(ros, max_steps=2)
+    actor.reset(seed=1)
+    assert not actor.send([0.0, 0.0, 0.01, 1.0]).done
+    last = actor.send([0.0, 0.0, 0.01, 1.0])
+    assert last.done and last.step_id == 2 and last.status == ""
+    ended = convert.msg_to_observation(last)
+    refused = actor.send([0.0, 0.0, 0.01, 1.0])                  # the step id the last observation carries
+    assert refused.step_id == 2 and refused.status.startswith("rejected: no episode running"), refused.status
+    assert convert.msg_to_observation(refused)["state"] == ended["state"] and sim.gate.accepted == 2
+    assert actor.reset(seed=2).ok and actor.observations[-1].episode_id == last.episode_id + 1
+    assert actor.send([0.0, 0.0, 0.01, 1.0]).step_id == 1
