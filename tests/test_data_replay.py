@@ -12,7 +12,7 @@ from robohorizon_nodes.config import load_section
 from robohorizon_nodes.data.augment import shifted_jittered_copies
 from robohorizon_nodes.data.episode import EpisodeBuilder
 from robohorizon_nodes.data.replay import Replay, horizon_labels
-from robohorizon_nodes.data.replay_storage import MANIFEST
+from robohorizon_nodes.data.replay_storage import MANIFEST, committed_seeds
 from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
 
 torch.set_num_threads(1)
@@ -302,6 +302,19 @@ def test_online_steps_inserted_counts_every_committed_online_step_through_evicti
     reopened = open_replay(tmp_path, capacity_steps=30)
     assert reopened.online_steps_inserted == 40
     assert json.loads((tmp_path / MANIFEST).read_text())["online_steps_inserted"] == 40
+
+
+def test_committed_seeds_keep_every_committed_episodes_seed_through_eviction_and_reopen(tmp_path):
+    replay = open_replay(tmp_path, capacity_steps=30)
+    replay.insert(make_episode(10, 0, seed=7), demo=True, key="demo-7")
+    for seed in (1_000_003, 1_000_001, 1_000_002, 2_000_001, 1_000_005):     # two actors, 1_000_004 never came
+        replay.insert(make_episode(10, 1, seed=seed), demo=False, key=f"online-{seed}")
+    assert sorted(e["seed"] for e in replay.episodes if e["pool"] == "online") == [1_000_005, 2_000_001]
+    expected = {"demo": [[7, 7]], "online": [[1_000_001, 1_000_003], [1_000_005, 1_000_005],
+                                             [2_000_001, 2_000_001]]}
+    assert committed_seeds(replay.storage.manifest) == expected
+    open_replay(tmp_path, capacity_steps=30)
+    assert json.loads((tmp_path / MANIFEST).read_text())["committed_seeds"] == expected
 
 
 def test_reopening_with_another_layout_is_refused(tmp_path):

@@ -27,7 +27,7 @@ from robohorizon_nodes.train.collect import Collector
 from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds, evaluate
 from robohorizon_nodes.train.reference_policies import ScriptedExpertPolicy, UniformRandomPolicy
 from robohorizon_nodes.train.results_table import FURNITUREBENCH_TASKS, build_table, load_results, task_class
-from robohorizon_nodes.train.run_dirs import RunDirError, read_run
+from robohorizon_nodes.train.run_dirs import IN_PROCESS_CHECKPOINT, RunDirError, read_run
 from robohorizon_nodes.train.run_eval import RESULT_FORMAT, aggregate, evaluate_run, save_result
 
 TASK = "phone_on_base"
@@ -203,6 +203,53 @@ def test_graph_run_seeds_budget_and_reward_source_come_from_its_record(graph_run
     assert result["kind"] == "graph" and result["agent"] == "robohorizon" and result["trainer_agent"] == "dreamer"
     assert result["eval"]["episodes"] == 1 and result["eval"]["per_episode"][0]["steps"] == 8
     assert result["eval"]["max_episode_steps"] == 8
+
+
+def write_replay(root, seeds, capacity_steps):
+    """A replay (the real core, 10-step episodes) that committed one online episode per seed, in order; with a
+    capacity under 10 x len(seeds) steps the oldest are evicted from its manifest's entries."""
+    from tests.test_data_replay import make_episode, open_replay
+
+    replay = open_replay(root, capacity_steps=capacity_steps)
+    for i, seed in enumerate(seeds):
+        replay.insert(make_episode(10, tag=i, seed=seed), demo=False, key=f"online-{seed}")
+    return sorted(int(e["seed"]) for e in replay.episodes)
+
+
+def test_seeds_of_episodes_the_replay_evicted_are_still_refused_for_evaluation(graph_run, tmp_path):
+    """Actors of another host (seed_base 3,000,000: not in this run's supervisord.conf or actor counters) whose
+    oldest episodes the replay evicted: their seeds are in no listed entry, only in the replay's durable record."""
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(graph_run, run)
+    listed = write_replay(run / "replay", [3_000_001, 3_000_002, 3_000_003], capacity_steps=20)
+    assert listed == [3_000_002, 3_000_003]                          # 3,000,001 was evicted
+    assert {3_000_001, 3_000_002, 3_000_003} <= set(read_run(run).training_seeds)
+    with pytest.raises(ValueError, match="training-episode seeds: \\[3000001\\]"):
+        evaluate_run(run, episodes=1, seed_base=3_000_001)
+
+
+def test_an_in_process_runs_started_episodes_are_refused_even_when_its_replay_never_held_them(graph_run, tmp_path):
+    """The loop's durable counter (loop_state.json ``episodes_started``) counts an episode the replay never got (the
+    run stopped while it ran) and one the replay evicted."""
+    from robohorizon_nodes.act.learner import Learner
+    from robohorizon_nodes.sense.front_encoder import FrontEncoder
+    from robohorizon_nodes.train.config import TrainConfig
+
+    run = tmp_path / "inproc"
+    base = TrainConfig().train_seed_base
+    (run / "checkpoint").mkdir(parents=True)
+    Learner(load_section("agent", preset="tiny"), FrontEncoder.from_spec("random:0").feat_shape, 0).save(
+        run / IN_PROCESS_CHECKPOINT)
+    (run / "reward_program.py").write_bytes((graph_run / "reward" / "pair0" / TASK / "reward_program.py").read_bytes())
+    (run / "run.json").write_text(json.dumps({"task": TASK, "agent": "dreamer", "mae": "random:0", "config": {}}))
+    (run / "loop_state.json").write_text(json.dumps({"env_steps": 30, "updates": 0, "episodes_started": 4}))
+    assert write_replay(run / "replay", [base, base + 1, base + 2], capacity_steps=20) == [base + 1, base + 2]
+    assert set(read_run(run).training_seeds) == {base, base + 1, base + 2, base + 3}
+    for seed in (base, base + 3):                                    # evicted; started but never inserted
+        with pytest.raises(ValueError, match=f"training-episode seeds: \\[{seed}\\]"):
+            evaluate_run(run, episodes=1, seed_base=seed)
 
 
 def test_bad_run_dirs_give_one_clear_line_and_exit_2(tmp_path, capsys, graph_run):

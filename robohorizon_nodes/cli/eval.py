@@ -12,7 +12,7 @@ policy is rebuilt from the learner checkpoint, runs without exploration (the act
 settings and episode limit, from the front camera through the run's frozen KMV-MAE; an episode succeeds if any step
 succeeds (MV-MWM); returns are the run's reward program's. Seeds are --seed-base + 0..N-1 and are checked against
 every demo seed and every training-episode seed the run recorded (its demo store, loop_state / actor counters and the
-replay's manifest): an overlap is an error, not a warning.
+replay's manifest, whose `committed_seeds` keeps evicted episodes' seeds): an overlap is an error, not a warning.
 
 Several --run of the same task and agent are training seeds: the summary gives mean ± std (sample std) across them.
 Output: a line per run and per (task, agent); --out FILE: JSON with every episode, every run and the aggregate;

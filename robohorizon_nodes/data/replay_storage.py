@@ -4,7 +4,10 @@ Layout (format version 1)::
 
     ROOT/manifest.json              the truth: layout (what the stored features depend on), feature shape,
                                     next entry id, ``online_steps_inserted`` (online steps ever committed: only
-                                    grows, eviction does not lower it), and one record per stored episode (id, key,
+                                    grows, eviction does not lower it), ``committed_seeds`` (per pool, the start
+                                    seeds of every episode ever committed, as sorted inclusive [first, last]
+                                    ranges: eviction does not remove them, so an evaluation can refuse every seed
+                                    the learner may have trained on), and one record per stored episode (id, key,
                                     pool, task, seed, length, keyframes, content_sha256, and name + sha256 + bytes
                                     of its files)
     ROOT/chunks/00000007.feat.npy   (C, T, N, D) float16 encoder features, copy 0 = clean frame, 1.. = augmented
@@ -108,6 +111,30 @@ def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     return buf.getvalue()
+
+
+def committed_seeds(manifest: dict) -> dict[str, list[list[int]]]:
+    """The manifest's ``committed_seeds`` ({pool: sorted inclusive [first, last] seed ranges}); a manifest written
+    before the record existed starts it from the episodes it still lists."""
+    if "committed_seeds" in manifest:
+        return {pool: [list(r) for r in ranges] for pool, ranges in manifest["committed_seeds"].items()}
+    out: dict[str, list[list[int]]] = {}
+    for e in manifest.get("entries", []):
+        out = with_seed(out, e.get("pool", "online"), int(e["seed"]))
+    return out
+
+
+def with_seed(seeds: dict[str, list[list[int]]], pool: str, seed: int) -> dict[str, list[list[int]]]:
+    """``seeds`` with ``seed`` added to ``pool``'s ranges, neighbours merged (an actor's seeds are consecutive, so a
+    pool holds about one range per actor plus one per gap a dropped episode left)."""
+    ranges = sorted([list(r) for r in seeds.get(pool, [])] + [[seed, seed]])
+    merged: list[list[int]] = []
+    for lo, hi in ranges:
+        if merged and lo <= merged[-1][1] + 1:
+            merged[-1][1] = max(merged[-1][1], hi)
+        else:
+            merged.append([lo, hi])
+    return dict(seeds, **{pool: merged})
 
 
 class ReplayStorageError(RuntimeError):
@@ -231,8 +258,10 @@ class ReplayStorage:
         entry = self.write_files(record, feat, frames, steps)
         evicted = [e for e in self.entries if e["id"] in set(evict_ids)]
         online = self.online_steps_inserted + (entry["length"] if entry["pool"] == "online" else 0)
+        seeds = with_seed(committed_seeds(self.manifest), entry["pool"], int(entry["seed"]))
         manifest = dict(self.manifest, next_id=entry["id"] + 1, feat_shape=list(feat.shape[2:]),
-                        online_steps_inserted=online, entries=[e for e in self.entries if e["id"] not in set(evict_ids)] + [entry])
+                        online_steps_inserted=online, committed_seeds=seeds,
+                        entries=[e for e in self.entries if e["id"] not in set(evict_ids)] + [entry])
         self._replace_manifest(manifest, pause_point="manifest")
         self.manifest = manifest
         self._by_key = {e["key"]: e for e in manifest["entries"]}

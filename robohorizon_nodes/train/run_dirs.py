@@ -17,8 +17,9 @@ resolution, seed; ``sections``: every config section as run), ``supervisord.conf
 ``actors/<id>/episode_id.json`` (a DurableCounter: that actor's episodes ran seeds ``seed_base + 1 .. value``),
 ``reward/pair<i>/<task>/{reward_program.py, gate_report.json}`` (each reward node's gated program), ``logs/``,
 ``replay/manifest.json``; ``run.json`` too when `robohorizon train` started it. Both replays list the seed of every
-stored episode and its pool, so a second host's actors (not in this directory) are covered while their episodes
-are in the replay.
+stored episode and its pool, and keep the seeds of every episode they ever committed (``committed_seeds``: evicted
+ones too), so a second host's actors (not in this directory) are covered as well. Training seeds are the union of
+every durable record: the loop's or the actors' counters and the replay's.
 Relative ``mae``/``demos`` paths are as the trainer's working directory saw them: resolved against the current
 directory, else against the run directory's ancestors (a run in REPO/runs/... trained from REPO).
 """
@@ -235,14 +236,20 @@ def _store_seeds(demos: str, task: str) -> list[int]:
 
 
 def _replay_seeds(root: Path) -> tuple[set[int], set[int]]:
-    """(demo-pool seeds, online-pool seeds) of every episode the replay's manifest lists."""
-    manifest = root / "manifest.json"
-    if not manifest.is_file():
+    """(demo-pool seeds, online-pool seeds) of every episode the replay ever committed: the episodes its manifest
+    lists and its durable ``committed_seeds`` record, which keeps the seeds of evicted episodes (replay_storage)."""
+    from robohorizon_nodes.data.replay_storage import committed_seeds  # noqa: PLC0415
+
+    manifest_path = root / "manifest.json"
+    if not manifest_path.is_file():
         return set(), set()
-    entries = _read_json(manifest).get("entries", [])
+    manifest = _read_json(manifest_path)
     pools: dict[str, set[int]] = {"demo": set(), "online": set()}
-    for e in entries:
+    for e in manifest.get("entries", []):
         pools.setdefault(e.get("pool", "online"), set()).add(int(e["seed"]))
+    for pool, ranges in committed_seeds(manifest).items():
+        for lo, hi in ranges:
+            pools.setdefault(pool, set()).update(range(int(lo), int(hi) + 1))
     return pools["demo"], pools["online"]
 
 
