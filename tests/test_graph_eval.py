@@ -79,6 +79,24 @@ def test_a_torn_last_version_line_waits_for_its_end(tmp_path):
     assert log.lookup(2)["updates"] == 9
 
 
+def test_a_line_torn_by_a_kill_loses_only_itself_and_a_version_never_steps_back(tmp_path):
+    log = PolicyVersionLog(tmp_path / VERSIONS_FILE)
+    log.append(1, 5, 40)
+    with open(log.path, "a") as f:
+        f.write('{"version": 2, "upd')                   # the learner killed inside its append
+    again = PolicyVersionLog(log.path)                    # the restarted learner
+    again.append(3, 10, 80)
+    reader = PolicyVersionLog(log.path)
+    assert reader.lookup(1)["updates"] == 5 and reader.lookup(2) is None and reader.lookup(3)["env_steps"] == 80
+    assert reader.newest()["version"] == 3 and reader.ahead_of(9)["version"] == 3 and reader.ahead_of(10) is None
+    for version, updates, env_steps in ((3, 11, 90), (4, 9, 90), (4, 11, 70)):
+        with pytest.raises(ValueError, match="step back"):
+            again.append(version, updates, env_steps)
+    again.append(4, 10, 80)        # equal counts: a resumed learner publishing its newest version's state again
+    assert PolicyVersionLog(log.path).newest() | {"time_unix": 0} == {"version": 4, "updates": 10, "env_steps": 80,
+                                                                      "time_unix": 0}
+
+
 def test_progress_prints_eval_records_and_does_not_count_eval_episodes_as_training(tmp_path):
     (tmp_path / "logs").mkdir()
     (tmp_path / "logs" / "actor_0.log").write_text(ACTOR_LINE.format(id=1, steps=8, ret=1.5, ok=False, v=2))

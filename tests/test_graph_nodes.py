@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+from pathlib import Path
 
 import pytest
 import torch
@@ -149,7 +150,8 @@ def test_a_killed_learner_resumes_from_its_checkpoint_and_versions_keep_increasi
     published, calls = learner.latest.version, learner.calls
     kill(ros, learner)
     checkpointed = torch.load(tmp_path / "learner" / "learner.pt", weights_only=False)
-    assert 8 <= checkpointed["updates"] <= calls and checkpointed["updates"] % 8 == 0
+    newest = version_lines(tmp_path)[-1]
+    assert newest["version"] == published and checkpointed["updates"] == newest["updates"] <= calls  # before publish
 
     again = make_learner(ros, tmp_path, **{"train.pretrain_updates": 40, "train.checkpoint_every": 8,
                                            "train.graph_publish_every": 3})
@@ -159,6 +161,51 @@ def test_a_killed_learner_resumes_from_its_checkpoint_and_versions_keep_increasi
     peer.create_subscription(PolicyWeights, graph_names.POLICY, lambda m: got.append(m.version), qos.LATCHED)
     ros.spin_until(lambda: again.calls >= calls + 6 and len(got) >= 2, timeout_s=120, what="updates after resume")
     assert got[0] > published and got == sorted(set(got))
+
+
+def version_lines(tmp_path) -> list[dict]:
+    from robohorizon_nodes.graph.policy_versions import VERSIONS_FILE
+
+    return [json.loads(line) for line in (tmp_path / "learner" / VERSIONS_FILE).read_text().splitlines()]
+
+
+class Killed(Exception):
+    """kill -9 inside a file write, as seen from the test: the write stops half way and nothing after it runs."""
+
+
+def test_a_learner_killed_while_writing_a_checkpoint_never_maps_a_newer_version_to_fewer_updates(ros, tmp_path,
+                                                                                               monkeypatch):
+    from robohorizon_nodes.nodes import learner_node
+
+    make_replay(ros, tmp_path, demos=1)
+    settings = {"train.pretrain_updates": 40, "train.checkpoint_every": 4, "train.graph_publish_every": 3}
+    learner = make_learner(ros, tmp_path, **settings)
+    real_save, saves = learner_node.atomic_torch_save, []
+
+    def save_then_die_in_the_second(state, path):
+        saves.append(int(state["updates"]))
+        if len(saves) == 2:
+            Path(path).with_name(f".{Path(path).name}.tmp999").write_bytes(b"half a checkpoint")
+            raise Killed(f"killed while writing the checkpoint at {state['updates']} updates")
+        real_save(state, path)
+
+    monkeypatch.setattr(learner_node, "atomic_torch_save", save_then_die_in_the_second)
+    with pytest.raises(Killed):
+        ros.spin_until(lambda: False, timeout_s=300, what="the second checkpoint write")
+    monkeypatch.undo()
+    kill(ros, learner)
+    before = version_lines(tmp_path)
+    checkpointed = torch.load(tmp_path / "learner" / "learner.pt", weights_only=False)["updates"]
+    assert checkpointed == saves[0] and before[-1]["updates"] <= checkpointed   # what was published is on disk
+
+    again = make_learner(ros, tmp_path, **settings)
+    assert again.calls == checkpointed
+    ros.spin_until(lambda: len(version_lines(tmp_path)) >= len(before) + 3, timeout_s=300,
+                   what="three versions from the resumed learner")
+    lines = version_lines(tmp_path)
+    assert [line["version"] for line in lines] == sorted({line["version"] for line in lines})
+    for older, newer in zip(lines, lines[1:]):
+        assert newer["updates"] >= older["updates"] and newer["env_steps"] >= older["env_steps"], lines
 
 
 def test_the_update_ratio_follows_online_steps_inserted_through_eviction(ros, tmp_path):

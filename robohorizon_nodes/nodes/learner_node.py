@@ -8,8 +8,12 @@ waits, and a fresh one is asked for every ``wait_poll_s``). Every ``train.graph_
 publishes ``PolicyWeights`` on ``/robohorizon/policy`` (RELIABLE + TRANSIENT_LOCAL, depth 1; version from a durable
 counter, so strictly increasing across restarts; each version's update count and env steps appended to
 ``run_dir/policy_versions.jsonl`` first, graph/policy_versions.py) and serves the latest through ``~/get_weights``.
-Every ``train.checkpoint_every`` updates (and on shutdown) it writes ``run_dir/learner.pt`` atomically (model,
-optimisers, RNG states, counters; never the replay) and resumes from it on start.
+Before every publish, every ``train.checkpoint_every`` updates and on shutdown it writes ``run_dir/learner.pt``
+atomically (model, optimisers, RNG states, counters; never the replay) and resumes from it on start. The checkpoint
+before a publish makes what a version holds durable before anyone can hold it, so a learner killed at any point
+resumes no older than its newest version and a newer version never maps to fewer updates or env steps (cost at the
+cpu preset: 50 MB, ~0.2 s per publish, measured at load 5.6). A learner whose checkpoint is gone publishes nothing
+until its update count is back at the newest version's.
 
 Parameters: ``run_dir``, ``sample_deadline_s`` (per request; retried with backoff), ``wait_poll_s``,
 ``log_every_s``; the ``agent`` section (``preset``, every AgentConfig field) and the ``train`` section with the
@@ -69,6 +73,7 @@ class LearnerNode(Node):
         self.latest: PolicyWeights | None = None
         self.stats = {"wait_s": 0.0, "update_s": 0.0, "t": time.monotonic(), "updates": 0}
         self._last_checkpoint = 0
+        self._held_back = False          # publishing withheld: the version log is ahead of this learner
 
         self.sample = DeadlineCall(self, SampleBatch, graph_names.REPLAY_SAMPLE, self.p["sample_deadline_s"])
         self.policy_pub = self.create_publisher(PolicyWeights, graph_names.POLICY, qos.LATCHED)
@@ -80,6 +85,10 @@ class LearnerNode(Node):
             self._last_checkpoint = self.calls
             self.get_logger().info(f"resumed {self.run_dir / CHECKPOINT}: {self.calls} updates, env steps "
                                    f"{self.env_steps}, last version {self.versions.value}")
+        newest = self.version_log.newest()
+        if newest is not None:   # the replay's count only grows: it was at least this when that version went out
+            self.env_steps = max(self.env_steps, int(newest["env_steps"]))
+        if self.learner is not None:
             self.publish()
         self.create_timer(0.005, self.tick)
         self.get_logger().info(f"learner_node ready: run_dir={self.run_dir} batch {self.agent_cfg.batch_size} x "
@@ -142,6 +151,16 @@ class LearnerNode(Node):
         self.log_progress()
 
     def publish(self) -> None:
+        ahead = self.version_log.ahead_of(self.calls)
+        if ahead is not None:
+            if not self._held_back:
+                self.get_logger().warning(f"not publishing: {self.calls} updates, behind version {ahead['version']} "
+                                          f"at {ahead['updates']} updates (its checkpoint is gone); publishing again "
+                                          f"once past it")
+            self._held_back = True
+            return
+        self._held_back = False
+        self.checkpoint()   # durable before the version can reach anyone (module docstring)
         bundle = self.learner.export_policy()
         msg = fill_message(PolicyWeights(), bundle_fields(bundle, self.versions.next(), self.agent_cfg))
         self.version_log.append(msg.version, self.calls, self.env_steps)  # before it goes out (policy_versions.py)

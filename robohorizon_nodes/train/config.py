@@ -36,7 +36,9 @@ class TrainConfig:
                                          # + 5-25 ms to publish in the learner, 10-50 ms to reach 2 subscribers, vs
                                          # ~1 s per update (FINDINGS): ~5% of learner time and 9 MB/s per actor at
                                          # every update, while actors swap only between episodes (~10-20 s); every
-                                         # 10 updates: ~0.5%, about one version per episode
+                                         # 10 updates: ~0.5%, about one version per episode. The graph learner
+                                         # checkpoints before each publish (50 MB, ~0.2 s: ~1-2% more), so a
+                                         # published version is never lost by a kill (nodes/learner_node.py)
     graph_eval: bool = False             # graph mode: run the eval pair (sim_eval + reward_eval + actor_eval, graph/
                                          # eval_rounds.py) for the periodic evaluations above. Off by default, measured
                                          # (benchmarks/graph_eval_cost.py, tiny agent, 40-step episodes, nice 15, load
