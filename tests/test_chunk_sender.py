@@ -1,5 +1,6 @@
 """ChunkSender against a scripted replay service: a rate-limited refusal is back-pressure (kept, retried, no new
-episode) and never drops a chunk; any other refusal is retried max_refusals times, then dropped with its reason."""
+episode) and never drops a chunk, and so is no acknowledgement for pause_unacked_chunks chunks (the replay away);
+any other refusal is retried max_refusals times, then dropped with its reason."""
 
 from __future__ import annotations
 
@@ -74,3 +75,37 @@ def test_other_refusals_drop_the_chunk_after_max_refusals(ros, tmp_path):
     sender.ship(make_episode(4, tag=1), episode_id=3)
     pump_until(ros, sender, lambda: sender.refused == 1, what="the chunk dropped")
     assert len(sender.spool) == 0 and sender.acked == 0 and not sender.backpressure
+
+
+def test_no_acknowledgement_for_pause_unacked_chunks_holds_new_episodes_until_the_replay_took_them_all(ros, tmp_path):
+    actor = ros.add(Node("test_actor", namespace=graph_names.DEFAULT_NAMESPACE, context=ros.context))
+    sender = ChunkSender(actor, ChunkSpool(tmp_path / "spool", 1 << 26, 100), "pair0", chunk_steps=4,
+                         deadline_s=0.5, service=SERVICE, pause_unacked_chunks=5)
+    sender.insert.backoff.initial_s = sender.insert.backoff.max_s = 0.05
+    sender.ship(make_episode(8, tag=1), episode_id=1)                   # 2 chunks, no replay to take them
+    sender.ship(make_episode(8, tag=2), episode_id=2)                   # 4
+    pump_until(ros, sender, lambda: sender.insert.backoff.failures >= 2, what="two failed sends: no replay")
+    assert not sender.backpressure                                      # 4 waiting: below the pause
+    sender.ship(make_episode(8, tag=3), episode_id=3)                   # 6 >= 5
+    assert sender.backpressure and sender.unacked_pauses == 1
+    failures = sender.insert.backoff.failures
+    pump_until(ros, sender, lambda: sender.insert.backoff.failures >= failures + 3, what="more failed sends")
+    assert sender.backpressure and len(sender.spool) == 6 and sender.spool.dropped_total == 0
+
+    replay = ros.add(ScriptedReplay(ros.context, []))                   # the replay comes back
+    pump_until(ros, sender, lambda: sender.acked == 1, what="the first chunk acknowledged")
+    assert sender.backpressure, "released while chunks still wait in the spool"
+    pump_until(ros, sender, lambda: sender.acked == 6, what="every chunk acknowledged")
+    assert not sender.backpressure and len(sender.spool) == 0 and sender.unacked_pauses == 1
+    assert replay.seen == [(e, i) for e in (1, 2, 3) for i in (0, 1)]  # in spool order, each once
+
+
+def test_a_restarted_actor_whose_spool_holds_pause_unacked_chunks_starts_held(ros, tmp_path):
+    actor = ros.add(Node("test_actor", namespace=graph_names.DEFAULT_NAMESPACE, context=ros.context))
+    first = ChunkSender(actor, ChunkSpool(tmp_path / "spool", 1 << 26, 100), "pair0", chunk_steps=4,
+                        deadline_s=0.5, service=SERVICE, pause_unacked_chunks=4)
+    first.ship(make_episode(12, tag=1), episode_id=1)                   # 3 chunks: below the pause
+    assert not first.backpressure
+    again = ChunkSender(actor, ChunkSpool(tmp_path / "spool", 1 << 26, 100), "pair0", chunk_steps=4,
+                        deadline_s=0.5, service=SERVICE, pause_unacked_chunks=3)
+    assert again.backpressure and len(again.spool) == 3

@@ -105,7 +105,7 @@ def test_an_observation_with_wrong_image_sizes_is_rejected_and_the_actor_keeps_s
 
 
 def test_replay_gone_actor_spools_boundedly_restarts_and_catches_up(ros, tmp_path):
-    sim, _, actor = make_pair(ros, 0, tmp_path, spool_max_chunks=9, service_deadline_s=1.0)
+    sim, _, actor = make_pair(ros, 0, tmp_path, spool_max_chunks=9, service_deadline_s=1.0, pause_unacked_chunks=0)
     ros.spin_until(lambda: actor.counts["episodes"] >= 4, timeout_s=120, what="4 episodes with no replay")
     rss_start = rss_mb()
     ros.spin_until(lambda: actor.counts["episodes"] >= 16, timeout_s=300, what="12 more episodes with no replay")
@@ -134,12 +134,29 @@ def test_replay_gone_actor_spools_boundedly_restarts_and_catches_up(ros, tmp_pat
     assert newest > ids_before                                              # episode ids never reused
 
 
+def test_replay_gone_actor_stops_collecting_at_pause_unacked_chunks_and_resumes_once_the_replay_took_them(ros,
+                                                                                                         tmp_path):
+    sim, _, actor = make_pair(ros, 0, tmp_path, pause_unacked_chunks=5, service_deadline_s=1.0)
+    ros.spin_until(lambda: actor.sender.backpressure, timeout_s=180, what="the hold with no replay")
+    held_at, failures = actor.episode_ids.value, actor.sender.insert.backoff.failures
+    assert len(actor.sender.spool) >= 5 and actor.counts["episodes"] == held_at      # 20-step episodes, 3 chunks each
+    ros.spin_until(lambda: actor.sender.insert.backoff.failures >= failures + 3, timeout_s=120,
+                   what="three more failed sends")
+    assert actor.episode_ids.value == held_at and actor.state == "reset"               # no new episode started
+    assert actor.sender.spool.dropped_total == 0
+
+    replay = make_replay(ros, tmp_path, demos=0).replay
+    ros.spin_until(lambda: actor.episode_ids.value > held_at, timeout_s=120, what="collection resumed")
+    assert len(replay) == held_at and len(actor.sender.spool) == 0 and not actor.sender.backpressure
+
+
 def make_pair_actor_again(ros, tmp_path):
     from robohorizon_nodes.nodes.actor_node import ActorNode
 
     return ros.add(ActorNode(context=ros.context, namespace=graph_names.pair_namespace(0), parameter_overrides=params(
         mae_run="random:0", run_dir=str(tmp_path / "actors"), task="phone_on_base", preset="tiny",
-        chunk_steps=8, spool_max_chunks=9, service_deadline_s=1.0, **{"sim.resolution": RESOLUTION})))
+        chunk_steps=8, spool_max_chunks=9, service_deadline_s=1.0, pause_unacked_chunks=0,
+        **{"sim.resolution": RESOLUTION})))
 
 
 def test_a_killed_learner_resumes_from_its_checkpoint_and_versions_keep_increasing(ros, tmp_path):

@@ -7,7 +7,9 @@ actor never reuses one) and ends when the driver says ``done`` (or after ``max_e
 ``reward_wait_s`` for the last rewards, is cut into ``chunk_steps``-step chunks, spooled to disk and sent to
 ``/robohorizon/replay_node/insert`` (ros/chunk_sender.py: acked chunks leave the spool, the rest are retried with
 backoff, also after a restart). While the replay's rate limiter refuses its inserts (``replay.rate_limit_inserts``)
-the actor starts no new episode: the actors then run at the learner's update ratio instead of ahead of it.
+the actor starts no new episode: the actors then run at the learner's update ratio instead of ahead of it. Nor does
+it while ``pause_unacked_chunks`` chunks wait unacknowledged in its spool (the replay down or too slow), until the
+replay has taken them all.
 All names above are relative: a pair runs under ``/robohorizon/pair<i>``.
 
 Weights: ``/robohorizon/policy`` (TRANSIENT_LOCAL) plus a ``/robohorizon/learner_node/get_weights`` poll every
@@ -20,7 +22,8 @@ Until a driver answers ``reset`` the actor waits (its topics are up), logging th
 
 Parameters: ``actor_id`` (default: the namespace's last part), ``mode`` (train | eval), ``task``, ``mae_run``
 (a pretraining run or ``random:<seed>``), ``run_dir`` (spool + counters in ``run_dir/<actor_id>/``),
-``chunk_steps``, ``spool_max_bytes``, ``spool_max_chunks``, ``seed_base``, ``policy_seed``, ``max_episode_steps``,
+``chunk_steps``, ``spool_max_bytes``, ``spool_max_chunks``, ``pause_unacked_chunks`` (0 = keep collecting into the
+spool whatever waits), ``seed_base``, ``policy_seed``, ``max_episode_steps``,
 ``reward_wait_s``, ``step_timeout_s``, ``service_deadline_s``, ``weights_poll_s``, ``swap_every_steps``,
 ``wait_for_weights``, ``threads``, ``eval_dir``, ``learner_versions``; and the ``sim`` section (resolution,
 max_delta_m: the driver's), ``agent``, and with ``eval_dir`` the ``train`` section (prefix ``train.``).
@@ -58,7 +61,10 @@ from robohorizon_nodes.sim.tasks import make_task
 from robohorizon_nodes.train.collect import episode_summary
 
 PARAMETERS = {"actor_id": "", "mode": "train", "task": "phone_on_base", "mae_run": "", "run_dir": "runs/actors",
-              "chunk_steps": 100, "spool_max_bytes": 1 << 30, "spool_max_chunks": 10_000, "seed_base": 1_000_000,
+              "chunk_steps": 100, "spool_max_bytes": 1 << 30, "spool_max_chunks": 10_000,
+              # our choice: ~10-20 episodes of 100-200 steps (~100 MB at 64 px) on one policy while the replay is
+              # away; a replay restart under load (35-44 s to serve again) spools about 8-16 chunks per actor
+              "pause_unacked_chunks": 20, "seed_base": 1_000_000,
               "policy_seed": 0, "max_episode_steps": 0, "reward_wait_s": 2.0, "step_timeout_s": 5.0,
               "service_deadline_s": 30.0, "weights_poll_s": 10.0, "swap_every_steps": 0, "wait_for_weights": False,
               "threads": 1, "eval_dir": "", "learner_versions": ""}
@@ -87,7 +93,7 @@ class ActorNode(Node):
         self.episode_ids = DurableCounter(home / "episode_id.json")
         self.sender = None if not self.explore else ChunkSender(
             self, ChunkSpool(home / "spool", p["spool_max_bytes"], p["spool_max_chunks"]), self.actor_id,
-            p["chunk_steps"], p["service_deadline_s"])
+            p["chunk_steps"], p["service_deadline_s"], pause_unacked_chunks=p["pause_unacked_chunks"])
         self.rounds = None if not p["eval_dir"] else self.eval_rounds(p)
         self.reset_call = DeadlineCall(self, Reset, graph_names.RESET_SERVICE, p["service_deadline_s"])
         self.state, self.rec, self.driver_episode = "reset", None, -1
@@ -114,7 +120,7 @@ class ActorNode(Node):
             if self.p["wait_for_weights"] and self.weights.version == 0 and self.weights.pending is None:
                 return
             if self.sender is not None and self.sender.backpressure:
-                return  # the replay's rate limiter: no new episode until it accepts again (chunk_sender.py)
+                return  # rate limited, or too much unacknowledged: no new episode yet (chunk_sender.py)
             eval_seed = None if self.rounds is None else self.rounds.next_seed(self.weights.newest, self.weights.swap)
             if self.rounds is not None and eval_seed is None:
                 return  # no evaluation due yet

@@ -10,7 +10,11 @@ A chunk leaves the spool only when the replay acknowledged it (after its own fsy
 replay's rate limiter (message "rate limited: ...") is back-pressure, not an error: the chunk stays, is retried
 after the backoff for as long as it takes, and ``backpressure`` is True from then until the spool is empty (the
 actor starts no new episode meanwhile: Reverb's blocking insert; releasing it at the first acknowledgement let an
-actor start an episode per accepted chunk, and its spool grew by a chunk an episode -- measured, 27 chunks). Any other refusal (``ok = false``) is retried
+actor start an episode per accepted chunk, and its spool grew by a chunk an episode -- measured, 27 chunks). The same
+hold starts when ``pause_unacked_chunks`` chunks (0 = never) wait in the spool unacknowledged, whatever the reason
+(the replay down, restarting or too slow): an actor that kept collecting while the replay was down filled its spool
+to its cap (500 unacknowledged chunks after 8 replay kills, measured) with episodes of an ever staler policy, and
+then dropped the oldest. Any other refusal (``ok = false``) is retried
 ``max_refusals`` times, then the chunk is dropped with the replay's reason -- a malformed chunk would never be
 accepted. The spool holds serialized
 ``EpisodeChunk`` messages, so a restarted actor re-sends exactly the bytes it spooled.
@@ -35,20 +39,32 @@ RATE_LIMITED = "rate limited"   # data/rate_limiter.py's reasons start so
 
 class ChunkSender:
     def __init__(self, node: Node, spool: ChunkSpool, actor_id: str, chunk_steps: int, deadline_s: float,
-                 max_refusals: int = 3, service: str = graph_names.REPLAY_INSERT):
+                 max_refusals: int = 3, service: str = graph_names.REPLAY_INSERT, pause_unacked_chunks: int = 0):
         self.node, self.spool, self.actor_id, self.chunk_steps = node, spool, actor_id, int(chunk_steps)
-        self.max_refusals = int(max_refusals)
+        self.max_refusals, self.pause_unacked_chunks = int(max_refusals), int(pause_unacked_chunks)
         self.insert = DeadlineCall(node, InsertChunk, service, deadline_s)
         self._in_flight: str | None = None
         self._refusals: dict[str, int] = {}
         self.acked = self.refused = self.rate_limited = 0
-        self.backpressure = False   # the replay's rate limiter refused an insert; cleared when the spool is empty
+        # the replay's rate limiter refused an insert, or pause_unacked_chunks chunks wait; cleared when the spool is
+        # empty
+        self.backpressure = False
+        self.unacked_pauses = 0     # holds started by pause_unacked_chunks
         self.replay_episodes = self.replay_steps = 0   # what the replay reported with the last ack
         for problem in spool.problems:
             node.get_logger().warning(f"spool: {problem}")
         if len(spool):
             node.get_logger().info(f"spool: {len(spool)} chunks ({spool.bytes_used / 1e6:.1f} MB) from an earlier "
                                    f"run not yet acknowledged; re-sending them")
+        self._hold_if_unacknowledged()
+
+    def _hold_if_unacknowledged(self) -> None:
+        if self.pause_unacked_chunks > 0 and len(self.spool) >= self.pause_unacked_chunks and not self.backpressure:
+            self.backpressure = True
+            self.unacked_pauses += 1
+            self.node.get_logger().warning(
+                f"{len(self.spool)} chunks unacknowledged (pause_unacked_chunks {self.pause_unacked_chunks}): "
+                "pausing new episodes until the replay has taken them all")
 
     def ship(self, episode, episode_id: int) -> None:
         parts = chunk_slices(episode, self.chunk_steps)
@@ -60,6 +76,7 @@ class ChunkSender:
         if dropped:
             self.node.get_logger().warning(f"spool full ({len(self.spool)} chunks, {self.spool.bytes_used} bytes): "
                                            f"dropped the oldest unacknowledged chunks {dropped}")
+        self._hold_if_unacknowledged()
 
     def pump(self) -> None:
         response = self.insert.poll()
@@ -84,6 +101,7 @@ class ChunkSender:
                     self.spool.ack(key)
                     self._refusals.pop(key)
                     self.refused += 1
+                    self.backpressure = self.backpressure and len(self.spool) > 0
                 else:
                     self.insert.fail(f"refused {key}: {response.message}")
         elif self.insert.idle:
