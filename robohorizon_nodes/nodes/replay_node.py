@@ -6,7 +6,10 @@ chunk_index). The reply comes after the chunk is durable (fsync); ``ok`` true = 
 refused with the reason in ``message`` (malformed: array sizes, NaN/inf, unknown task, resolution, view names,
 action width, over ``max_message_bytes``; or the same key with other content; nothing stored). ``episodes`` /
 ``steps`` = complete episodes / their steps in the replay after the call. An episode is sampled once its
-``last_chunk`` and every earlier index are in (data/replay_chunks.py).
+``last_chunk`` and every earlier index are in (data/replay_chunks.py). So ``ok`` true promises durability, not
+training: a chunk reaches training only if every other chunk of its episode arrives too. If one never does (its
+actor was killed while spooling the episode, its spool dropped one when full, a chunk was refused, or the actor
+never came back), the acknowledged chunks are dropped as stale, counted in ``~/stats``, and never sampled.
 
 ``~/sample`` (SampleBatch): ``batch_size`` / ``sequence_length`` 0 = the config's, ``seed`` -1 = the node's generator;
 ``ok`` false with the reason when the samples-per-insert limiter refuses (the learner retries later; the call never
