@@ -9,6 +9,7 @@ marker, then stale Fast DDS shared-memory files.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -87,6 +88,44 @@ def _graph_line_with_an_episode(line: str) -> bool:
     return line.startswith("[graph] env ") and " ep 0 " not in line and "policy actor0 v" in line
 
 
+# The last __init__ line of each node, as rcutils writes it into the supervised log (nodes/*.py).
+READY_LINES = {
+    "replay": "[INFO] [{t}] [robohorizon.replay_node]: replay_node ready: root=runs/g/replay mae_run=random:0 {{}}",
+    "learner": "[INFO] [{t}] [robohorizon.learner_node]: learner_node ready: run_dir=runs/g/learner batch 4 x 8",
+    "recorder": "[INFO] [{t}] [robohorizon.recorder_node]: recording ['/robohorizon/pair0/action'] to runs/g/a.mcap",
+    "sim_0": "[INFO] [{t}] [robohorizon.pair0.sim_node]: sim_node ready: task=phone_on_base resolution=64",
+    "playback_1": "[INFO] [{t}] [robohorizon.pair1.playback_node]: playing 3 episode(s) of ['phone_on_base'] from x",
+    "reward_0": "[INFO] [{t}] [robohorizon.pair0.reward_node]: reward_node ready: backend=offline run_dir=runs/g",
+    "actor_0": "[INFO] [{t}] [robohorizon.pair0.actor_node]: actor_node pair0 ready: mode=train mae_run=random:0",
+}
+
+
+def test_a_running_node_is_ready_only_once_it_logged_its_ready_line_since_its_start(tmp_path):
+    from robohorizon_nodes.graph.readiness import NodeReadiness, format_readiness
+
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    started = 1797289300.0
+    states = {name: {"statename": "RUNNING", "start": int(started)} for name in READY_LINES}
+    for name in READY_LINES:     # an earlier process's ready line: before this start, it does not count
+        (logs / f"{name}.log").write_text(READY_LINES[name].format(t=started - 60) + "\n"
+                                          "[INFO] [1797289301.0] [robohorizon.x]: demo pool: 3 demos added\n")
+    nodes = NodeReadiness(logs)
+    assert set(nodes.poll(states).values()) == {"starting"}
+    for name in ("replay", "recorder", "sim_0", "playback_1", "reward_0", "actor_0"):
+        with open(logs / f"{name}.log", "a") as f:
+            f.write(READY_LINES[name].format(t=started + 30) + "\n")
+    states["actor_0"] = {"statename": "BACKOFF", "start": int(started)}
+    readiness = nodes.poll(states)
+    assert readiness["learner"] == "starting" and readiness["actor_0"] == "BACKOFF"
+    assert format_readiness(readiness) == "5/7 ready; actor_0 BACKOFF, learner starting"
+    (logs / "learner.log").rename(logs / "learner.log.1")                     # rotated by supervisord
+    (logs / "learner.log").write_text(READY_LINES["learner"].format(t=started + 45) + "\n")
+    assert nodes.poll(states)["learner"] == "ready"
+    states["learner"] = {"statename": "RUNNING", "start": int(started) + 100}  # restarted since
+    assert nodes.poll(states)["learner"] == "starting"
+
+
 @pytest.mark.e2e
 def test_default_mode_starts_the_graph_prints_progress_and_sigint_stops_it(tmp_path):
     out = tmp_path / "run"
@@ -103,6 +142,8 @@ def test_default_mode_starts_the_graph_prints_progress_and_sigint_stops_it(tmp_p
         assert launcher.supervisord_pid(out) is not None and launcher.marked_processes(out)
         assert {"replay", "learner", "recorder", "sim_0", "reward_0", "actor_0"} <= set(launcher.program_states(out))
         assert "upd " in line and "return(last" in line and "learner waiting" in line
+        every_node_ready = lambda s: re.match(r"\[graph\] nodes (\d+)/\1 ready\s*$", s) is not None  # noqa: E731
+        first.wait_for(every_node_ready, timeout_s=120)                  # each logged its ready line since its start
         assert first.interrupt() == 130, first.output()[-3000:]
         assert "--resume" in first.output() and "stop_graph:" in first.output()
         assert launcher.supervisord_pid(out) is None and launcher.marked_processes(out) == []

@@ -4,7 +4,8 @@
 
 Starts the graph with graph/launcher.py's ``start`` (what ``launch_scripts/start_graph.sh`` runs: supervisord, one
 log per node, the run record) on the run directory ``out`` itself, then prints a progress line every
-``log_every_s`` from the nodes' log lines (graph/progress.py; no rclpy here) until the actors' env steps reach
+``log_every_s`` from the nodes' log lines (graph/progress.py; no rclpy here), and a ``[graph] nodes`` line whenever
+the set of nodes that serve changes (graph/readiness.py: RUNNING is not yet serving), until the actors' env steps reach
 ``steps`` or SIGINT/SIGTERM, and then stops the graph with ``launcher.stop`` (stop_graph.sh's logic: supervisord
 SIGINTs every node, so the learner checkpoints and the actors keep their spools; then any process left with the
 run's marker is killed). The run is resumable: ``--resume`` starts the graph again on the same directory.
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import sys
 import time
+import xmlrpc.client
 from collections import deque
 from pathlib import Path
 
@@ -72,7 +74,10 @@ def _follow(out: Path, cfg, progress, stop, launcher) -> int:
     from robohorizon_nodes.graph.progress import EVAL_RECORDS, format_eval, format_progress  # noqa: PLC0415
     from robohorizon_nodes.train.metrics import plot_curve  # noqa: PLC0415
 
-    evals_shown = 0
+    from robohorizon_nodes.graph.readiness import NodeReadiness, format_readiness  # noqa: PLC0415
+
+    evals_shown, nodes = 0, NodeReadiness(out / "logs")
+    nodes_said = ""
     samples = deque([(time.monotonic(), progress.poll().env_steps, progress.snapshot.learner.updates)])
     _say(f"[graph] running; {progress.snapshot.env_steps} env steps so far, target {cfg.steps}; Ctrl-C stops the "
          f"graph and leaves a run that --resume continues")
@@ -88,6 +93,13 @@ def _follow(out: Path, cfg, progress, stop, launcher) -> int:
         t0, env0, upd0 = samples[0]
         dt = max(now - t0, 1e-9)
         _say(format_progress(snap, cfg.steps, (snap.env_steps - env0) / dt, (snap.learner.updates - upd0) / dt))
+        try:
+            said = format_readiness(nodes.poll(launcher.program_states(out)))
+        except (OSError, xmlrpc.client.Fault):   # supervisord gone: the check below says so
+            said = nodes_said
+        if said != nodes_said:                    # RUNNING is not serving: say which nodes do, when that changes
+            _say(f"[graph] nodes {said}")
+            nodes_said = said
         for row in snap.evals[evals_shown:]:
             _say(format_eval(row))
         if len(snap.evals) > evals_shown:

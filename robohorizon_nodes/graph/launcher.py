@@ -8,6 +8,8 @@ start: prepares the expert demos (graph/demo_inputs.py: --demos DIR labelled in 
 ``train.num_demos`` generated into DIR/demos; the replay_node fills its demo pool from them), writes DIR/config.yaml
 (every config section as run), DIR/versions.json (packages, git sha), DIR/supervisord.conf, then starts supervisord (daemonised; its pid in DIR/supervisord.pid, control socket
 DIR/supervisor.sock, logs in DIR/logs/<program>.log) and waits until every program is RUNNING.
+status: supervisorctl status, then which RUNNING nodes already serve ("ready": their log's ready line came after
+their start) and which are still "starting" (graph/readiness.py); start ends with it too.
 stop: SIGTERM to supervisord (it SIGINTs every node, SIGKILL after stopwaitsecs), then — should supervisord itself
 have died — SIGTERM, then SIGKILL to any process still carrying this run's marker variable
 ROBOHORIZON_GRAPH_RUN=<DIR> in its environment: exactly the processes this graph started, nothing else.
@@ -25,6 +27,7 @@ import xmlrpc.client
 from pathlib import Path
 
 from robohorizon_nodes.graph.graph_spec import ROLES, GraphSettings, graph_programs
+from robohorizon_nodes.graph.readiness import NodeReadiness, format_readiness
 from robohorizon_nodes.graph.supervisor_config import SupervisorPaths, render_supervisord_conf
 
 ROOT = Path(__file__).resolve().parent.parent.parent
@@ -221,6 +224,10 @@ def status(run_dir: Path) -> int:
         return 2
     supervisorctl = Path(sys.executable).with_name("supervisorctl")
     done = subprocess.run([str(supervisorctl), "-c", str(paths.conf), "status"])
+    try:   # RUNNING is supervisord's word for "up startsecs"; whether the node serves is in its log (readiness.py)
+        print(f"nodes: {format_readiness(NodeReadiness(paths.log_dir).poll(program_states(run_dir)))}", flush=True)
+    except (OSError, xmlrpc.client.Fault):
+        pass   # supervisord unreachable: supervisorctl has said so
     # supervisorctl status exits 3 when some program is not RUNNING, 4 when it cannot reach supervisord
     return done.returncode
 
