@@ -14,9 +14,10 @@ tolerances below are chosen from its figures.
 What is pinned:
   expert          every registered task, seeds 0 and 1, headless scripted-expert rollout: step count, success,
                   final stage, the first step of every stage, the task-state names, and at the steps of
-                  ``CHECKPOINTS`` the action, task state, joint positions and gripper state
+                  ``CHECKPOINTS`` (before contact makes physics diverge) the action, task state, joint positions
+                  and gripper state
   expert_episode  one full ``rollout_expert`` Episode (phone_on_base, seed 0, 16 px images): every array's
-                  dtype and shape, and its values at the checkpoints (images as per-view, per-channel means)
+                  dtype and shape, and its values at ``EPISODE_CHECKPOINTS`` (images as per-view, per-channel means)
   gate_attacks    the attack programs of tests/test_recognize_gate_attacks.py (and its GOOD program) through
                   that test's gate: accepted, failed check, the reason's first words; for an accepted program its
                   per-demo return, rewards at the checkpoints and first step of every stage
@@ -45,7 +46,14 @@ EPISODE_PIN = ("phone_on_base", 0, 16)          # task, seed, image resolution (
 CANARY = "/nonexistent/robohorizon-pin-canary"  # a fixed path so reasons never hold a tmp dir's name
 REASON_WORDS = 6                                # leading words of a gate reason that are pinned
 KMV_MAE_STEPS = 3
-CHECKPOINTS = (0, 5, 10, 20, 40, 80, 160)       # steps whose values are pinned (those an episode has)
+# Steps whose values are pinned (those a trace has). The scripted experts of the contact-rich tasks diverge
+# chaotically once they touch things: with libm's non-FMA paths (tests/golden/pin_spread.py) the largest move over
+# all 26 expert traces was 1e-9 up to step 10, 1.1e-4 at 20, 2.0e-3 at 40, 7.9e-3 at 80 and 2.6e-2 at 160, while
+# step counts, stage steps and success did not change at all. So values are pinned where they do not diverge, and
+# the rest of a trace by its step counts and stages. phone_on_base (the recorded episode) stays within 1e-8 to
+# its end.
+CHECKPOINTS = (0, 5, 10)
+EPISODE_CHECKPOINTS = (0, 5, 10, 20, 40, 80)
 ROUND = 9                                       # decimals stored: far below every tolerance
 
 
@@ -58,17 +66,26 @@ class Tolerance:
     rtol: float = 0.0
     margin: int = 0
     margin_keys: tuple[str, ...] = ()
+    atol_under: tuple[tuple[str, float], ...] = ()   # (field, atol) for floats below a field of that name
+
+    def atol_at(self, where: str) -> float:
+        return next((atol for name, atol in self.atol_under if f"/{name}/" in f"{where}/"), self.atol)
 
 
-# Chosen from tests/golden/pin_spread.py on an AMD EPYC (AVX2) machine of this kind: the largest deviation any
-# kernel variant produced, times a headroom of ~100, and still far below what a behaviour change moves (an expert
-# waypoint 5 mm off moves positions by 5e-3; a KMV-MAE init or loss change moves losses by > 1e-2 relative).
+# Chosen from tests/golden/pin_spread.py on an AMD EPYC (AVX2) machine of this kind (libm without FMA, numpy
+# without AVX2, OpenBLAS's Sandy Bridge kernels, ATen's scalar kernels), with ~100x headroom over the largest move
+# of each section where one was measured: expert values up to step 10 1e-9; the episode's arrays 7e-9; rewards up
+# to step 10 0, returns 2.8e-5 relative (stack_wine, where contact shifts the shaping); KMV-MAE losses and grad
+# norms 8e-7 relative (the Intel machine the first pins came from differed by 3.5e-7 in a grad norm). Step counts
+# and stage steps moved by 0; a margin of 2 steps still tells a changed expert apart. Images (per-view channel
+# means of 0-255 levels over 256 pixels) did not move; 0.5 lets a couple of pixels of a 16 px view differ.
 TOLERANCES = {
-    "expert": Tolerance(atol=1e-4, margin=1, margin_keys=("steps", "stage_steps")),
-    "expert_episode": Tolerance(atol=1e-4, rtol=1e-4, margin=1, margin_keys=("steps", "stage_steps")),
-    "gate_attacks": Tolerance(atol=1e-4, rtol=1e-4, margin=1, margin_keys=("steps", "stage_steps")),
-    "compiled": Tolerance(atol=1e-4, rtol=1e-4, margin=1, margin_keys=("steps", "stage_steps")),
-    "kmv_mae": Tolerance(atol=1e-7, rtol=1e-4),
+    "expert": Tolerance(atol=1e-6, margin=2, margin_keys=("steps", "stage_steps")),
+    "expert_episode": Tolerance(atol=1e-6, rtol=1e-6, margin=2, margin_keys=("steps", "stage_steps"),
+                                atol_under=(("images", 0.5),)),
+    "gate_attacks": Tolerance(atol=1e-6, rtol=1e-3, margin=2, margin_keys=("steps", "stage_steps")),
+    "compiled": Tolerance(atol=1e-6, rtol=1e-3, margin=2, margin_keys=("steps", "stage_steps")),
+    "kmv_mae": Tolerance(atol=1e-6, rtol=1e-4),
 }
 
 
@@ -153,7 +170,7 @@ def expert_episode_pins() -> dict[str, dict]:
     with Scene(load_section("sim", preset="cpu", overrides={"resolution": px})) as scene:
         episode = rollout_expert(scene, task, seed)
     arrays = episode.arrays()
-    pin = {k: {"dtype": np.asarray(v).dtype.str, "shape": list(np.shape(v)), "at": values_at(v)}
+    pin = {k: {"dtype": np.asarray(v).dtype.str, "shape": list(np.shape(v)), "at": values_at(v, EPISODE_CHECKPOINTS)}
            for k, v in arrays.items()}
     pin["steps"] = int(len(arrays["action"]))
     if "stage" in arrays:
@@ -286,7 +303,7 @@ def differences(expected, actual, where: str = "", tol: Tolerance = Tolerance(),
         ok = abs(expected - actual) <= tol.margin
     elif isinstance(expected, float) and isinstance(actual, (float, int)) and not isinstance(actual, bool):
         ok = (expected == actual or (math.isnan(expected) and math.isnan(actual))
-              or abs(actual - expected) <= tol.atol + tol.rtol * abs(expected))
+              or abs(actual - expected) <= tol.atol_at(where) + tol.rtol * abs(expected))
     else:
         ok = type(expected) is type(actual) and expected == actual
     return [] if ok else [f"{where}: {expected!r} -> {actual!r}"]

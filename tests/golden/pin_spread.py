@@ -47,25 +47,29 @@ def compute(variant: str, out: Path) -> dict:
     return json.loads(out.read_text())
 
 
-def spread(expected, actual, stats: dict, key: str = "", margin_keys=()) -> None:
-    """Accumulate into ``stats`` the largest float deviations, step shifts and exact mismatches."""
+def spread(expected, actual, stats: dict, key: str = "", margin_keys=(), where: str = "") -> None:
+    """Accumulate into ``stats`` the largest float deviations, step shifts and exact mismatches (``worst``: the
+    paths of the largest float deviation and of every exact mismatch)."""
     if isinstance(expected, dict) and isinstance(actual, dict):
         for k in set(expected) | set(actual):
             if k in expected and k in actual:
-                spread(expected[k], actual[k], stats, str(k), margin_keys)
+                spread(expected[k], actual[k], stats, str(k), margin_keys, f"{where}/{k}")
             else:
                 stats["exact_mismatches"] += 1
+                stats["worst"].append(f"{where}/{k}: present on one side only")
         return
     if isinstance(expected, list) and isinstance(actual, list):
         if len(expected) != len(actual):
             stats["exact_mismatches"] += 1
+            stats["worst"].append(f"{where}: {len(expected)} -> {len(actual)} items")
             return
-        for e, a in zip(expected, actual):
-            spread(e, a, stats, key, margin_keys)
+        for i, (e, a) in enumerate(zip(expected, actual)):
+            spread(e, a, stats, key, margin_keys, f"{where}[{i}]")
         return
     if isinstance(expected, float) and isinstance(actual, float) and math.isfinite(expected):
         d = abs(actual - expected)
-        stats["max_abs"] = max(stats["max_abs"], d)
+        if d > stats["max_abs"]:
+            stats["max_abs"], stats["max_abs_at"] = d, where
         if abs(expected) > 1e-3:
             stats["max_rel"] = max(stats["max_rel"], d / abs(expected))
         stats["floats_changed"] += int(d > 0)
@@ -73,19 +77,23 @@ def spread(expected, actual, stats: dict, key: str = "", margin_keys=()) -> None
         stats["max_step_shift"] = max(stats["max_step_shift"], abs(expected - actual))
     elif expected != actual:
         stats["exact_mismatches"] += 1
+        stats["worst"].append(f"{where}: {expected!r} -> {actual!r}"[:200])
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    parser.add_argument("--keep", metavar="DIR", help="keep each variant's computed pins as DIR/<variant>.json")
     args = parser.parse_args(argv)
     variants = ["native"] + [v for v in args.variants if v != "native"]
     golden = json.loads(pins.GOLDEN_PATH.read_text())
     results, figures = {}, {}
     with tempfile.TemporaryDirectory() as tmp:
+        keep = Path(args.keep) if args.keep else Path(tmp)
+        keep.mkdir(parents=True, exist_ok=True)
         for v in variants:
             t0 = time.monotonic()
-            results[v] = compute(v, Path(tmp) / f"{v}.json")
+            results[v] = compute(v, keep / f"{v}.json")
             print(f"{v}: computed in {time.monotonic() - t0:.0f} s", file=sys.stderr)
     print(f"{'variant':<22}{'section':<16}{'floats moved':>13}{'max |d|':>11}{'max rel':>10}{'step shift':>11}"
           f"{'exact diffs':>12}{'vs golden':>10}")
@@ -93,14 +101,22 @@ def main(argv: list[str] | None = None) -> int:
         figures[v] = {}
         for section in results["native"]:
             tol = pins.TOLERANCES.get(section, pins.Tolerance())
-            stats = {"max_abs": 0.0, "max_rel": 0.0, "max_step_shift": 0, "exact_mismatches": 0, "floats_changed": 0}
+            stats = {"max_abs": 0.0, "max_abs_at": "", "max_rel": 0.0, "max_step_shift": 0, "exact_mismatches": 0,
+                     "floats_changed": 0, "worst": []}
             spread(results["native"][section], results[v][section], stats, margin_keys=tol.margin_keys)
-            failures = len(pins.differences(golden.get(section), results[v][section], section, tol))
-            stats["golden_failures"] = failures
+            failing = pins.differences(golden.get(section), results[v][section], section, tol)
+            failures = len(failing)
+            stats["golden_failures"], stats["golden_first_failures"] = failures, failing[:3]
+            stats["worst"] = stats["worst"][:3]
             figures[v][section] = stats
             print(f"{v:<22}{section:<16}{stats['floats_changed']:>13}{stats['max_abs']:>11.2e}"
                   f"{stats['max_rel']:>10.1e}{stats['max_step_shift']:>11}{stats['exact_mismatches']:>12}"
                   f"{'ok' if not failures else f'{failures} off':>10}")
+    for v in variants:
+        for section, stats in figures[v].items():
+            for line in ([f"largest float move at {stats['max_abs_at']}"] if stats["max_abs"] else []) + stats["worst"] \
+                    + [f"fails the golden: {d}" for d in stats["golden_first_failures"]]:
+                print(f"  {v} {section}: {line}")
     print(json.dumps({"pin_spread": figures, "variants": {v: VARIANTS[v] for v in variants}}))
     return 0 if all(s["golden_failures"] == 0 for f in figures.values() for s in f.values()) else 1
 
