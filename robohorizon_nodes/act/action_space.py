@@ -2,6 +2,8 @@
 
 Sim: dx, dy, dz in metres within +-max_delta_m, gripper 1 = open, 0 = closed.
 Policy: a in [-1, 1]^4 = (xyz / max_delta_m, gripper * 2 - 1).
+The sim range is the image of :func:`to_sim` and the pre-image of [-1, 1]^4 under :func:`to_policy`;
+:func:`sim_range_violation` is the one check of it (the replay refuses stored actions outside it).
 """
 
 from __future__ import annotations
@@ -9,6 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 ACTION_DIM = 4
+# Relative slack on |xyz| <= max_delta_m: float32 round-off of an action at exactly the limit (as the drivers'
+# LockstepGate allows).
+SIM_RANGE_TOLERANCE = 1e-6
 
 
 def _check(x: np.ndarray, max_delta_m: float, name: str) -> np.ndarray:
@@ -41,3 +46,19 @@ def to_sim(a: np.ndarray, max_delta_m: float) -> np.ndarray:
     out[..., :3] = np.clip(out[..., :3], -max_delta_m, max_delta_m)  # float rounding of the product
     out[..., 3] = (a[..., 3] > 0).astype(np.float32)
     return out
+
+
+def sim_range_violation(action_sim: np.ndarray, max_delta_m: float) -> str | None:
+    """None if every (..., 4) sim-unit action is in the sim range (|dx|, |dy|, |dz| <= max_delta_m, gripper in
+    [0, 1]; NaN is outside), else a reason naming the first step and value outside it."""
+    a = _check(action_sim, max_delta_m, "action_sim").reshape(-1, ACTION_DIM)
+    limit = max_delta_m * (1 + SIM_RANGE_TOLERANCE)
+    inside = np.ones(a.shape, bool)
+    inside[:, :3] = np.abs(a[:, :3]) <= limit
+    inside[:, 3] = (a[:, 3] >= 0.0) & (a[:, 3] <= 1.0)
+    if inside.all():
+        return None
+    row, col = (int(i[0]) for i in np.nonzero(~inside))
+    what = f"{'xyz'[col]} = {a[row, col]:g} m, beyond +-max_delta_m {max_delta_m:g}" if col < 3 \
+        else f"gripper = {a[row, col]:g}, outside [0, 1]"
+    return f"step {row}: {what} (policy units must lie in [-1, 1])"

@@ -13,6 +13,13 @@ state as float64, the task state as ``state_names`` / ``state_values``.
 
 EpisodeChunk: arrays flattened row-major (float32, stages int16); ``seed`` and ``description`` in their own fields,
 ``meta`` as JSON in ``meta_json``, so a chunk round trip keeps every Episode field.
+
+Integer fields are range-checked against their ROS type before a message is built (:func:`int_field`): rclpy
+stores an out-of-range int without a word (Jazzy's generated setters check only under ``ROS_PYTHON_CHECK_FIELDS``)
+and the wire value wraps, so ``chunk_index = 2**32`` would arrive as chunk 0 of the same episode.
+Decoding a chunk bounds what a sender controls: ``meta_json`` nested deeper than ``META_MAX_DEPTH``, names longer
+than ``MAX_NAME_CHARS`` and requests over a byte cap (:func:`episode_chunk_nbytes`, strings included) are refused
+with ``ValueError``.
 """
 
 from __future__ import annotations
@@ -39,9 +46,38 @@ IMAGE_ENCODINGS: dict[str, tuple[np.dtype, int]] = {
     "32FC1": (np.dtype(np.float32), 0),
 }
 
+# The ROS integer types the messages use, as (min, max) inclusive.
+INT_RANGES: dict[str, tuple[int, int]] = {
+    "int16": (-2**15, 2**15 - 1), "int32": (-2**31, 2**31 - 1), "int64": (-2**63, 2**63 - 1),
+    "uint32": (0, 2**32 - 1), "uint64": (0, 2**64 - 1),
+}
+# Our choice: Episode.meta is provenance (a few levels: reward_labels -> program -> ...); json's C decoder
+# recurses per level, so a 100,000-deep array raises RecursionError, and a few hundred levels still cost the
+# hashing and staging code below a deep Python stack.
+META_MAX_DEPTH = 32
+# Our choice: names (actor_id, task, view and state names) are identifiers; actor_id and task end up in the replay's
+# manifest, rewritten on every insert, so a megabyte name would cost every later insert.
+MAX_NAME_CHARS = 256
+
+
 # ---- primitives -------------------------------------------------------------------------------------------------
+def int_field(value: Any, ros_type: str, field: str) -> int:
+    """``value`` as an int within ROS type ``ros_type``'s range, else ValueError naming ``field``."""
+    try:
+        number = int(value)
+    except (TypeError, ValueError, OverflowError):
+        number = None
+    if number is None or number != value:
+        raise ValueError(f"{field}: expected an integer ({ros_type}), got {type(value).__name__} {value!r}")
+    lo, hi = INT_RANGES[ros_type]
+    if not lo <= number <= hi:
+        raise ValueError(f"{field}: {number} is outside {ros_type} [{lo}, {hi}]")
+    return number
+
+
 def stamp_fields(ns: int) -> dict:
-    return {"sec": int(ns // 1_000_000_000), "nanosec": int(ns % 1_000_000_000)}
+    return {"sec": int_field(int(ns // 1_000_000_000), "int32", "header.stamp.sec"),
+            "nanosec": int(ns % 1_000_000_000)}
 
 
 def stamp_ns(stamp: Any) -> int:
@@ -83,8 +119,9 @@ def image_fields(image: np.ndarray, encoding: str = OBSERVATION_ENCODING, field:
         raise ValueError(f"{field}: expected {dtype} {_shape_text(channels)} for {encoding}, "
                          f"got {image.dtype} {image.shape}")
     return {"header": {"stamp": stamp_fields(stamp), "frame_id": frame_id},
-            "height": int(image.shape[0]), "width": int(image.shape[1]), "encoding": encoding, "is_bigendian": 0,
-            "step": int(image.shape[1] * max(channels, 1) * dtype.itemsize),
+            "height": int_field(image.shape[0], "uint32", f"{field}.height"),
+            "width": int_field(image.shape[1], "uint32", f"{field}.width"), "encoding": encoding, "is_bigendian": 0,
+            "step": int_field(image.shape[1] * max(channels, 1) * dtype.itemsize, "uint32", f"{field}.step"),
             "data": np.ascontiguousarray(image, dtype=dtype.newbyteorder("<")).tobytes()}
 
 
@@ -151,7 +188,8 @@ def observation_fields(
                          f"and velocities {joint_vel.shape}")
     res = images[VIEW_NAMES[0]].shape[0]
     fields = {"header": {"stamp": stamp_fields(stamp_ns), "frame_id": WORLD_FRAME},
-              "episode_id": int(episode_id), "step_id": int(step_id), "task": str(task)}
+              "episode_id": int_field(episode_id, "uint64", "episode_id"),
+              "step_id": int_field(step_id, "uint64", "step_id"), "task": str(task)}
     for view in VIEW_NAMES:
         fields[view] = image_fields(images[view], OBSERVATION_ENCODING, field=view, frame_id=view, stamp=stamp_ns)
     fields["camera_info"] = ([camera_info_fields(camera_k[v], res, v, stamp_ns) for v in VIEW_NAMES]
@@ -217,7 +255,8 @@ def action_fields(action: np.ndarray, *, episode_id: int, step_id: int, yaw_delt
     if a.shape != (4,):
         raise ValueError(f"action: expected shape (4,) = (dx_m, dy_m, dz_m, gripper), got {a.shape}")
     return {"header": {"stamp": stamp_fields(stamp_ns), "frame_id": WORLD_FRAME},
-            "episode_id": int(episode_id), "step_id": int(step_id),
+            "episode_id": int_field(episode_id, "uint64", "episode_id"),
+            "step_id": int_field(step_id, "uint64", "step_id"),
             "ee_delta_m": {"x": float(a[0]), "y": float(a[1]), "z": float(a[2])},
             "yaw_delta_rad": float(yaw_delta_rad), "gripper_open": bool(a[3] >= 0.5)}
 
@@ -234,16 +273,19 @@ def episode_chunk_fields(ep: Episode, *, actor_id: str, episode_id: int, chunk_i
     """An episode (or a slice of one) as ``EpisodeChunk`` fields; ``meta`` travels as JSON in ``meta_json``."""
     return {
         "header": {"stamp": stamp_fields(0), "frame_id": ""},
-        "seed": int(ep.seed), "description": ep.description, "meta_json": json.dumps(ep.meta, sort_keys=True),
-        "demo": bool(demo), "actor_id": str(actor_id), "episode_id": int(episode_id), "chunk_index": int(chunk_index),
-        "last_chunk": bool(last_chunk), "task": ep.task, "num_steps": len(ep), "resolution": ep.resolution,
+        "seed": int_field(ep.seed, "int64", "seed"), "description": ep.description,
+        "meta_json": json.dumps(ep.meta, sort_keys=True), "demo": bool(demo), "actor_id": str(actor_id),
+        "episode_id": int_field(episode_id, "uint64", "episode_id"),
+        "chunk_index": int_field(chunk_index, "uint32", "chunk_index"),
+        "last_chunk": bool(last_chunk), "task": ep.task, "num_steps": int_field(len(ep), "uint32", "num_steps"),
+        "resolution": int_field(ep.resolution, "uint32", "resolution"),
         "view_names": list(ep.view_names), "images": np.ascontiguousarray(ep.images).tobytes(),
-        "joint_dim": int(ep.joint_pos.shape[1]),
+        "joint_dim": int_field(ep.joint_pos.shape[1], "uint32", "joint_dim"),
         "joint_pos": float_sequence(ep.joint_pos, "f", "joint_pos"),
         "joint_vel": float_sequence(ep.joint_vel, "f", "joint_vel"),
         "gripper_open": float_sequence(ep.gripper_open, "f", "gripper_open"),
         "gripper_opening_m": float_sequence(ep.gripper_opening_m, "f", "gripper_opening_m"),
-        "action_dim": int(ep.action.shape[1]), "actions": float_sequence(ep.action, "f", "actions"),
+        "action_dim": int_field(ep.action.shape[1], "uint32", "action_dim"), "actions": float_sequence(ep.action, "f", "actions"),
         "rewards": float_sequence(ep.reward, "f", "rewards"),
         "stages": array.array("h", np.ascontiguousarray(ep.stage, dtype="<i2").tobytes()),
         "success": [bool(s) for s in ep.success],
@@ -251,19 +293,66 @@ def episode_chunk_fields(ep: Episode, *, actor_id: str, episode_id: int, chunk_i
     }
 
 
-def decode_episode_chunk(msg: Any) -> Episode:
+_CHUNK_STRINGS = ("actor_id", "task", "description", "meta_json")
+_CHUNK_STRING_LISTS = ("view_names", "state_names")
+_CHUNK_SEQUENCES = {"images": 1, "joint_pos": 4, "joint_vel": 4, "gripper_open": 4, "gripper_opening_m": 4,
+                    "actions": 4, "rewards": 4, "stages": 2, "success": 1, "state_values": 4}
+
+
+def episode_chunk_nbytes(msg: Any) -> int:
+    """Bytes an ``EpisodeChunk`` carries: every sequence at its element size plus every string (UTF-8), i.e. what
+    it costs to hold and store, within a few bytes of its CDR size."""
+    n = sum(len(getattr(msg, f)) * size for f, size in _CHUNK_SEQUENCES.items())
+    n += sum(len(getattr(msg, f).encode("utf-8", "surrogatepass")) for f in _CHUNK_STRINGS)
+    n += sum(len(s.encode("utf-8", "surrogatepass")) + 4 for f in _CHUNK_STRING_LISTS for s in getattr(msg, f))
+    return n
+
+
+def _json_depth(value: Any) -> int:
+    """Nesting depth of decoded JSON (a scalar 0, ``[]`` 1), without recursion."""
+    depth, stack = 0, [(value, 1)]
+    while stack:
+        item, level = stack.pop()
+        if isinstance(item, (dict, list)):
+            depth = max(depth, level)
+            stack.extend((v, level + 1) for v in (item.values() if isinstance(item, dict) else item))
+    return depth
+
+
+def decode_meta_json(text: str) -> dict:
+    """``meta_json`` as a dict; ValueError unless it is a JSON object nested at most ``META_MAX_DEPTH`` deep."""
+    try:
+        meta = json.loads(text) if text else {}
+    except json.JSONDecodeError:
+        raise ValueError(f"meta_json: expected a JSON object, got {text[:60]!r}") from None
+    except RecursionError:
+        raise ValueError(f"meta_json: nested deeper than META_MAX_DEPTH {META_MAX_DEPTH} "
+                         f"(the decoder ran out of stack)") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"meta_json: expected a JSON object, got {type(meta).__name__}")
+    if _json_depth(meta) > META_MAX_DEPTH:
+        raise ValueError(f"meta_json: nested {_json_depth(meta)} deep, more than META_MAX_DEPTH {META_MAX_DEPTH}")
+    return meta
+
+
+def decode_episode_chunk(msg: Any, max_bytes: int | None = None) -> Episode:
     """Inverse of :func:`episode_chunk_fields` (the ``demo`` flag is the chunk's, not the Episode's: read
-    ``msg.demo``)."""
+    ``msg.demo``). ``max_bytes``: refuse a chunk whose :func:`episode_chunk_nbytes` is larger, before decoding."""
+    if max_bytes is not None:
+        nbytes = episode_chunk_nbytes(msg)
+        if nbytes > max_bytes:
+            raise ValueError(f"chunk: {nbytes} bytes (arrays and strings), more than max_message_bytes {max_bytes}")
+    for field in ("actor_id", "task", "view_names", "state_names"):
+        names = getattr(msg, field)
+        too_long = [n for n in ([names] if isinstance(names, str) else names) if len(n) > MAX_NAME_CHARS]
+        if too_long:
+            raise ValueError(f"{field}: a name of {len(too_long[0])} characters, more than MAX_NAME_CHARS "
+                             f"{MAX_NAME_CHARS}")
     t, v, r = int(msg.num_steps), len(msg.view_names), int(msg.resolution)
     images = as_array(msg.images, np.uint8)
     if images.size != t * v * r * r * 3:
         raise ValueError(f"images: {images.size} bytes, expected {t}x{v}x{r}x{r}x3")
-    try:
-        meta = json.loads(msg.meta_json) if msg.meta_json else {}
-    except json.JSONDecodeError:
-        raise ValueError(f"meta_json: expected a JSON object, got {msg.meta_json[:60]!r}") from None
-    if not isinstance(meta, dict):
-        raise ValueError(f"meta_json: expected a JSON object, got {type(meta).__name__}")
+    meta = decode_meta_json(msg.meta_json)
 
     def column(field: str, cols: int | None, dtype=np.float32) -> np.ndarray:
         a = as_array(getattr(msg, field), dtype)

@@ -4,7 +4,15 @@
 per message, ``close()`` to write the summary and index. Chunks are flushed as they fill, so a process killed
 without ``close()`` still leaves every complete chunk readable (a non-seeking MCAP reader recovers them).
 ``fresh_path(path)`` never overwrites a recording (a restarted recorder writes ``name.1.mcap``, ``name.2.mcap``);
-``keeps_images(step_id, every_n)`` is the image decimation a long run's recorder applies so its disk stays bounded.
+``keeps_images(step_id, every_n)`` is the image decimation a long run's recorder applies so its disk stays bounded;
+``ImageDecimator`` applies it to raw observation CDR.
+
+Why the decimator re-encodes with mcap-ros2-support and not with ``rclpy.serialization.serialize_message``: the
+Fast DDS RMW's ``rmw_serialize`` (rmw_fastrtps_cpp, Jazzy) reports the *estimated* serialized size as the buffer's
+length, not the bytes it wrote. For a MultiViewObservation with its 15 state names that is 8 bytes more than the CDR
+it holds, and those bytes (like its alignment padding) are uninitialised heap memory. rclpy and mcap-ros2-support
+read past them; a strict CDR reader (rosbags: at most 3 bytes of end padding, as the encapsulation options allow)
+refuses the message. Messages published on the wire carry their exact length, so only re-serialised ones were hit.
 """
 
 from __future__ import annotations
@@ -13,7 +21,10 @@ from pathlib import Path
 
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
+from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 
+from robohorizon_nodes import graph_names
+from robohorizon_nodes.data.episode import VIEW_NAMES
 from robohorizon_nodes.data.ros2_schema import schema_text
 
 
@@ -34,6 +45,29 @@ def keeps_images(step_id: int, every_n: int) -> bool:
     if every_n < 0:
         raise ValueError(f"image_every_n must be >= 0 (0 = no images), got {every_n}")
     return every_n > 0 and step_id % every_n == 0
+
+
+class ImageDecimator:
+    """``apply(cdr)``: a raw ``MultiViewObservation`` (CDR bytes) as recorded under ``image_every_n``: unchanged on
+    the steps that keep their images, else with the four images emptied (0 x 0, no data; every other field kept),
+    re-encoded as exact CDR (module docstring). Costs ~1-2 ms a 64 px observation; no ROS import."""
+
+    def __init__(self, every_n: int, datatype: str = graph_names.OBSERVATION_TYPE):
+        keeps_images(0, every_n)   # ValueError naming image_every_n for a negative value
+        self.every_n = every_n
+        text = schema_text(datatype)
+        self._decode = generate_dynamic(datatype, text)[datatype]
+        self._encode = serialize_dynamic(datatype, text)[datatype]
+
+    def apply(self, cdr: bytes) -> bytes:
+        msg = self._decode(bytes(cdr))
+        if keeps_images(msg.step_id, self.every_n):
+            return cdr
+        for view in VIEW_NAMES:   # the message has one Image field per view name
+            image = getattr(msg, view)
+            image.height = image.width = image.step = 0
+            image.data = b""
+        return self._encode(msg)
 
 
 class McapRecorder:

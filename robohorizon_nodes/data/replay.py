@@ -2,7 +2,8 @@
 sequences in DreamerV2's alignment (CONTRACT.md, "Replay batch").
 
 What happens when an episode enters (:meth:`Replay.insert`), all before anything touches the disk:
-1. validation: shapes, dtypes, finite values, resolution, view names (``ValueError`` naming the field);
+1. validation: shapes, dtypes, finite values, resolution, view names, joint count, actions in the sim range
+   (``act/action_space.py``: what the batch's policy units in [-1, 1] come from) (``ValueError`` naming the field);
 2. key-horizon labels: keyframes by the Sense heuristic (``KeyHorizonSegmenter``) -> ``horizon_id`` and
    ``steps_to_horizon_end`` per step (:func:`horizon_labels`);
 3. the front view plus ``augmented_copies`` shifted/jittered copies (:mod:`robohorizon_nodes.data.augment`,
@@ -45,8 +46,9 @@ from typing import Any, Callable, Hashable
 
 import numpy as np
 
+from robohorizon_nodes.act.action_space import sim_range_violation
 from robohorizon_nodes.data.augment import shifted_jittered_copies
-from robohorizon_nodes.data.episode import PROPRIO_DIM, Episode, proprio_vector
+from robohorizon_nodes.data.episode import JOINT_DIM, PROPRIO_DIM, Episode, proprio_vector
 from robohorizon_nodes.data.replay_config import ReplayConfig
 from robohorizon_nodes.data.replay_storage import ReplayStorage
 from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
@@ -215,9 +217,16 @@ class Replay:
             raise ValueError(f"Episode.view_names: {list(episode.view_names)} lacks {missing}")
         if episode.action.shape[1] != _ACTION_DIM:
             raise ValueError(f"Episode.action: expected {_ACTION_DIM} columns, got {episode.action.shape[1]}")
+        for name in ("joint_pos", "joint_vel"):  # every stored episode keeps its proprio (data/episode.py)
+            if getattr(episode, name).shape[1] != JOINT_DIM:
+                raise ValueError(f"Episode.{name}: expected {JOINT_DIM} columns (7 arm + 2 finger joints), "
+                                 f"got {getattr(episode, name).shape[1]}")
         for name in _FINITE_FIELDS:
             if not np.all(np.isfinite(getattr(episode, name))):
                 raise ValueError(f"Episode.{name}: holds NaN or inf")
+        outside = sim_range_violation(episode.action, self.max_delta_m)
+        if outside:
+            raise ValueError(f"Episode.action: {outside}")
 
     def encode(self, episode: Episode, key: str, front_feat: np.ndarray | None = None) -> np.ndarray:
         """(C, T, N, D) float16: copy 0 the clean front view, copies 1.. augmented; each image encoded once. The
@@ -277,6 +286,27 @@ class Replay:
         self._loaded[entry["id"]] = loaded
 
     # ---- sample --------------------------------------------------------------------------------------------
+    def batch_bytes(self, batch_size: int, seq_len: int) -> int:
+        """Bytes of a batch of ``batch_size`` x ``seq_len`` as replay_node sends it: float16 features (none while
+        the replay is empty), four float32 actions, a float32 reward, three bools and two int32 labels a step."""
+        n_tokens, dim = self.feat_shape or (0, 0)
+        return int(batch_size) * int(seq_len) * (n_tokens * dim * 2 + _ACTION_DIM * 4 + 4 + 3 + 2 * 4)
+
+    def sample_size_refusal(self, batch_size: int, seq_len: int) -> str | None:
+        """Why a batch of this size can never be served (None if it can): fewer than one sequence or step, more
+        than ``max_sample_sequences`` sequences, or a reply over ``max_message_bytes``. A request refused here
+        would be refused again at any time, so its reason says so (a rate-limit refusal says "wait")."""
+        b, t_len, cfg = int(batch_size), int(seq_len), self.cfg
+        never = "; no replay state will ever serve this request"
+        if b < 1 or t_len < 1:
+            return f"batch of {b} x {t_len}: batch_size and sequence_length must be >= 1{never}"
+        if b > cfg.max_sample_sequences:
+            return f"batch of {b} sequences: more than max_sample_sequences {cfg.max_sample_sequences}{never}"
+        if self.batch_bytes(b, t_len) > cfg.max_message_bytes:
+            return (f"batch of {b} x {t_len} ({self.batch_bytes(b, t_len)} bytes) exceeds max_message_bytes "
+                    f"{cfg.max_message_bytes}{never}")
+        return None
+
     def sample(self, batch_size: int | None = None, seq_len: int | None = None, clean: bool = False,
                demo_only: bool = False, rng: np.random.Generator | None = None,
                feat_dtype: type = np.float32) -> dict[str, np.ndarray]:

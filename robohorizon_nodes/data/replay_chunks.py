@@ -2,10 +2,13 @@
 
 An actor sends an episode as consecutive chunks (Episode slices, ``last_chunk`` on the final one). Per chunk:
 
-1. checked: the replay's episode checks (shapes, dtypes, NaN/inf, resolution, view names, action width), a known
-   task, at most ``ReplayConfig.max_message_bytes``, and the same episode-level fields (task, seed, demo flag, views,
-   state names, joint width, description) as the episode's other chunks; a bad chunk raises ValueError, nothing
-   is written;
+1. checked (:meth:`ChunkedInserts.check`, which a caller may also run alone, e.g. before its rate limiter): the
+   replay's episode checks (shapes, dtypes, NaN/inf, resolution, view names, action width and range, joint count), a
+   known task, at most ``ReplayConfig.max_message_bytes``, a demo only from ``ReplayConfig.demo_insert_actor_ids``,
+   and the same episode-level fields (task, seed, demo flag, views, state names, joint width, description) as the
+   episode's other chunks; a bad chunk raises ValueError, nothing is written. Every check the assembled episode
+   meets at commit is a per-chunk check here, so a complete episode commits; should a commit still fail, the chunk
+   that completed it is unstaged again before the ValueError propagates (a refusal stores nothing);
 2. a key already staged or committed with the same content is a **duplicate**: nothing written, acknowledged as
    such; the same key with other content is refused (ValueError);
 3. encoded (clean front frame + augmented copies, augmentation seeded by the chunk's key: ``Replay.encode``) and
@@ -127,7 +130,7 @@ class ChunkedInserts:
     def insert(self, chunk: Episode, *, actor_id: str, episode_id: int, chunk_index: int, last_chunk: bool,
                demo: bool) -> ChunkResult:
         """Stage (durably) and, when its episode is complete, commit one chunk; see the module docstring."""
-        self._check(chunk)
+        self.check(chunk, actor_id=actor_id, demo=demo)
         ep_key = episode_key(actor_id, episode_id)
         key = json.dumps([str(actor_id), int(episode_id), int(chunk_index)])
         digest = chunk_sha256(chunk, demo, last_chunk)
@@ -160,7 +163,15 @@ class ChunkedInserts:
         self._staged.setdefault(ep_key, {})[int(chunk_index)] = header
         self._chunks_staged += 1
         self._touched[ep_key] = self._chunks_staged
-        result = self._commit_if_complete(ep_key, ChunkResult("staged", f"chunk {key}: staged ({len(chunk)} steps)"))
+        try:
+            result = self._commit_if_complete(ep_key, ChunkResult("staged", f"chunk {key}: staged ({len(chunk)} steps)"))
+        except ValueError:
+            self.storage.remove_staged([key])
+            del self._staged[ep_key][int(chunk_index)]
+            if not self._staged[ep_key]:
+                del self._staged[ep_key]
+                self._touched.pop(ep_key, None)
+            raise
         self.drop_stale()
         return result
 
@@ -206,7 +217,13 @@ class ChunkedInserts:
             self._newest_committed[actor] = max(episode_id, self._newest_committed.get(actor, episode_id))
 
     # ---- checks --------------------------------------------------------------------------------------------
-    def _check(self, chunk: Episode) -> None:
+    def check(self, chunk: Episode, *, actor_id: str, demo: bool) -> None:
+        """Raise ValueError naming the reason unless ``chunk`` may be stored (step 1 of the module docstring, less the
+        consistency with the episode's other chunks); writes nothing."""
+        if demo and actor_id not in self.replay.cfg.demo_insert_actor_ids:
+            raise ValueError(f"demo: actor_id {actor_id!r} may not insert into the demo pool (replay."
+                             f"demo_insert_actor_ids {list(self.replay.cfg.demo_insert_actor_ids)}; the replay's "
+                             "demo_store loader fills it)")
         nbytes = sum(a.nbytes for a in chunk.arrays().values())
         if nbytes > self.replay.cfg.max_message_bytes:
             raise ValueError(f"chunk: {nbytes} bytes, more than max_message_bytes {self.replay.cfg.max_message_bytes}")

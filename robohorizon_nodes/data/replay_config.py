@@ -39,6 +39,13 @@ class ReplayConfig:
     # --- chunked inserts over the service (replay_node) ---
     max_message_bytes: int = 64 * 2**20  # our choice: a chunk in (~1,300 four-view 64 px steps) or a batch out
     #                       larger than 64 MB is refused; 32 MB over DDS took ~180 ms (FINDINGS.md), more stalls the node
+    # Sequences one ~/sample request may ask for (the limiter counts sequences: one request of 40,000 would spend
+    # the whole error buffer at once). Our choice: 256, 5x MV-MWM's 48; every learner preset asks for fewer.
+    max_sample_sequences: int = 256
+    # Actor ids whose ~/insert chunks may go into the demo pool (demo=true); empty = none: only the replay's own
+    # demo_store loader fills it. A configuration decision, not authentication: ROS 2 without SROS2 cannot tell
+    # who sent a request, so this stops a misconfigured or buggy client, not a hostile one.
+    demo_insert_actor_ids: tuple[str, ...] = ()
     # Staged chunks of an episode that can never complete (data/replay_chunks.py, "Stale staged chunks"): dropped
     # at once when the same actor's newer episode is committed, and once this many chunks of other episodes were
     # staged since its last chunk (0 = never by count). A count, not seconds: it stands still while the replay is
@@ -78,6 +85,9 @@ class ReplayConfig:
                              f"{self.stale_staged_after_chunks}")
         if self.max_message_bytes < 1:
             raise ValueError(f"max_message_bytes must be >= 1, got {self.max_message_bytes}")
+        if not 1 <= self.batch_size <= self.max_sample_sequences:
+            raise ValueError(f"max_sample_sequences must be >= batch_size {self.batch_size}, got "
+                             f"{self.max_sample_sequences}")
         if not self.samples_per_insert > 0 or self.min_size_to_sample < 1:
             raise ValueError(f"samples_per_insert must be > 0 and min_size_to_sample >= 1, got "
                              f"{self.samples_per_insert}, {self.min_size_to_sample}")

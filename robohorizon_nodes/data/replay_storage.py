@@ -293,7 +293,7 @@ class ReplayStorage:
 
     def remove_staged(self, keys: list[str]) -> None:
         """Drop staged chunks whose episode the manifest now lists (removal order does not matter: any left behind
-        by a crash are removed on the next open)."""
+        by a crash are removed on the next open), or one whose episode's commit was refused."""
         self._check_writable()
         for key in keys:
             self.staging_path(key).unlink(missing_ok=True)

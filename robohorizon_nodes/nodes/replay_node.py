@@ -18,6 +18,15 @@ waits (ros/chunk_sender.py). ``features`` = (B, L, N, D) float16 little-endian b
 
 ``~/stats`` (std_srvs/Trigger): counters as JSON (also logged every ``stats_period_s``).
 
+No request ends the node. Every check of an insert (the whole request's bytes, strings included, against
+``max_message_bytes``; integer fields; ``meta_json`` depth; actions in the sim range; the joint count; demo-pool
+inserts only from ``demo_insert_actor_ids``, by default nobody: the ``demo_store`` loader fills the pool) runs before
+the rate limiter and before anything is staged, so a refusal stores nothing and a malformed chunk is never told to
+wait. A sample request that can never be served (over ``max_sample_sequences`` sequences or ``max_message_bytes``)
+is refused saying so, before the limiter. Any other exception in a callback is answered ``ok`` false with
+"internal error: <type>: <reason>", logged with its traceback and counted (``errors`` in ``~/stats``), and the node
+goes on serving. Reasons are cut to ``REASON_CHARS``.
+
 Threads: ``~/insert`` runs in one callback group and ``~/sample`` / ``~/stats`` / the stats timer in another, on a
 two-thread executor, so the learner's batch is served while a chunk is being encoded (issue 11: with one thread
 the learner waited for data 58-65% of its time behind the encoder). The Replay guards its own index (data/replay.py);
@@ -41,6 +50,7 @@ import array
 import json
 import sys
 import threading
+import traceback
 from collections import Counter
 
 import numpy as np
@@ -66,6 +76,12 @@ from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
 from robohorizon_nodes.sim.config import SimConfig
 from robohorizon_nodes.sim.tasks import task_names
 from robohorizon_nodes.train.session import fill_demo_pool
+
+REASON_CHARS = 1_000  # our choice: a refusal's reason in a reply or log line (a hostile field may be megabytes)
+
+
+def short(text: str, limit: int = REASON_CHARS) -> str:
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} chars)"
 
 
 class ReplayNode(Node):
@@ -121,12 +137,28 @@ class ReplayNode(Node):
                 "inserts": self.counts["inserts"], "duplicates": self.counts["duplicates"],
                 "refusals": self.counts["refusals"], "rate_limited": self.counts["rate_limited"],
                 "samples": self.counts["samples"],
-                "sample_refusals": self.counts["sample_refusals"], "limiter_diff": round(self.limiter.diff, 1)}
+                "sample_refusals": self.counts["sample_refusals"], "errors": self.counts["errors"],
+                "limiter_diff": round(self.limiter.diff, 1)}
+
+    def internal_error(self, res, what: str, exc: Exception):
+        """An unexpected exception in a callback: answered, logged with its traceback, counted; the node serves on."""
+        self.counts["errors"] += 1
+        self.get_logger().error(f"{what} failed unexpectedly; answered ok=false: "
+                                f"{short(''.join(traceback.format_exception(exc)), 20 * REASON_CHARS)}")
+        res.ok, res.message = False, short(f"internal error: {type(exc).__name__}: {exc}")
+        return res
 
     def on_insert(self, req: InsertChunk.Request, res: InsertChunk.Response) -> InsertChunk.Response:
-        msg = req.chunk
         try:
-            chunk = chunk_to_episode(msg)
+            return self.insert(req.chunk, res)
+        except Exception as exc:  # no request may end the node
+            self.staged_chunks = self.chunks.staged_chunks
+            return self.internal_error(res, "insert", exc)
+
+    def insert(self, msg, res: InsertChunk.Response) -> InsertChunk.Response:
+        try:
+            chunk = chunk_to_episode(msg, max_bytes=self.cfg.max_message_bytes)
+            self.chunks.check(chunk, actor_id=msg.actor_id, demo=msg.demo)  # refusals before "wait"
             with self.limiter_lock:
                 limited = self.cfg.rate_limit_inserts and self.limiter.check_insert(len(chunk), self.replay.num_steps())
             if limited:
@@ -135,8 +167,9 @@ class ReplayNode(Node):
                                         chunk_index=msg.chunk_index, last_chunk=msg.last_chunk, demo=msg.demo)
         except (ValueError, OSError, ReplayStorageError) as exc:  # malformed, conflicting or unwritable: refused
             self.counts["refusals"] += 1
-            self.get_logger().warning(f"insert refused ({msg.actor_id}, {msg.episode_id}, {msg.chunk_index}): {exc}")
-            res.ok, res.message = False, str(exc)
+            self.get_logger().warning(f"insert refused ({short(msg.actor_id, 80)}, {msg.episode_id}, "
+                                      f"{msg.chunk_index}): {short(str(exc))}")
+            res.ok, res.message = False, short(str(exc))
         else:
             self.counts["duplicates" if result.duplicate else "inserts"] += 1
             self.counts["rate_limited_streak"] = 0
@@ -158,14 +191,20 @@ class ReplayNode(Node):
         return res
 
     def on_sample(self, req: SampleBatch.Request, res: SampleBatch.Response) -> SampleBatch.Response:
+        try:
+            return self.sample(req, res)
+        except Exception as exc:  # no request may end the node
+            return self.internal_error(SampleBatch.Response(), "sample", exc)
+
+    def sample(self, req: SampleBatch.Request, res: SampleBatch.Response) -> SampleBatch.Response:
         b, t_len = int(req.batch_size or self.cfg.batch_size), int(req.sequence_length or self.cfg.seq_len)
         res.replay_steps = self.replay.num_steps()
         res.online_steps_inserted = self.replay.online_steps_inserted
         shape = self.replay.feat_shape or (0, 0)
-        with self.limiter_lock:  # demo-only batches (pretraining on the fixed demo pool) are outside the ratio
-            reason = None if req.demo_only else self.limiter.check_sample(b, res.replay_steps)
-        if reason is None and b * t_len * shape[0] * shape[1] * 2 > self.cfg.max_message_bytes:
-            reason = f"batch of {b} x {t_len} features exceeds max_message_bytes {self.cfg.max_message_bytes}"
+        reason = self.replay.sample_size_refusal(b, t_len)  # "never" before the limiter's "wait"
+        if reason is None:
+            with self.limiter_lock:  # demo-only batches (pretraining on the fixed demo pool) are outside the ratio
+                reason = None if req.demo_only else self.limiter.check_sample(b, res.replay_steps)
         if reason is None:
             try:
                 rng = None if req.seed < 0 else np.random.default_rng(req.seed)
@@ -195,7 +234,12 @@ class ReplayNode(Node):
         return res
 
     def on_stats(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        res.success, res.message = True, json.dumps(self.stats())
+        try:
+            res.success, res.message = True, json.dumps(self.stats())
+        except Exception as exc:  # no request may end the node
+            self.counts["errors"] += 1
+            self.get_logger().error(f"stats failed unexpectedly: {''.join(traceback.format_exception(exc))}")
+            res.success, res.message = False, short(f"internal error: {type(exc).__name__}: {exc}")
         return res
 
 

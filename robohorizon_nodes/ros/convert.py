@@ -92,5 +92,6 @@ def episode_to_chunk(ep: Episode, *, actor_id: str, episode_id: int, chunk_index
         ep, actor_id=actor_id, episode_id=episode_id, chunk_index=chunk_index, last_chunk=last_chunk, demo=demo))
 
 
-def chunk_to_episode(msg: EpisodeChunk) -> Episode:
-    return codec.decode_episode_chunk(msg)
+def chunk_to_episode(msg: EpisodeChunk, max_bytes: int | None = None) -> Episode:
+    """``max_bytes``: refuse (ValueError) a chunk carrying more, strings included (codec.episode_chunk_nbytes)."""
+    return codec.decode_episode_chunk(msg, max_bytes=max_bytes)
