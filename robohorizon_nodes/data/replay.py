@@ -297,7 +297,7 @@ class Replay:
         than ``max_sample_sequences`` sequences, or a reply over ``max_message_bytes``. A request refused here
         would be refused again at any time, so its reason says so (a rate-limit refusal says "wait")."""
         b, t_len, cfg = int(batch_size), int(seq_len), self.cfg
-        never = "; no replay state will ever serve this request"
+        never = "; this request can never be served (ask for fewer or shorter sequences)"
         if b < 1 or t_len < 1:
             return f"batch of {b} x {t_len}: batch_size and sequence_length must be >= 1{never}"
         if b > cfg.max_sample_sequences:
