@@ -90,6 +90,18 @@ def test_a_chunk_with_the_wrong_joint_count_is_refused_before_anything_is_staged
     assert reopened.chunks.commit_errors == {} and reopened.chunks.staged_chunks == 0
 
 
+def test_a_malformed_chunk_is_refused_with_its_reason_while_the_limiter_holds_inserts_back(ros, tmp_path, episode):
+    """Answered "rate limited", the actor would keep the chunk and retry it forever; refused, it drops it."""
+    _, insert_client, _, stats = make_node(ros, tmp_path, rate_limit_inserts=True, min_size_to_sample=4,
+                                           samples_per_insert=1.0, error_buffer=4.0)
+    assert all(call_insert(ros, insert_client, chunk_msg(episode, i)).ok for i in (0, 1, 2))
+    assert call_insert(ros, insert_client, chunk_msg(episode, 0, episode_id=4)).message.startswith("rate limited")
+    bad = chunk_msg(episode, 0, episode_id=4, **eight_joints(piece(episode, 0, 4)))
+    res = call_insert(ros, insert_client, bad)
+    assert not res.ok and "expected 9 columns" in res.message, res.message
+    assert counters(ros, stats)["refusals"] == 1
+
+
 def test_a_commit_refused_after_the_checks_unstages_the_chunk_that_completed_it(tmp_path):
     inserts = ChunkedInserts(open_replay(tmp_path))
     (_, c0, _), (_, c1, _), (_, c2, _) = chunks_of(make_episode(12, tag=5))
