@@ -94,6 +94,8 @@ def _changed(value, hint, field: str):
         return round(value * 0.5, 6) if value else 0.5
     if isinstance(value, str):
         return value + "_changed"
+    if isinstance(value, tuple) and not value:   # an empty tuple[X, ...]: one element of X
+        return ({int: 7, float: 0.5, str: "x"}[typing.get_args(hint)[0]],)
     if isinstance(value, tuple):
         return tuple(_changed(v, type(v), field) for v in value)
     if value is None:
