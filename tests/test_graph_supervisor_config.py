@@ -166,3 +166,12 @@ def test_driver_flag_swaps_only_the_pair_driver(tmp_path):
 def test_driver_settings_that_cannot_work_are_refused(tmp_path, kw, match):
     with pytest.raises(ValueError, match=match):
         settings(tmp_path, **kw)
+
+
+def test_the_replay_gets_the_drivers_action_limit(tmp_path):
+    """The replay refuses stored actions beyond max_delta_m; with its own default it would refuse every chunk of a
+    graph whose drivers allow more."""
+    programs = {p.name: p for p in graph_programs(settings(tmp_path, section_overrides={"sim": {"max_delta_m": 0.05}}),
+                                                  ROOT)}
+    assert "max_delta_m:=0.05" in programs["replay"].argv and "max_delta_m:=0.05" in programs["sim_0"].argv
+    assert "max_delta_m:=0.02" in {p.name: p for p in graph_programs(settings(tmp_path), ROOT)}["replay"].argv

@@ -155,7 +155,10 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
         "train", {}))
     programs: list[ProgramSpec] = []
     if "replay" in settings.only:
-        replay_params = {**_section(settings, "replay"), "root": run / "replay", "seed": settings.seed}
+        # the drivers' action limit: the replay refuses actions beyond it, and scales the rest by it
+        sim = load_section("sim", preset=settings.presets.get("sim"), overrides=settings.section_overrides.get("sim", {}))
+        replay_params = {**_section(settings, "replay"), "root": run / "replay", "seed": settings.seed,
+                         "max_delta_m": sim.max_delta_m}
         if settings.mae:
             replay_params |= {"mae_run": settings.mae, "resolution": settings.resolution}
         if settings.demos:    # the demo pool (a labelled store), filled once by replay_node at start
