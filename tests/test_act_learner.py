@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 
+from robohorizon_nodes.act.action_space import to_policy, to_sim
 from robohorizon_nodes.act.learner import Learner
 from robohorizon_nodes.act.policy import Policy
 from tests.agent_batches import FEAT_SHAPE, make_batch, tiny_config
@@ -90,6 +91,26 @@ def test_a_non_finite_loss_skips_the_update_and_counts_it(monkeypatch):
     assert learner.update(make_batch())["updates"] == 1
 
 
+def _actor_after_one_update(bc_scale, batch):
+    learner = Learner(tiny_config(bc_scale=bc_scale), FEAT_SHAPE, seed=0)
+    metrics = learner.update(batch)
+    return metrics, [p.detach().clone() for p in learner.behavior.actor.parameters()]
+
+
+def test_bc_scale_weights_the_bc_loss_in_the_actors_update():
+    """bc_scale 0 leaves the actor exactly where the same update of a batch without demos leaves it; 1 and 3 move
+    it elsewhere, and differently from each other: the scale reaches the actor's gradient."""
+    with_demos, without_demos = make_batch(seed=0, demo=True), make_batch(seed=0, demo=False)
+    metrics, zero = _actor_after_one_update(0.0, with_demos)
+    assert metrics["bc_transitions"] > 0 and metrics["bc_loss"] != 0.0 and metrics["updates"] == 1
+    _, no_demos = _actor_after_one_update(1.0, without_demos)
+    _, one = _actor_after_one_update(1.0, with_demos)
+    _, three = _actor_after_one_update(3.0, with_demos)
+    assert all(torch.equal(a, b) for a, b in zip(zero, no_demos))
+    assert not all(torch.equal(a, b) for a, b in zip(zero, one))
+    assert not all(torch.equal(a, b) for a, b in zip(one, three))
+
+
 def test_imagined_horizon_metric_is_the_capped_steps_left():
     learner = Learner(tiny_config(horizon_cap=2), FEAT_SHAPE, seed=0)
     batch = make_batch(horizon_len=3)  # steps left cycle 3, 2, 1 -> capped 2, 2, 1
@@ -119,7 +140,8 @@ def test_exported_policy_loads_checks_its_sha256_and_acts_in_range():
 
 
 def test_policy_eval_matches_the_learners_actor_mode_on_the_same_states():
-    """The policy's recurrent step is the learner's posterior step (same weights, latent mode, action mode)."""
+    """The policy's recurrent step is the learner's posterior step (same weights, latent mode, action mode), fed
+    the previous action as the replay serves it to the learner (sim units and back: the gripper at exactly +-1)."""
     learner = Learner(tiny_config(), FEAT_SHAPE, seed=0)
     learner.update(make_batch())
     policy = Policy(tiny_config(), FEAT_SHAPE, max_delta_m=1.0)
@@ -130,10 +152,12 @@ def test_policy_eval_matches_the_learners_actor_mode_on_the_same_states():
     with torch.no_grad():
         for f in feats:
             state, _ = wm.rssm.obs_step(state, prev, wm.encoder(torch.as_tensor(f)[None]), sample=False)
-            prev = actor(wm.rssm.features(state)).mode()
+            mode = actor(wm.rssm.features(state)).mode()
             got = policy.act(f, explore=False)
-            np.testing.assert_allclose(got[:3], prev[0, :3].numpy(), rtol=1e-5, atol=1e-6)
-            assert got[3] == float(prev[0, 3] > 0)
+            np.testing.assert_allclose(got[:3], mode[0, :3].numpy(), rtol=1e-5, atol=1e-6)
+            assert got[3] == float(mode[0, 3] > 0)
+            prev = torch.from_numpy(to_policy(to_sim(mode[0].numpy(), 1.0), 1.0))[None]
+            assert abs(float(prev[0, 3])) == 1.0
 
 
 def test_bf16_autocast_updates_with_finite_losses():

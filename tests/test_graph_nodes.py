@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+from pathlib import Path
 
 import pytest
 import torch
@@ -104,7 +105,7 @@ def test_an_observation_with_wrong_image_sizes_is_rejected_and_the_actor_keeps_s
 
 
 def test_replay_gone_actor_spools_boundedly_restarts_and_catches_up(ros, tmp_path):
-    sim, _, actor = make_pair(ros, 0, tmp_path, spool_max_chunks=9, service_deadline_s=1.0)
+    sim, _, actor = make_pair(ros, 0, tmp_path, spool_max_chunks=9, service_deadline_s=1.0, pause_unacked_chunks=0)
     ros.spin_until(lambda: actor.counts["episodes"] >= 4, timeout_s=120, what="4 episodes with no replay")
     rss_start = rss_mb()
     ros.spin_until(lambda: actor.counts["episodes"] >= 16, timeout_s=300, what="12 more episodes with no replay")
@@ -133,12 +134,29 @@ def test_replay_gone_actor_spools_boundedly_restarts_and_catches_up(ros, tmp_pat
     assert newest > ids_before                                              # episode ids never reused
 
 
+def test_replay_gone_actor_stops_collecting_at_pause_unacked_chunks_and_resumes_once_the_replay_took_them(ros,
+                                                                                                         tmp_path):
+    sim, _, actor = make_pair(ros, 0, tmp_path, pause_unacked_chunks=5, service_deadline_s=1.0)
+    ros.spin_until(lambda: actor.sender.backpressure, timeout_s=180, what="the hold with no replay")
+    held_at, failures = actor.episode_ids.value, actor.sender.insert.backoff.failures
+    assert len(actor.sender.spool) >= 5 and actor.counts["episodes"] == held_at      # 20-step episodes, 3 chunks each
+    ros.spin_until(lambda: actor.sender.insert.backoff.failures >= failures + 3, timeout_s=120,
+                   what="three more failed sends")
+    assert actor.episode_ids.value == held_at and actor.state == "reset"               # no new episode started
+    assert actor.sender.spool.dropped_total == 0
+
+    replay = make_replay(ros, tmp_path, demos=0).replay
+    ros.spin_until(lambda: actor.episode_ids.value > held_at, timeout_s=120, what="collection resumed")
+    assert len(replay) == held_at and len(actor.sender.spool) == 0 and not actor.sender.backpressure
+
+
 def make_pair_actor_again(ros, tmp_path):
     from robohorizon_nodes.nodes.actor_node import ActorNode
 
     return ros.add(ActorNode(context=ros.context, namespace=graph_names.pair_namespace(0), parameter_overrides=params(
         mae_run="random:0", run_dir=str(tmp_path / "actors"), task="phone_on_base", preset="tiny",
-        chunk_steps=8, spool_max_chunks=9, service_deadline_s=1.0, **{"sim.resolution": RESOLUTION})))
+        chunk_steps=8, spool_max_chunks=9, service_deadline_s=1.0, pause_unacked_chunks=0,
+        **{"sim.resolution": RESOLUTION})))
 
 
 def test_a_killed_learner_resumes_from_its_checkpoint_and_versions_keep_increasing(ros, tmp_path):
@@ -149,7 +167,8 @@ def test_a_killed_learner_resumes_from_its_checkpoint_and_versions_keep_increasi
     published, calls = learner.latest.version, learner.calls
     kill(ros, learner)
     checkpointed = torch.load(tmp_path / "learner" / "learner.pt", weights_only=False)
-    assert 8 <= checkpointed["updates"] <= calls and checkpointed["updates"] % 8 == 0
+    newest = version_lines(tmp_path)[-1]
+    assert newest["version"] == published and checkpointed["updates"] == newest["updates"] <= calls  # before publish
 
     again = make_learner(ros, tmp_path, **{"train.pretrain_updates": 40, "train.checkpoint_every": 8,
                                            "train.graph_publish_every": 3})
@@ -159,6 +178,51 @@ def test_a_killed_learner_resumes_from_its_checkpoint_and_versions_keep_increasi
     peer.create_subscription(PolicyWeights, graph_names.POLICY, lambda m: got.append(m.version), qos.LATCHED)
     ros.spin_until(lambda: again.calls >= calls + 6 and len(got) >= 2, timeout_s=120, what="updates after resume")
     assert got[0] > published and got == sorted(set(got))
+
+
+def version_lines(tmp_path) -> list[dict]:
+    from robohorizon_nodes.graph.policy_versions import VERSIONS_FILE
+
+    return [json.loads(line) for line in (tmp_path / "learner" / VERSIONS_FILE).read_text().splitlines()]
+
+
+class Killed(Exception):
+    """kill -9 inside a file write, as seen from the test: the write stops half way and nothing after it runs."""
+
+
+def test_a_learner_killed_while_writing_a_checkpoint_never_maps_a_newer_version_to_fewer_updates(ros, tmp_path,
+                                                                                               monkeypatch):
+    from robohorizon_nodes.nodes import learner_node
+
+    make_replay(ros, tmp_path, demos=1)
+    settings = {"train.pretrain_updates": 40, "train.checkpoint_every": 4, "train.graph_publish_every": 3}
+    learner = make_learner(ros, tmp_path, **settings)
+    real_save, saves = learner_node.atomic_torch_save, []
+
+    def save_then_die_in_the_second(state, path):
+        saves.append(int(state["updates"]))
+        if len(saves) == 2:
+            Path(path).with_name(f".{Path(path).name}.tmp999").write_bytes(b"half a checkpoint")
+            raise Killed(f"killed while writing the checkpoint at {state['updates']} updates")
+        real_save(state, path)
+
+    monkeypatch.setattr(learner_node, "atomic_torch_save", save_then_die_in_the_second)
+    with pytest.raises(Killed):
+        ros.spin_until(lambda: False, timeout_s=300, what="the second checkpoint write")
+    monkeypatch.undo()
+    kill(ros, learner)
+    before = version_lines(tmp_path)
+    checkpointed = torch.load(tmp_path / "learner" / "learner.pt", weights_only=False)["updates"]
+    assert checkpointed == saves[0] and before[-1]["updates"] <= checkpointed   # what was published is on disk
+
+    again = make_learner(ros, tmp_path, **settings)
+    assert again.calls == checkpointed
+    ros.spin_until(lambda: len(version_lines(tmp_path)) >= len(before) + 3, timeout_s=300,
+                   what="three versions from the resumed learner")
+    lines = version_lines(tmp_path)
+    assert [line["version"] for line in lines] == sorted({line["version"] for line in lines})
+    for older, newer in zip(lines, lines[1:]):
+        assert newer["updates"] >= older["updates"] and newer["env_steps"] >= older["env_steps"], lines
 
 
 def test_the_update_ratio_follows_online_steps_inserted_through_eviction(ros, tmp_path):
