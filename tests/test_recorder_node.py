@@ -5,6 +5,7 @@ mcap-ros2-support, and both see what was published."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -16,6 +17,7 @@ from robohorizon_nodes.nodes.recorder_node import RecorderNode
 from robohorizon_nodes.ros import qos
 from robohorizon_nodes.ros.convert import action_to_msg, fill_message
 from robohorizon_nodes.sim.robot import JOINT_NAMES
+from tests.ros_harness import RosHarness
 from tests.test_replay_node import episode  # noqa: F401 (fixture: 12 steps of the phone_on_base expert, 64 px)
 
 EVERY_N = 3
@@ -99,3 +101,52 @@ def test_image_steps_are_stored_as_the_bytes_that_arrived(ros, tmp_path, episode
             assert kept == bytes(wire), t   # no re-encoding where the pixels stay
         else:   # exactly the pixels less: 64 x 64 x 3 bytes keep the alignment of what follows
             assert len(kept) == len(wire) - 4 * 64 * 64 * 3, t
+
+
+@pytest.mark.e2e
+def test_a_sim_and_recorder_process_graph_recording_decodes_with_rosbags(node_processes, tmp_path):
+    """The graph's own processes: sim_node publishes, recorder_node (image_every_n 2) writes; rosbags reads every
+    message of the file, and the observations it decodes are the ones the actor received."""
+    from tests.test_sim_node import COMMANDS, Actor
+
+    out = tmp_path / "graph.mcap"
+    sim = node_processes("sim_node.sh", "--ros-args", "-p", "task:=phone_on_base")
+    rec = node_processes("recorder_node.sh", "--ros-args", "-p", f"output:={out}", "-p", "image_every_n:=2")
+    harness = RosHarness(domain_id=node_processes.domain_id)
+    try:
+        actor = Actor(harness)
+        harness.spin_until(lambda: actor.reset_client.service_is_ready(), timeout_s=60, what="sim_node's reset")
+        harness.spin_until(lambda: actor.node.count_subscribers("/robohorizon/observation") >= 2
+                           and actor.pub.get_subscription_count() >= 2, timeout_s=60,
+                           what="the recorder to subscribe to observation and action")
+        assert actor.reset(seed=4).ok
+        for command in COMMANDS:
+            actor.send(command)
+        harness.spin_until(lambda: len(actor.observations) == len(COMMANDS) + 1, timeout_s=60, what="the episode")
+        seen = list(actor.observations)
+    finally:
+        harness.close()
+    assert rec.stop() == 0, rec.log_text()
+    assert sim.stop() == 0, sim.log_text()
+    decoded = read_with_rosbags(out)
+    observations, actions = decoded[OBSERVATION_TOPIC], decoded[ACTION_TOPIC]
+    assert [o.step_id for o in observations] == list(range(len(COMMANDS) + 1)), rec.log_text()
+    assert [a.step_id for a in actions] == list(range(len(COMMANDS)))
+    for received, recorded in zip(seen, observations):
+        kept = recorded.step_id % 2 == 0
+        assert bytes(recorded.wrist.data) == (bytes(received.wrist.data) if kept else b"")
+        assert list(recorded.state_names) == list(received.state_names)
+        np.testing.assert_array_equal(np.asarray(recorded.state_values), np.asarray(received.state_values))
+
+
+def test_a_demos_mcap_decodes_with_rosbags(tmp_path, episode):
+    from robohorizon_nodes.data.mcap_io import write_episodes_mcap
+
+    out = tmp_path / "demos.mcap"
+    write_episodes_mcap(out, [episode, episode], camera_k={v: CAMERA_K for v in episode.view_names},
+                        joint_names=list(JOINT_NAMES))
+    decoded = read_with_rosbags(out)
+    assert [o.step_id for o in decoded[OBSERVATION_TOPIC]] == list(range(len(episode))) * 2
+    assert len(decoded[ACTION_TOPIC]) == 2 * (len(episode) - 1)
+    np.testing.assert_array_equal(np.frombuffer(bytes(decoded[OBSERVATION_TOPIC][5].front.data), np.uint8)
+                                  .reshape(64, 64, 3), episode.images[5, 0])
