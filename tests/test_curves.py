@@ -1,4 +1,4 @@
-"""train/curves.py + `robohorizon curves`: training-episode curves from both kinds of run directory."""
+"""results/curves.py + `robohorizon curves`: training-episode curves from both kinds of run directory."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from robohorizon_nodes.cli.main import main
-from robohorizon_nodes.train.curves import episode_curve
+from robohorizon_nodes.results.curves import episode_curve
 
 ACTOR = "[INFO] [{t:.6f}] [robohorizon.pair{p}.actor_node]: episode {i}: {n} steps, return {r}, success {s}, " \
         "policy version 3, spool 0"

@@ -26,9 +26,9 @@ from robohorizon_nodes.train import session
 from robohorizon_nodes.train.collect import Collector
 from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds, evaluate
 from robohorizon_nodes.train.reference_policies import ScriptedExpertPolicy, UniformRandomPolicy
-from robohorizon_nodes.train.results_table import FURNITUREBENCH_TASKS, build_table, load_results, task_class
-from robohorizon_nodes.train.run_dirs import IN_PROCESS_CHECKPOINT, RunDirError, read_run
-from robohorizon_nodes.train.run_eval import RESULT_FORMAT, aggregate, evaluate_run, save_result
+from robohorizon_nodes.results.results_table import FURNITUREBENCH_TASKS, build_table, load_results, task_class
+from robohorizon_nodes.results.run_dirs import IN_PROCESS_CHECKPOINT, RunDirError, read_run
+from robohorizon_nodes.results.run_eval import RESULT_FORMAT, aggregate, evaluate_run, save_result
 
 TASK = "phone_on_base"
 REPO = Path(__file__).resolve().parent.parent
@@ -65,7 +65,7 @@ def test_expert_scores_at_least_95_percent_and_uniform_random_about_0_on_a_short
 def test_rollout_video_has_one_tiled_frame_per_step_with_the_overlay(tmp_path):
     import cv2
 
-    from robohorizon_nodes.train.rollout_video import rollout_frame, write_rollout_video
+    from robohorizon_nodes.results.rollout_video import rollout_frame, write_rollout_video
 
     env = small_env(resolution=32)
     try:
@@ -308,7 +308,7 @@ def test_table_layout_mean_std_over_seeds_and_missing_cells_left_empty(tmp_path)
     table = build_table(load_results(tmp_path), generated_at="T")
     lines = table.splitlines()
     header = next(line for line in lines if line.startswith("| task |"))
-    assert header == "| task | stages | robohorizon | mv_mwm | mae_wm | clip_wm |"   # the agent order,
+    assert header == "| task | stages | robohorizon | mv_mwm | mae_wm | clip_wm |"   # the paper's agent order,
     assert "cannot be downloaded" in table                 # then the two that need weights, saying so
     rows = [line for line in lines if line.startswith("| ") and " | " in line][:17]
     names = [line.split(" | ")[0][2:] for line in rows[1:16]]
@@ -369,7 +369,7 @@ def test_table_shows_stage_by_stage_where_runs_stop_and_the_stage_plot_reads_tra
     table = build_table(load_results(tmp_path), generated_at="T")
     assert "| 0.50 | 30 / 5 / 0 / 0 | offline plan compiler |" in table    # stage 1 in 30%, stage 2 in 5%, ...
     assert "50 expert demos, encoder pretrained 400 steps" in table
-    from robohorizon_nodes.train.stage_plot import trailing_mean, training_stages
+    from robohorizon_nodes.results.stage_plot import trailing_mean, training_stages
 
     steps, stage, returns = training_stages(run)
     assert list(steps[:3]) == [300, 600, 900] and list(stage[:3]) == [0, 1, 2] and list(returns[:2]) == [1.0, 1.0]
@@ -393,7 +393,7 @@ def test_stage_plot_tells_two_seeds_of_one_agent_apart_by_line_style_and_hatch(t
         (tmp_path / f"r{seed}.json").write_text(json.dumps(r))
     figures = []
     monkeypatch.setattr(matplotlib.figure.Figure, "savefig", lambda self, *a, **k: figures.append(self))
-    from robohorizon_nodes.train.stage_plot import plot_stage_profiles
+    from robohorizon_nodes.results.stage_plot import plot_stage_profiles
 
     plot_stage_profiles(load_results(tmp_path), tmp_path / "stages.png")
     ax_bar, ax_train, ax_return = figures[0].axes[:3]
@@ -408,7 +408,7 @@ def test_encoder_steps_come_from_the_run_when_it_pretrained_the_encoder_else_fro
     import dataclasses
 
     from robohorizon_nodes.train.config import TrainConfig
-    from robohorizon_nodes.train.run_eval import mae_steps
+    from robohorizon_nodes.results.run_eval import mae_steps
 
     run = tmp_path / "run"
     (run / "kmv_mae").mkdir(parents=True)

@@ -93,7 +93,7 @@ def test_the_results_table_names_a_runs_reward_from_its_program_file(tmp_path):
     from robohorizon_nodes.recognize.compiler import compile_reward_program
     from robohorizon_nodes.recognize.hand_rewards import manual_reward_source, sparse_reward_source
     from robohorizon_nodes.sim.tasks import make_task
-    from robohorizon_nodes.train.run_dirs import reward_source
+    from robohorizon_nodes.results.run_dirs import reward_source
 
     spec = make_task("phone_on_base").spec
     cases = {"manual": manual_reward_source("phone_on_base"), "sparse": sparse_reward_source(spec),

@@ -13,7 +13,7 @@ import threading
 import time
 from pathlib import Path
 
-from robohorizon_nodes.train.sweep import Sweep, plan_grid
+from robohorizon_nodes.results.sweep import Sweep, plan_grid
 
 # Writes run.json, then: exit with the code in CODE_FILE (default 0), or wait for SIGINT and exit 130 ("sleep").
 FAKE_TRAIN = r'''
@@ -301,7 +301,7 @@ import sys
 sys.path.insert(0, sys.argv[1])
 from pathlib import Path
 from test_sweep import FakeTrainerSweep
-from robohorizon_nodes.train.sweep import install_stop_handlers, plan_grid
+from robohorizon_nodes.results.sweep import install_stop_handlers, plan_grid
 root = Path(sys.argv[2])
 sweep = FakeTrainerSweep(plan_grid(["robohorizon"], ["phone_on_base"], 3, root / "runs"), parallel=2,
                          results_dir=root / "res", code_file=root / "code", printer=print)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from robohorizon_nodes.train.curves import episode_curve, plot_curves
+from robohorizon_nodes.results.curves import episode_curve, plot_curves
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

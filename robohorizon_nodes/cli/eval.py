@@ -76,8 +76,8 @@ def run(args: argparse.Namespace) -> int:
     import torch  # noqa: PLC0415
 
     from robohorizon_nodes.data.atomic import atomic_write_text  # noqa: PLC0415
-    from robohorizon_nodes.train.run_dirs import read_run  # noqa: PLC0415
-    from robohorizon_nodes.train.run_eval import aggregate, evaluate_run, save_result  # noqa: PLC0415
+    from robohorizon_nodes.results.run_dirs import read_run  # noqa: PLC0415
+    from robohorizon_nodes.results.run_eval import aggregate, evaluate_run, save_result  # noqa: PLC0415
 
     if args.threads > 0:
         torch.set_num_threads(args.threads)
@@ -118,11 +118,11 @@ def run(args: argparse.Namespace) -> int:
         atomic_write_text(Path(args.out), json.dumps(out, indent=1))
         print(f"wrote {args.out}")
     if args.results:
-        from robohorizon_nodes.train.results_table import write_table  # noqa: PLC0415
+        from robohorizon_nodes.results.results_table import write_table  # noqa: PLC0415
 
         print(f"wrote {write_table(args.results)}")
     if args.plot:
-        from robohorizon_nodes.train.results_plot import plot_success_curves  # noqa: PLC0415
+        from robohorizon_nodes.results.results_plot import plot_success_curves  # noqa: PLC0415
 
         print(f"wrote {plot_success_curves(records, args.plot)}")
     if any(r["videos"] for r in records):

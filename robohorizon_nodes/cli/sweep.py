@@ -64,7 +64,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from robohorizon_nodes.sim.tasks import TASKS  # noqa: PLC0415
-    from robohorizon_nodes.train.sweep import Sweep, install_stop_handlers, plan_grid  # noqa: PLC0415
+    from robohorizon_nodes.results.sweep import Sweep, install_stop_handlers, plan_grid  # noqa: PLC0415
     from robohorizon_nodes.train.variants import load_variant  # noqa: PLC0415
 
     agents = [a for a in args.agents.split(",") if a]
@@ -89,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     sweep.train_all()
     failed = sweep.pending()
     if sweep.stopping == "now" or (sweep.stopping and failed):   # a drain that left nothing undone ends as usual
-        from robohorizon_nodes.train.results_table import write_table  # noqa: PLC0415
+        from robohorizon_nodes.results.results_table import write_table  # noqa: PLC0415
 
         if not args.no_eval and Path(args.results).is_dir():
             print(f"[sweep] table (what is evaluated so far): {write_table(Path(args.results))}", flush=True)
@@ -99,13 +99,13 @@ def run(args: argparse.Namespace) -> int:
               "command again to go on", file=sys.stderr)
         return 130
     if not args.no_eval:
-        from robohorizon_nodes.train.results_table import write_table  # noqa: PLC0415  (robohorizon eval's)
-        from robohorizon_nodes.train.run_eval import evaluate_run  # noqa: PLC0415
+        from robohorizon_nodes.results.results_table import write_table  # noqa: PLC0415  (robohorizon eval's)
+        from robohorizon_nodes.results.run_eval import evaluate_run  # noqa: PLC0415
 
         sweep.evaluate_all(evaluate_run, args.episodes, args.eval_seed_base)
         print(f"[sweep] table: {write_table(Path(args.results))}", flush=True)
-        from robohorizon_nodes.train.results_table import load_results  # noqa: PLC0415
-        from robohorizon_nodes.train.stage_plot import plot_stage_profiles  # noqa: PLC0415
+        from robohorizon_nodes.results.results_table import load_results  # noqa: PLC0415
+        from robohorizon_nodes.results.stage_plot import plot_stage_profiles  # noqa: PLC0415
 
         mine = [r for r in load_results(Path(args.results)) if r["task"] in tasks and r["agent"] in agents]
         if mine:

@@ -28,11 +28,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also plot success vs env steps (default DIR/success_vs_env_steps.png)")
     parser.add_argument("--stages", nargs="?", const="", default=None, metavar="PNG",
                         help="also plot, per task, the stages eval episodes completed and the training episodes' "
-                             "furthest stage vs env steps (default DIR/stages.png; train/stage_plot.py)")
+                             "furthest stage vs env steps (default DIR/stages.png; results/stage_plot.py)")
 
 
 def run(args: argparse.Namespace) -> int:
-    from robohorizon_nodes.train.results_table import load_results, write_table  # noqa: PLC0415
+    from robohorizon_nodes.results.results_table import load_results, write_table  # noqa: PLC0415
 
     folder = Path(args.results)
     if not folder.is_dir():
@@ -46,11 +46,11 @@ def run(args: argparse.Namespace) -> int:
         return 2
     print(f"wrote {path} ({len(records)} run(s))")
     if args.plot is not None:
-        from robohorizon_nodes.train.results_plot import plot_success_curves  # noqa: PLC0415
+        from robohorizon_nodes.results.results_plot import plot_success_curves  # noqa: PLC0415
 
         print(f"wrote {plot_success_curves(records, args.plot or folder / 'success_vs_env_steps.png')}")
     if args.stages is not None and records:
-        from robohorizon_nodes.train.stage_plot import plot_stage_profiles  # noqa: PLC0415
+        from robohorizon_nodes.results.stage_plot import plot_stage_profiles  # noqa: PLC0415
 
         print(f"wrote {plot_stage_profiles(records, args.stages or folder / 'stages.png')}")
     return 0

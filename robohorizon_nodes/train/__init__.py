@@ -1,2 +1,18 @@
-"""The one-process trainer (issue 10, item 5): env -> encoder -> Policy -> replay -> Learner, evaluation, the
-BC-alone baseline's loop. ROS-free; the next issue's graph is measured against this loop."""
+"""The one-process trainer: env -> encoder -> Policy -> replay -> Learner, its periodic evaluation, and the BC-alone
+baseline's loop; ROS-free. The actor/learner graph (graph/, nodes/) is measured against this loop.
+
+Map of the package:
+    config.py              the ``train`` config section: the loop's schedule, evaluation and checkpointing
+    variants.py            agent variants (the results table's rows) as config, one YAML per agent
+    rewards.py             the run's gated reward program and dense rewards of Episodes from it
+    collect.py             Collector: env -> front image -> encoder -> Policy -> action, recorded as an Episode
+    evaluate.py            success rate of the front-view policy over held-out seeds, eval mode
+    reference_policies.py  the scripted expert and uniform random actions: what bounds an evaluation
+    metrics.py             RUN_DIR/metrics.jsonl, TensorBoard scalars, the curve PNG
+    session.py             the wiring of one run: the agent (world model or BC alone), the replay, the demos
+    loop.py                TrainLoop: demo-only pretraining, then env steps and learner updates alternating
+
+Imports run one way: collect <- evaluate <- loop (which also takes config and metrics). Reading a finished run
+back (evaluation of saved runs, the results table, plots, sweeps) is results/, which imports this package and
+never the other way round.
+"""

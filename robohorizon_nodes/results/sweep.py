@@ -18,7 +18,7 @@ or ``budget`` (``budget_minutes`` of wall time ran out: the trainer is sent SIGI
 the checkpoint is what gets evaluated -- the budget is the table's stated budget; a budget that runs out before
 the first learner checkpoint marks nothing). A run that crashed or was
 interrupted otherwise has no ``sweep.json`` and is resumed (``--resume``) by the next sweep. With ``eval_episodes``
-set, a finished run is evaluated in its slot right away (a `python -m robohorizon_nodes.train.sweep` subprocess, log seed<k>.eval.log:
+set, a finished run is evaluated in its slot right away (a `python -m robohorizon_nodes.results.sweep` subprocess, log seed<k>.eval.log:
 `evaluate_run` on the held-out seeds), so both cores stay busy and each result lands as soon as its run ends, in
 RESULTS/<task>__<agent>__seed<k>.json (atomically); a stopped sweep loses nothing.
 """
@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -35,7 +36,10 @@ import time
 from pathlib import Path
 from typing import Callable
 
+import torch
+
 from robohorizon_nodes.data.atomic import atomic_write_text
+from robohorizon_nodes.results.run_eval import evaluate_run
 from robohorizon_nodes.train.loop import LEARNER_FILE
 
 MARKER = "sweep.json"
@@ -155,7 +159,7 @@ class Sweep:
 
     def eval_argv(self, point: GridPoint) -> list[str]:
         """The in-slot evaluation of a finished run (this module's ``__main__``)."""
-        return [sys.executable, "-m", "robohorizon_nodes.train.sweep", str(point.run_dir), point.agent,
+        return [sys.executable, "-m", "robohorizon_nodes.results.sweep", str(point.run_dir), point.agent,
                 str(self.eval_episodes), str(self.eval_seed_base), str(self.result_path(point))]
 
     def result_path(self, point: GridPoint) -> Path:
@@ -164,8 +168,6 @@ class Sweep:
     def make_demos(self) -> list[str]:
         """Write each task's shared demos (``parallel`` at a time); returns the tasks whose demos failed. A
         directory without meta/info.json is a demo run that did not finish: it is deleted and made again."""
-        import shutil  # noqa: PLC0415
-
         tasks = list(dict.fromkeys(p.task for p in self.grid)) if self.demos else []
         todo = [t for t in tasks if not (self.task_demos(t) / "meta" / "info.json").is_file()]
         running, failed = {}, []
@@ -270,8 +272,6 @@ class Sweep:
                          f"(--extend trains it on with these)")
 
     def _copy_demos(self, point: GridPoint) -> None:
-        import shutil  # noqa: PLC0415
-
         target = point.run_dir / "demos"
         if (target / "meta" / "info.json").is_file():
             return
@@ -342,12 +342,8 @@ def install_stop_handlers(sweep: Sweep) -> None:
 
 
 def _evaluate_main(argv: list[str]) -> int:
-    """``python -m robohorizon_nodes.train.sweep RUN_DIR AGENT EPISODES SEED_BASE OUT``: one run's evaluation
+    """``python -m robohorizon_nodes.results.sweep RUN_DIR AGENT EPISODES SEED_BASE OUT``: one run's evaluation
     (the sweep's in-slot job), written to OUT atomically."""
-    import torch  # noqa: PLC0415
-
-    from robohorizon_nodes.train.run_eval import evaluate_run  # noqa: PLC0415
-
     run_dir, agent, episodes, seed_base, out = argv
     torch.set_num_threads(1)
     result = evaluate_run(run_dir, episodes=int(episodes), seed_base=int(seed_base), agent=agent,

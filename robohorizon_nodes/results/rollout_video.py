@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 BAND_PX = 58           # text band above the tiled views
@@ -21,8 +22,6 @@ BAND_PX = 58           # text band above the tiled views
 
 def tile_views(images: np.ndarray, names: tuple[str, ...], scale: int) -> np.ndarray:
     """(V, H, W, 3) uint8 -> (2H*scale, 2W*scale, 3), views in reading order, each labelled with its name."""
-    import cv2  # noqa: PLC0415
-
     v, h, w, _ = images.shape
     tiles = []
     for i in range(4):
@@ -36,8 +35,6 @@ def tile_views(images: np.ndarray, names: tuple[str, ...], scale: int) -> np.nda
 
 def rollout_frame(episode, t: int, num_stages: int, scale: int = 3) -> np.ndarray:
     """Step ``t`` of ``episode`` as one RGB frame: views tiled, and step/reward/return/stage/success above them."""
-    import cv2  # noqa: PLC0415
-
     views = tile_views(episode.images[t], tuple(episode.view_names), scale)
     band = np.full((BAND_PX, views.shape[1], 3), 24, np.uint8)
     succeeded = bool(episode.success[: t + 1].any())
@@ -54,8 +51,6 @@ def write_rollout_video(episode, path: str | os.PathLike, num_stages: int, scale
                         fps: float | None = None) -> Path:
     """The whole episode as an MP4 at ``path`` (and its last frame as ``path`` with .png); ``fps`` defaults to the
     episode's control rate (``meta["control_hz"]``), i.e. real time."""
-    import cv2  # noqa: PLC0415
-
     fps = float(fps or episode.meta.get("control_hz") or 10.0)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -13,11 +13,12 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from robohorizon_nodes.data.atomic import atomic_write
+from robohorizon_nodes.train.metrics import read_metrics
+
 
 def periodic_evals(run_dir: str | os.PathLike) -> list[dict]:
     """The run's own evaluation records (env_steps, success_rate, episodes, tag), oldest first; [] if none."""
-    from robohorizon_nodes.train.metrics import read_metrics  # noqa: PLC0415
-
     return [r for r in read_metrics(Path(run_dir) / "metrics.jsonl") if r.get("kind") == "eval"]
 
 
@@ -51,7 +52,6 @@ def plot_success_curves(records: list[dict], out: str | os.PathLike) -> Path:
         ax.legend(fontsize=7, loc="upper left")
     axes[-1, 0].set_xlabel("env steps (open: the run's own periodic evaluations; filled: robohorizon eval)")
     fig.tight_layout()
-    from robohorizon_nodes.data.atomic import atomic_write  # noqa: PLC0415
 
     out = Path(out)
     atomic_write(out, lambda f: fig.savefig(f, format="png", dpi=100))   # a reader never sees half a PNG

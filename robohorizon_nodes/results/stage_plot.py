@@ -20,6 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
+from robohorizon_nodes.data.atomic import atomic_write
+from robohorizon_nodes.train.metrics import read_metrics
+
 TRAIL = 10
 LINESTYLES = ("-", "--", ":", "-.")
 HATCHES = ("", "//", "..", "xx")
@@ -27,8 +30,6 @@ HATCHES = ("", "//", "..", "xx")
 
 def training_stages(run_dir: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(env steps at each training episode's end, its furthest completed stage, its return); empty if none."""
-    from robohorizon_nodes.train.metrics import read_metrics  # noqa: PLC0415
-
     rows = [r for r in read_metrics(Path(run_dir) / "metrics.jsonl")
             if r.get("kind") == "episode" and r.get("max_stage") is not None]
     return (np.array([r["env_steps"] for r in rows], float), np.array([r["max_stage"] for r in rows], float),
@@ -95,7 +96,6 @@ def plot_stage_profiles(records: list[dict], out: str | os.PathLike, tasks: list
             if ax.lines:
                 ax.legend(fontsize=6, loc="best", framealpha=0.5)
     fig.tight_layout()
-    from robohorizon_nodes.data.atomic import atomic_write  # noqa: PLC0415
 
     out = Path(out)
     atomic_write(out, lambda f: fig.savefig(f, format="png", dpi=90))   # a reader never sees half a PNG

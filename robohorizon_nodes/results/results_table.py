@@ -21,13 +21,17 @@ from __future__ import annotations
 
 import datetime
 import json
+import math
 import re
 import os
 from pathlib import Path
 
+from robohorizon_nodes.data.atomic import atomic_write_text
+from robohorizon_nodes.sim.tasks import TASKS, make_task
+
 SHORT_HORIZON_MAX_STAGES = 2
-FURNITUREBENCH_TASKS = ("lamp", "round_table", "cabinet")   # the paper's FurnitureBench block (issue 14's analogues)
-# Column order: the issue's agents first (the paper's RoboHorizon, its ablations, its baselines), then any other label.
+FURNITUREBENCH_TASKS = ("lamp", "round_table", "cabinet")   # the paper's FurnitureBench block (our sim analogues)
+# Column order: the paper's RoboHorizon, its ablations and its baselines first, then any other label.
 AGENT_ORDER = ("robohorizon", "robohorizon_wo_llm", "robohorizon_wo_key", "mv_mwm", "mwm", "tcn_wm", "mae_wm",
                "clip_wm", "dreamer", "bc")
 RESULT_FORMATS = ("robohorizon-eval-run/1",)
@@ -39,8 +43,6 @@ NEEDS_WEIGHTS_CELL = "needs weights"
 
 def task_class(task: str) -> str:
     """"short" or "long" by the task's number of stages (module docstring)."""
-    from robohorizon_nodes.sim.tasks import make_task  # noqa: PLC0415
-
     return "short" if make_task(task).spec.horizon <= SHORT_HORIZON_MAX_STAGES else "long"
 
 
@@ -71,17 +73,22 @@ def _agents(records: list[dict]) -> list[str]:
 
 def _tasks() -> tuple[list[str], list[str]]:
     """(short tasks, long tasks): the long ones RLBench-style first, then the FurnitureBench block (registry order)."""
-    from robohorizon_nodes.sim.tasks import TASKS  # noqa: PLC0415
-
     short = [t for t in TASKS if task_class(t) == "short"]
     long = [t for t in TASKS if t not in short]
     return short, [t for t in long if t not in FURNITUREBENCH_TASKS] + [t for t in long if t in FURNITUREBENCH_TASKS]
 
 
+def mean_std(values: list[float]) -> tuple[float, float | None]:
+    """Mean and sample standard deviation (ddof 1; None for one value: one training seed has no spread)."""
+    n = len(values)
+    mean = sum(values) / n
+    if n < 2:
+        return mean, None
+    return mean, math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
+
+
 def cell_stats(records: list[dict]) -> dict[tuple[str, str], dict]:
     """(task, agent) -> {"mean", "std", "n", "episodes"} in percent, from the records behind that cell."""
-    from robohorizon_nodes.train.run_eval import mean_std  # noqa: PLC0415
-
     groups: dict[tuple[str, str], list[dict]] = {}
     for r in records:
         groups.setdefault((r["task"], r["agent"]), []).append(r)
@@ -163,8 +170,6 @@ def build_table(records: list[dict], generated_at: str | None = None) -> str:
     tasks_run = {r["task"] for r in records}
     out += ["| task | stages | " + " | ".join(agents + weightless) + " |",
             "|---|---|" + "---|" * (len(agents) + len(weightless))]
-    from robohorizon_nodes.sim.tasks import TASKS, make_task  # noqa: PLC0415
-
     for group, tasks in (("Short", short), ("Long", long)):
         for task in tasks:
             horizon = make_task(task).spec.horizon if task in TASKS else "?"
@@ -200,8 +205,6 @@ def _stage_cell(e: dict) -> str:
 
 def write_table(folder: str | os.PathLike, out: str | os.PathLike | None = None) -> Path:
     """Rebuild ``folder``/TABLE.md (or ``out``) from ``folder``'s JSONs."""
-    from robohorizon_nodes.data.atomic import atomic_write_text  # noqa: PLC0415
-
     path = Path(out) if out else Path(folder) / "TABLE.md"
     atomic_write_text(path, build_table(load_results(folder)))
     return path

@@ -4,7 +4,7 @@
     rows = aggregate([result_a, result_b, result_c])    # per (task, agent): mean ± std over training seeds
     save_result(result, "benchmarks/results")           # the per-run JSON `robohorizon table` reads
 
-Either kind of run (train/run_dirs.py): the policy is rebuilt from the learner checkpoint (``Learner.load`` /
+Either kind of run (results/run_dirs.py): the policy is rebuilt from the learner checkpoint (``Learner.load`` /
 ``BCLearner.load`` -> ``export_policy`` -> ``Policy.load_weights``, the path weights take to the actors), the env
 and the episode limit are the run's own, the returns come from the run's reward program, and the episodes are run by
 the trainer's :class:`~robohorizon_nodes.train.collect.Collector` through :func:`~robohorizon_nodes.train.evaluate
@@ -17,10 +17,28 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import hashlib
+import json
 import math
 import time
 from pathlib import Path
 from typing import Callable
+
+from robohorizon_nodes.act.bc_agent import BCLearner, BCPolicy
+from robohorizon_nodes.act.learner import Learner
+from robohorizon_nodes.act.policy import Policy
+from robohorizon_nodes.config import load_section
+from robohorizon_nodes.data.atomic import atomic_write_text
+from robohorizon_nodes.graph.run_record import git_sha
+from robohorizon_nodes.recognize.contract import RewardProgram
+from robohorizon_nodes.results.results_table import mean_std, task_class
+from robohorizon_nodes.results.rollout_video import write_rollout_video
+from robohorizon_nodes.results.run_dirs import read_run
+from robohorizon_nodes.sense.front_encoder import FrontEncoder
+from robohorizon_nodes.sim.env import RoboHorizonEnv
+from robohorizon_nodes.train.collect import Collector
+from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds, evaluate
+from robohorizon_nodes.train.rewards import with_program_rewards
 
 RESULT_FORMAT = "robohorizon-eval-run/1"
 EVAL_SANDBOX_WALL_S = 300.0
@@ -29,10 +47,9 @@ EVAL_SANDBOX_WALL_S = 300.0
 def load_policy(checkpoint: Path, agent: str, feat_shape: tuple[int, int], max_delta_m: float):
     """The eval-mode policy of a learner checkpoint (``agent`` "dreamer" or "bc"); ValueError on a mismatch."""
     if agent == "bc":
-        from robohorizon_nodes.act.bc_agent import BCLearner as LearnerClass, BCPolicy as PolicyClass  # noqa: PLC0415
+        LearnerClass, PolicyClass = BCLearner, BCPolicy
     elif agent == "dreamer":
-        from robohorizon_nodes.act.learner import Learner as LearnerClass  # noqa: PLC0415
-        from robohorizon_nodes.act.policy import Policy as PolicyClass  # noqa: PLC0415
+        LearnerClass, PolicyClass = Learner, Policy
     else:
         raise ValueError(f"agent must be 'dreamer' or 'bc', got {agent!r}")
     learner = LearnerClass.load(checkpoint)
@@ -51,17 +68,6 @@ def evaluate_run(run_dir: str | Path, episodes: int = 50, seed_base: int = 10_00
 
     ``agent``: the label the results table files this run under (default: the trainer's agent kind); ``video``:
     MP4s of the first ``video`` episodes into ``video_dir``. RunDirError / ValueError for a bad run or seeds."""
-    from robohorizon_nodes.config import load_section  # noqa: PLC0415
-    from robohorizon_nodes.graph.run_record import git_sha  # noqa: PLC0415
-    from robohorizon_nodes.recognize.contract import RewardProgram  # noqa: PLC0415
-    from robohorizon_nodes.sense.front_encoder import FrontEncoder  # noqa: PLC0415
-    from robohorizon_nodes.sim.env import RoboHorizonEnv  # noqa: PLC0415
-    from robohorizon_nodes.train.collect import Collector  # noqa: PLC0415
-    from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds, evaluate  # noqa: PLC0415
-    from robohorizon_nodes.train.results_table import task_class  # noqa: PLC0415
-    from robohorizon_nodes.train.rewards import with_program_rewards  # noqa: PLC0415
-    from robohorizon_nodes.train.run_dirs import read_run  # noqa: PLC0415
-
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     say = printer or (lambda line: None)
@@ -80,8 +86,6 @@ def evaluate_run(run_dir: str | Path, episodes: int = 50, seed_base: int = 10_00
 
     def on_episode(i, episode):
         if i < video:
-            from robohorizon_nodes.train.rollout_video import write_rollout_video  # noqa: PLC0415
-
             out_dir = Path(video_dir or ".")
             path = out_dir / f"{Path(info.run_dir).name}_{run_tag(info.run_dir)}_seed{episode.seed}.mp4"
             write_rollout_video(episode, path, num_stages=env.task.spec.horizon)
@@ -124,8 +128,6 @@ def mae_steps(info) -> int | None:
     """The pretraining steps of a run's frozen encoder: the run's own ``mae_steps`` when it pretrained the encoder
     into its directory, else the encoder's eval.json (written when `robohorizon pretrain` ends); None when neither
     says (a random or pre-trained encoder, or a checkpoint from before eval.json)."""
-    import json  # noqa: PLC0415
-
     mae = Path(str(info.mae))
     try:
         if mae.resolve().is_relative_to(Path(info.run_dir).resolve()):
@@ -137,18 +139,12 @@ def mae_steps(info) -> int | None:
 
 def run_tag(run_dir: str | Path) -> str:
     """6 hex digits of the run directory's absolute path: file names of two runs both called "seed0" differ."""
-    import hashlib  # noqa: PLC0415
-
     return hashlib.sha256(str(Path(run_dir).absolute()).encode()).hexdigest()[:6]
 
 
 def save_result(record: dict, folder: str | Path) -> Path:
     """``record`` (one evaluate_run result) as FOLDER/<task>__<agent>__<run>_<hash of run_dir>.json, atomically;
     the file `robohorizon table` reads."""
-    import json  # noqa: PLC0415
-
-    from robohorizon_nodes.data.atomic import atomic_write_text  # noqa: PLC0415
-
     path = Path(folder) / f"{record['task']}__{record['agent']}__{record['run_name']}_{run_tag(record['run_dir'])}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, json.dumps(record, indent=1))
@@ -163,15 +159,6 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> list[float]:
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
     return [round(max(0.0, centre - half), 4), round(min(1.0, centre + half), 4)]
-
-
-def mean_std(values: list[float]) -> tuple[float, float | None]:
-    """Mean and sample standard deviation (ddof 1; None for one value: one training seed has no spread)."""
-    n = len(values)
-    mean = sum(values) / n
-    if n < 2:
-        return mean, None
-    return mean, math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
 
 
 def aggregate(results: list[dict]) -> list[dict]:

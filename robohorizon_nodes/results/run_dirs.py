@@ -27,13 +27,25 @@ directory, else against the run directory's ancestors (a run in REPO/runs/... tr
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import re
 import shlex
 from pathlib import Path
 from typing import Any
 
+import torch
+import yaml
+
 from robohorizon_nodes.config import ConfigError, from_dict, load_section
+from robohorizon_nodes.data.episode_store import EpisodeStore
+from robohorizon_nodes.data.replay_storage import committed_seeds
+from robohorizon_nodes.graph.progress import LOG_STAMP, GraphProgress
+from robohorizon_nodes.recognize.compiler import compile_reward_program
+from robohorizon_nodes.recognize.hand_rewards import manual_reward_source, sparse_reward_source
+from robohorizon_nodes.sim.config import SimConfig
+from robohorizon_nodes.sim.tasks import make_task
+from robohorizon_nodes.train.config import TrainConfig
 
 IN_PROCESS_CHECKPOINT = "checkpoint/learner.pt"     # train/loop.py LEARNER_FILE
 GRAPH_CHECKPOINT = "learner/learner.pt"             # graph_spec: learner run_dir RUN/learner, learner_node CHECKPOINT
@@ -84,8 +96,6 @@ def resolve_input(path: str | None, run_dir: Path) -> str | None:
 
 
 def _train_cfg(values: dict, where: str, notes: list[str]):
-    from robohorizon_nodes.train.config import TrainConfig  # noqa: PLC0415
-
     known = {f.name for f in dataclasses.fields(TrainConfig)}
     dropped = sorted(set(values) - known)
     if dropped:
@@ -153,11 +163,6 @@ def _read_in_process(run_dir: Path, run: dict) -> RunInfo:
 
 
 def _read_graph(run_dir: Path, run: dict | None) -> RunInfo:
-    import torch  # noqa: PLC0415
-    import yaml  # noqa: PLC0415
-
-    from robohorizon_nodes.sim.config import SimConfig  # noqa: PLC0415
-
     notes: list[str] = []
     try:
         config = yaml.safe_load((run_dir / "config.yaml").read_text())
@@ -183,8 +188,6 @@ def _read_graph(run_dir: Path, run: dict | None) -> RunInfo:
               "source": "learner/learner.pt (env steps: the replay's online_steps_inserted the learner last saw; "
                         "wall_s: first to last node log line)"}
     try:
-        from robohorizon_nodes.graph.progress import GraphProgress  # noqa: PLC0415
-
         snap = GraphProgress(run_dir).poll()
         budget |= {"actor_env_steps_logged": int(snap.env_steps), "episodes": int(snap.episodes)}
     except (OSError, ValueError, AttributeError) as exc:
@@ -211,9 +214,6 @@ def _read_graph(run_dir: Path, run: dict | None) -> RunInfo:
 def _hand_written_variant(source: str, task: str) -> str | None:
     """"manual" / "sparse" when ``source`` is exactly that hand-written program of ``task`` (recognize/hand_rewards),
     else None: a run's program file says which reward it trained with, whatever its run.json recorded."""
-    from robohorizon_nodes.recognize.hand_rewards import manual_reward_source, sparse_reward_source  # noqa: PLC0415
-    from robohorizon_nodes.sim.tasks import make_task  # noqa: PLC0415
-
     candidates = {"manual": lambda: manual_reward_source(task), "sparse": lambda: sparse_reward_source(
         make_task(task).spec)}
     for name, make in candidates.items():
@@ -226,8 +226,6 @@ def _hand_written_variant(source: str, task: str) -> str | None:
 
 
 def _store_seeds(demos: str, task: str) -> list[int]:
-    from robohorizon_nodes.data.episode_store import EpisodeStore  # noqa: PLC0415
-
     if not (Path(demos) / "meta" / "info.json").is_file():
         raise RunDirError(f"demo store {demos} (recorded by the run) is gone; the evaluation cannot check that its "
                           f"seeds are held out")
@@ -238,8 +236,6 @@ def _store_seeds(demos: str, task: str) -> list[int]:
 def _replay_seeds(root: Path) -> tuple[set[int], set[int]]:
     """(demo-pool seeds, online-pool seeds) of every episode the replay ever committed: the episodes its manifest
     lists and its durable ``committed_seeds`` record, which keeps the seeds of evicted episodes (replay_storage)."""
-    from robohorizon_nodes.data.replay_storage import committed_seeds  # noqa: PLC0415
-
     manifest_path = root / "manifest.json"
     if not manifest_path.is_file():
         return set(), set()
@@ -270,8 +266,6 @@ def _graph_actor_seeds(run_dir: Path) -> set[int]:
 
 def _log_span_s(log_dir: Path) -> float | None:
     """Seconds from the first to the last stamped node log line (a resumed run's idle gap included)."""
-    from robohorizon_nodes.graph.progress import LOG_STAMP  # noqa: PLC0415
-
     stamps = []
     for log in sorted(log_dir.glob("*.log")):
         first = last = None
@@ -288,11 +282,6 @@ def _log_span_s(log_dir: Path) -> float | None:
 def reward_source(program: Path, task: str, gate_report: dict | None, declared: dict | None = None) -> dict:
     """Which reward the run trained with: the program's sha256, the backend/model its gate report (or the run's
     own ``reward`` record) names, and whether its source is exactly the offline plan compiler's for the task."""
-    import hashlib  # noqa: PLC0415
-
-    from robohorizon_nodes.recognize.compiler import compile_reward_program  # noqa: PLC0415
-    from robohorizon_nodes.sim.tasks import make_task  # noqa: PLC0415
-
     if not program.is_file():
         raise RunDirError(f"{program.parent}: no reward program {program.name} (the run's rewards are unknown)")
     source = program.read_text()
