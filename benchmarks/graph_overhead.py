@@ -16,7 +16,8 @@ on (time-weighted over the lines inside the window; the ratio limit of one updat
 not counted as waiting: that is the schedule, not the replay).
 Prints a table, then one line of JSON: ratio (graph 1 actor / in-process env steps/s), two_actor_steps_per_s,
 learner_updates_per_s and learner_wait_fraction (of the 2-actor graph; the 1-actor figures beside them), load averages.
-Goals (issue 11): ratio >= 0.9, learner_wait_fraction <= 0.05.
+Goals: ratio >= 0.9 (the graph may cost at most a tenth of the one-process loop's env steps/s) and
+learner_wait_fraction <= 0.05 (the learner, not the way data reaches it, sets the pace).
 """
 
 from __future__ import annotations

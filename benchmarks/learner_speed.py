@@ -1,4 +1,4 @@
-"""Learner updates/s and peak RSS on cached features (issue 10): RSSM deter 256 / 512 / 1024 (hidden = deter, the
+"""Learner updates/s and peak RSS on cached features: RSSM deter 256 / 512 / 1024 (hidden = deter, the
 rest of the `cpu` preset), batch 16 x 50 of 16 tokens x 128 (the cpu KMV-MAE's encode_front), horizon cap 15,
 1 and 2 threads, fp32 and bf16. One update = world-model step + imagination + actor step + critic step.
 

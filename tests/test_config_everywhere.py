@@ -40,7 +40,7 @@ def _module_missing(name: str) -> bool:
 
 
 def available_sections() -> list[str]:
-    """Every section whose module exists (agent/replay land with their own branches)."""
+    """Every section whose module exists (the registry may name a section whose module is not installed)."""
     return [n for n in section_names() if not _module_missing(n)]
 
 

@@ -116,7 +116,7 @@ def test_demo_and_online_sequences_come_at_the_configured_ratio(tmp_path):
 
 
 def test_every_step_of_short_demos_is_sampled_about_equally_often(tmp_path):
-    """Issue 10's BC baseline never grasped: DreamerV2's prioritize_ends clamp (start = min(uniform, len - seq_len))
+    """The BC baseline once never grasped: DreamerV2's prioritize_ends clamp (start = min(uniform, len - seq_len))
     on ~85-step demos with 50-step sequences sampled step 0 at 1% of the mean rate and steps 0..12 (the reach
     towards the phone) at <= 25%. With sequences continuing into the next episode a uniform start covers every
     step; the default config must keep it that way."""

@@ -1,4 +1,4 @@
-"""Two replay guarantees (issue 11): staged chunks of an episode that can never complete are dropped -- durably,
+"""Two replay guarantees: staged chunks of an episode that can never complete are dropped -- durably,
 logged, counted -- while an episode a spool will still resend is kept (data/replay_chunks.py, "Stale staged
 chunks"); and a replay opened without an encoder writes nothing, not even ``staging/`` (data/replay_storage.py,
 "Read-only")."""

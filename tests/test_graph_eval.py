@@ -1,4 +1,4 @@
-"""Periodic evaluation in graph mode (issue 11): the eval pair (sim + reward + actor in ``mode:=eval`` under
+"""Periodic evaluation in graph mode: the eval pair (sim + reward + actor in ``mode:=eval`` under
 /robohorizon/eval) evaluates the newest policy every ``train.eval_every`` learner env steps on the held-out seeds
 ``train.eval_seed_base + i``, never inserts into the replay, and leaves one record per round in
 ``RUN/eval/metrics.jsonl`` that ``robohorizon train``'s progress prints (graph/eval_rounds.py, graph/progress.py)."""

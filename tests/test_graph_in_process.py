@@ -1,4 +1,4 @@
-"""The actor/learner graph in one process (issue 11, "Must show"): sim + reward + actor + replay + learner nodes on
+"""The actor/learner graph in one process: sim + reward + actor + replay + learner nodes on
 one executor, tiny agent preset, a few hundred env steps. The actor's policy version increases, the replay holds
 the actor's episodes, the learner's update count advances past its demo-only pretraining."""
 

@@ -109,7 +109,7 @@ def test_chunks_of_a_real_episode_are_sampled_as_the_encoder_and_the_episode_say
 
 
 def test_a_sample_is_served_while_a_chunk_is_being_encoded(tmp_path, episode):
-    """Issue 11: the learner waited for data 58-65% of its time while replay_node, on one thread, encoded actors'
+    """The learner once waited for data 58-65% of its time while replay_node, on one thread, encoded actors'
     chunks. On run_node's two-thread executor a sample must come back while a slow insert is still encoding."""
     from tests.ros_harness import RosHarness
 

@@ -1,4 +1,4 @@
-"""Retry timing for every service call in the graph (issue 11 item 6): exponential backoff with jitter, and a
+"""Retry timing for every service call in the graph: exponential backoff with jitter, and a
 "peer gone" flag so a node logs a dead peer once per outage, not once per retry.
 
     backoff = Backoff(initial_s=0.2, max_s=5.0)

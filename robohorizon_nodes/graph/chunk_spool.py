@@ -1,4 +1,5 @@
-"""The actor's on-disk spool of episode chunks not yet acknowledged by the replay (issue 11 item 3).
+"""The actor's on-disk spool of episode chunks not yet acknowledged by the replay: nothing
+acknowledged is lost when either side crashes, and what was not acknowledged is sent again after a restart.
 
     spool = ChunkSpool("runs/x/actor_0/spool", max_bytes=512 << 20, max_chunks=2000)
     dropped = spool.put("actor_0/17/0", payload)    # durable before it returns; oldest dropped when full

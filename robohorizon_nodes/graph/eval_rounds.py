@@ -1,5 +1,6 @@
 """Periodic evaluation in graph mode: when the eval actor (actor_node ``mode:=eval`` with ``eval_dir``) runs which
-seed on which weights, and the record each round leaves (issue 11; the one-process loop's train/loop.py evaluate).
+seed on which weights, and the record each round leaves (the same
+record as the one-process loop's periodic evaluation, train/loop.py, so both kinds of run plot alike).
 
     rounds = EvalRounds(run_dir / "eval", PolicyVersionLog(...), train_cfg, num_stages=task.spec.horizon)
     seed = rounds.next_seed(newest_version, swap)   # at a reset: None = nothing due, wait

@@ -1,4 +1,5 @@
-"""Which learner state each published policy version is: ``RUN/learner/policy_versions.jsonl`` (issue 11 eval).
+"""Which learner state each published policy version is: ``RUN/learner/policy_versions.jsonl``, so an
+evaluation round on version v is placed at the updates and env steps that v was trained for.
 
     log = PolicyVersionLog(run_dir / "learner" / VERSIONS_FILE)
     log.append(version=12, updates=120, env_steps=1_840)   # learner_node, before it publishes version 12

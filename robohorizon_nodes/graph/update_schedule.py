@@ -1,4 +1,4 @@
-"""When the learner node may update (issue 11 item 2), the one-process trainer's schedule (train/loop.py,
+"""When the learner node may update: the one-process trainer's schedule (train/loop.py,
 MV-MWM via ../shared/design/MVMWM_DEFAULTS.md): ``pretrain_updates`` updates on demo batches only, then one update
 per ``train_ratio`` env steps collected by the actors.
 

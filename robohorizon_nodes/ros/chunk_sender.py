@@ -1,4 +1,4 @@
-"""An actor's way of getting finished episodes into replay_node without losing any (issue 11 item 3).
+"""An actor's way of getting finished episodes into replay_node without losing any.
 
     sender = ChunkSender(node, ChunkSpool(dir, max_bytes, max_chunks), actor_id="pair0", chunk_steps=100,
                          deadline_s=10.0)

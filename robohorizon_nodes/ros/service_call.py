@@ -1,4 +1,4 @@
-"""A service client that never waits forever (issue 11 item 6; an rclpy client waits forever on a dead server,
+"""A service client that never waits forever (an rclpy client waits forever on a dead server,
 ros2/rclpy#367): every call has a deadline, a failed or late call is retried after an exponential backoff
 (``graph/backoff.py``), and a peer that is gone is logged once per outage, not once per retry.
 

@@ -20,7 +20,7 @@ class TrainConfig:
     pretrain_updates: int = 1_000        # agent updates on demos only before RL (MV-MWM: 1,000; no random prefill)
     eval_every: int = 10_000             # env steps between periodic evaluations (MV-MWM: every 1e4 env steps)
     eval_episodes: int = 24              # episodes per periodic evaluation (MV-MWM: 24, actor's mode)
-    final_eval_episodes: int = 50        # the final evaluation (issue 10: >= 50; 20 cannot resolve < ~20 points)
+    final_eval_episodes: int = 50        # the final evaluation (>= 50: 20 episodes cannot resolve < ~20 points)
     eval_seed_base: int = 10_000         # our choice: eval seeds eval_seed_base + i, disjoint from demo seeds 0..N-1
     train_seed_base: int = 1_000_000     # our choice: online episode i starts from seed train_seed_base + i
     max_episode_steps: int = 0           # 0 = the task's own step limit (MV-MWM: the task's episode length)

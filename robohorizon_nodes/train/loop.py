@@ -7,7 +7,7 @@
 Phases (MV-MWM, ../shared/design/MVMWM_DEFAULTS.md): ``pretrain_updates`` agent updates on demo batches only
 (no random prefill), then one update per ``train_ratio`` env steps with online episodes going into the replay's
 online pool. The BC-alone baseline (agent "bc") has only the demo phase: ``bc_updates`` updates, evaluated every
-``bc_eval_every_updates``. :meth:`env_step` and :meth:`update` are separate calls, so the next issue's graph (actors
+``bc_eval_every_updates``. :meth:`env_step` and :meth:`update` are separate calls, so the actor/learner graph (actors
 and a learner in separate nodes) can be measured against the same two costs.
 
 Checkpoint: RUN_DIR/checkpoint/learner.pt (``Learner.save``) then RUN_DIR/loop_state.json (the counters), both
