@@ -16,8 +16,8 @@ Map of the package:
     articulated.py  URDF-text furniture (drawers, cabinets, shoe box) for the long-horizon tasks
     threads.py      push-to-screw sockets for the furniture-assembly tasks (lamp, round_table, cabinet)
     frames.py       frames, joints and contacts of PyBullet bodies (to_world, joint_index, fingers_touch_link)
+    env.py          gymnasium env, ``rollout_expert`` (scripted demo -> Episode)
 
 Imports run one way: task_spec <- task <- tasks/ <- scene <- env (a task sees the scene only through the
 ``TaskScene`` protocol in task.py, so task.py never imports scene.py).
-    env.py          gymnasium env, ``rollout_expert`` (scripted demo -> Episode)
 """

@@ -1,7 +1,12 @@
 """The task registry: name -> Task subclass. Add a task by importing its class here and adding it to TASKS.
 
-Short tasks (paper horizon 2): phone_on_base, take_umbrella_out_of_stand, put_rubbish_in_bin, stack_wine.
-The long-horizon tasks are registered below by their owner; then the three furniture-assembly tasks.
+Map of the package: one module per task, named as the task (its docstring opens with the RLBench or FurnitureBench
+task it stands for and the paper's horizon), in registry order:
+    short, horizon 2    phone_on_base, take_umbrella_out_of_stand, put_rubbish_in_bin, stack_wine
+    long, RLBench       take_shoes_out_of_box (5), put_shoes_in_box (5), empty_container (6),
+                        put_books_on_bookshelf (4), put_item_in_drawer (4), slide_cabinet_open_and_place_cups (5)
+    FurnitureBench      lamp (7), round_table (8), cabinet (11): PyBullet analogues of the assembly tasks
+    shoe_box.py         the box and shoes that take_shoes_out_of_box and put_shoes_in_box share
 """
 
 from __future__ import annotations
