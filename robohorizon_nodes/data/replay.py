@@ -60,7 +60,8 @@ _ACTION_DIM = 4
 
 
 def _to_policy(action_sim: np.ndarray, max_delta_m: float) -> np.ndarray:
-    """Sim units -> policy units [-1, 1]^4 (CONTRACT.md). Local until act/action_space.py lands: lead swaps it."""
+    """Sim units -> policy units [-1, 1]^4 (CONTRACT.md); xyz clipped to [-1, 1], the range
+    act/action_space.py's to_sim accepts."""
     a = np.asarray(action_sim, np.float32)
     xyz = np.clip(a[..., :3] / max_delta_m, -1.0, 1.0)
     return np.concatenate([xyz, a[..., 3:4] * 2.0 - 1.0], axis=-1).astype(np.float32)

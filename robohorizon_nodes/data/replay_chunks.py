@@ -1,4 +1,4 @@
-"""Chunked, idempotent inserts into the replay, keyed (actor_id, episode_id, chunk_index) (issue 11, CONTRACT.md).
+"""Chunked, idempotent inserts into the replay, keyed (actor_id, episode_id, chunk_index) (CONTRACT.md).
 
 An actor sends an episode as consecutive chunks (Episode slices, ``last_chunk`` on the final one). Per chunk:
 

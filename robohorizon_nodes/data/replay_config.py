@@ -20,7 +20,7 @@ class ReplayConfig:
     demos_in_online_pool: bool = True  # MV-MWM inserts the demos into the online replay too
     # Our choice, against MV-MWM's prioritize_ends (start = min(uniform, len - seq_len), DreamerV2): on ~85-step
     # demos with 50-step sequences that clamp put 60% of starts at len - 50 and sampled step 0 at 1% of the mean
-    # rate, steps 0..12 (the reach to the object) at <= 25%; issue 10's BC then erred most there (xyz MSE 0.31 at
+    # rate, steps 0..12 (the reach to the object) at <= 25%; the BC baseline then erred most there (xyz MSE 0.31 at
     # step 0 vs ~0.01 mid-episode). Alone it did not lift BC off 0% (2,500 updates, 20 seeds); it is a bias, not
     # the whole cause. Sequences here continue into the next episode, so a uniform start covers every step.
     prioritize_ends: bool = False

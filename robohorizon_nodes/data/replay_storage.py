@@ -22,7 +22,7 @@ or an evicted entry whose files were not yet removed) is deleted on the next ope
 Manifest cost: it is rewritten whole on every insert (~650 bytes per entry: 2e6 steps of 200-step episodes =
 10,000 entries = ~6.5 MB a write), fine at one insert per episode.
 
-Chunked inserts (the replay_node, issue 11): a chunk of an unfinished episode, keyed (actor_id, episode_id,
+Chunked inserts (the replay_node): a chunk of an unfinished episode, keyed (actor_id, episode_id,
 chunk_index), is written to ``ROOT/staging/<sha256 of the key>.npz`` (temp + fsync + rename + folder fsync) and only
 then acknowledged; the file holds the chunk's Episode arrays plus a ``header`` (JSON as uint8: key, episode key,
 chunk_sha256, last_chunk, demo, task, seed, names, description, meta). A staging file exists complete or not at

@@ -1,4 +1,4 @@
-"""replay_node: the disk-backed replay as services (issue 11); the logic is in data/replay*.py and data/rate_limiter.py.
+"""replay_node: the disk-backed replay as services; the logic is in data/replay*.py and data/rate_limiter.py.
 
 ``~/insert`` (InsertChunk, /robohorizon/replay_node/insert): one EpisodeChunk, keyed (actor_id, episode_id,
 chunk_index). The reply comes after the chunk is durable (fsync); ``ok`` true = stored or already stored,
@@ -31,7 +31,7 @@ is refused saying so, before the limiter. Any other exception in a callback is a
 goes on serving. Reasons are cut to ``REASON_CHARS``.
 
 Threads: ``~/insert`` runs in one callback group and ``~/sample`` / ``~/stats`` / the stats timer in another, on a
-two-thread executor, so the learner's batch is served while a chunk is being encoded (issue 11: with one thread
+two-thread executor, so the learner's batch is served while a chunk is being encoded (with one thread
 the learner waited for data 58-65% of its time behind the encoder). The Replay guards its own index (data/replay.py);
 the limiter has a lock here. In-process tests may still spin the node on a SingleThreadedExecutor (then the groups
 simply take turns).
