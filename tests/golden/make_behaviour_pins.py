@@ -14,8 +14,8 @@ tolerances below are chosen from its figures.
 What is pinned:
   expert          every registered task, seeds 0 and 1, headless scripted-expert rollout: step count, success,
                   final stage, the first step of every stage, the task-state names, and at the steps of
-                  ``CHECKPOINTS`` (before contact makes physics diverge) the action, task state, joint positions
-                  and gripper state
+                  ``CHECKPOINTS`` up to the task's ``PIN_HORIZON`` (where physics does not diverge) the action,
+                  task state, joint positions and gripper state
   expert_episode  one full ``rollout_expert`` Episode (phone_on_base, seed 0, 16 px images): every array's
                   dtype and shape, and its values at ``EPISODE_CHECKPOINTS`` (images as per-view, per-channel means)
   gate_attacks    the attack programs of tests/test_recognize_gate_attacks.py (and its GOOD program) through
@@ -49,11 +49,16 @@ KMV_MAE_STEPS = 3
 # Steps whose values are pinned (those a trace has). The scripted experts of the contact-rich tasks diverge
 # chaotically once they touch things: with libm's non-FMA paths (tests/golden/pin_spread.py) the largest move over
 # all 26 expert traces was 1e-9 up to step 10, 1.1e-4 at 20, 2.0e-3 at 40, 7.9e-3 at 80 and 2.6e-2 at 160, while
-# step counts, stage steps and success did not change at all. So values are pinned where they do not diverge, and
-# the rest of a trace by its step counts and stages. phone_on_base (the recorded episode) stays within 1e-8 to
-# its end.
-CHECKPOINTS = (0, 5, 10)
-EPISODE_CHECKPOINTS = (0, 5, 10, 20, 40, 80)
+# step counts, stage steps and success did not change at all. So each task's values are pinned up to the last
+# checkpoint where no variant moved them by more than 1e-6 (``PIN_HORIZON``), and the rest of a trace by its step
+# counts and stages (empty_container moved 5.8e-8 at 160, too close to the tolerance: it stops at 80). Without
+# the late checkpoints a 5 mm higher hover in phone_on_base's expert went unnoticed by
+# the expert pin; with them it fails.
+CHECKPOINTS = (0, 5, 10, 20, 40, 80, 160)
+PIN_HORIZON = {"empty_container": 80, "phone_on_base": 160, "put_rubbish_in_bin": 160,
+               "take_umbrella_out_of_stand": 160, "stack_wine": 10}
+DEFAULT_PIN_HORIZON = 20
+EPISODE_CHECKPOINTS = CHECKPOINTS   # phone_on_base: within 1e-8 to its end
 ROUND = 9                                       # decimals stored: far below every tolerance
 
 
@@ -74,8 +79,8 @@ class Tolerance:
 
 # Chosen from tests/golden/pin_spread.py on an AMD EPYC (AVX2) machine of this kind (libm without FMA, numpy
 # without AVX2, OpenBLAS's Sandy Bridge kernels, ATen's scalar kernels), with ~100x headroom over the largest move
-# of each section where one was measured: expert values up to step 10 1e-9; the episode's arrays 7e-9; rewards up
-# to step 10 0, returns 2.8e-5 relative (stack_wine, where contact shifts the shaping); KMV-MAE losses and grad
+# of each section where one was measured: expert values within their horizon 1e-9; the episode's arrays 7e-9;
+# rewards within the horizon 0, returns 2.8e-5 relative (stack_wine, where contact shifts the shaping); KMV-MAE losses and grad
 # norms 8e-7 relative (the Intel machine the first pins came from differed by 3.5e-7 in a grad norm). Step counts
 # and stage steps moved by 0; a margin of 2 steps still tells a changed expert apart. Images (per-view channel
 # means of 0-255 levels over 256 pixels) did not move; 0.5 lets a couple of pixels of a 16 px view differ.
@@ -151,13 +156,19 @@ def expert_traces() -> dict[str, dict]:
     return traces
 
 
+def pinned_checkpoints(task: str) -> tuple[int, ...]:
+    horizon = PIN_HORIZON.get(task, DEFAULT_PIN_HORIZON)
+    return tuple(t for t in CHECKPOINTS if t <= horizon)
+
+
 def expert_pins(traces: dict[str, dict]) -> dict[str, dict]:
     pins = {}
     for key, tr in traces.items():
+        steps = pinned_checkpoints(key.split("/")[0])
         pins[key] = {"steps": int(len(tr["action"])), "success": bool(tr["success"][-1]),
                      "final_stage": int(tr["stage"][-1]), "stage_steps": stage_steps(tr["stage"]),
                      "state_names": list(tr["state_names"]),
-                     **{k: values_at(tr[k]) for k in ("action", "task_state", "joint_pos", "gripper_open")}}
+                     **{k: values_at(tr[k], steps) for k in ("action", "task_state", "joint_pos", "gripper_open")}}
     return pins
 
 
@@ -181,11 +192,11 @@ def expert_episode_pins() -> dict[str, dict]:
 
 
 # ---- reward-program gate --------------------------------------------------------------------------------------
-def _verdict_pin(verdict) -> dict:
+def _verdict_pin(verdict, task: str) -> dict:
     pin = {"accepted": bool(verdict.accepted), "check": verdict.check, "reason_start": reason_start(verdict.reason)}
     if verdict.accepted:
         pin["demos"] = [{"steps": int(len(r)), "return": _num(np.sum(np.asarray(r, np.float64))),
-                         "reward": values_at(r), "stage_steps": stage_steps(s)}
+                         "reward": values_at(r, pinned_checkpoints(task)), "stage_steps": stage_steps(s)}
                         for r, s in zip(verdict.rewards, verdict.stages)]
     return pin
 
@@ -203,7 +214,7 @@ def gate_attack_pins() -> dict[str, dict]:
     pins = {}
     for name, source in programs:
         source = source.replace("CANARY_DIR", CANARY + "_dir").replace("CANARY", CANARY)
-        pins[name] = _verdict_pin(gate.check(source))
+        pins[name] = _verdict_pin(gate.check(source), attacks.TASK)
     return pins
 
 
@@ -222,7 +233,7 @@ def compiled_program_pins(traces: dict[str, dict]) -> dict[str, dict]:
                  for key, tr in traces.items() if key.split("/")[0] == name]
         source = compile_reward_program(spec, cfg)
         pin = {"source": source.splitlines()}
-        pin.update(_verdict_pin(RewardProgramGate.for_task(spec, demos, cfg).check(source)))
+        pin.update(_verdict_pin(RewardProgramGate.for_task(spec, demos, cfg).check(source), name))
         pins[name] = pin
     return pins
 
