@@ -161,3 +161,18 @@ def test_a_stored_config_without_the_new_inputs_rebuilds_its_own_network():
     old = BCConfig.from_dict({"hidden": [16], "learning_rate": 3e-4, "min_std": 0.1, "max_std": 1.0,
                               "grad_clip": 100.0, "explore_scale": 1.0})
     assert old.prev_action is False and old.standardize is False and old.hidden == (16,)
+
+
+def test_prev_action_dropout_zeroes_that_share_of_training_inputs_and_none_at_evaluation():
+    learner = BCLearner(BCConfig(hidden=(16,), prev_action_dropout=0.4), FEAT, seed=0)
+    seen = []
+    forward = learner.actor.forward
+    learner.actor.forward = lambda feat, prev=None: (seen.append(prev.detach().clone()), forward(feat, prev))[1]
+    batch = repeat_batch(0, b=64)
+    learner.update(batch)
+    zeroed = (seen[-1].abs().sum(-1) == 0)[:, 1:]     # step 0's previous action is the episode start's zeros
+    assert 0.3 < float(zeroed.float().mean()) < 0.5
+    learner.loss(batch)                                # evaluation: every previous action as it was
+    assert not bool((seen[-1].abs().sum(-1) == 0)[:, 1:].any())
+    with pytest.raises(ValueError, match="prev_action_dropout"):
+        BCConfig(prev_action_dropout=1.0).validate()

@@ -50,6 +50,9 @@ class BCConfig:
 
     hidden: tuple[int, ...] = (512, 512)   # FINDINGS.md's probe
     prev_action: bool = True               # the previous action as an input (probe: 36% with it, 2% without)
+    prev_action_dropout: float = 0.0       # share of training steps whose previous action is zeroed, so the
+                                           # features must carry the moment to release (docs/train.md: with the
+                                           # input the policy copies a closed gripper and never lets go)
     standardize: bool = True               # tokens standardised per dimension by running moments (the probe's)
     learning_rate: float = 1e-3            # the probe's AdamW peak learning rate
     weight_decay: float = 1e-2             # AdamW's default, as the probe
@@ -69,6 +72,8 @@ class BCConfig:
         if self.learning_rate <= 0 or self.weight_decay < 0:
             raise ValueError(f"learning_rate must be > 0 and weight_decay >= 0, got {self.learning_rate}, "
                              f"{self.weight_decay}")
+        if not 0.0 <= self.prev_action_dropout < 1.0:
+            raise ValueError(f"prev_action_dropout must be in [0, 1), got {self.prev_action_dropout}")
         if self.schedule_updates < 0 or not 0.0 < self.warmup_fraction < 1.0:
             raise ValueError(f"schedule_updates must be >= 0 and warmup_fraction in (0, 1), got "
                              f"{self.schedule_updates}, {self.warmup_fraction}")
@@ -204,10 +209,13 @@ class BCLearner:
                 torch.from_numpy(np.clip(action[:, 1:], -1.0, 1.0).astype(np.float32)),
                 torch.from_numpy(valid), torch.from_numpy(prev))
 
-    def loss(self, batch: dict, update_norm: bool = False) -> tuple[torch.Tensor, dict]:
+    def loss(self, batch: dict, training: bool = False) -> tuple[torch.Tensor, dict]:
         feat, target, valid, prev = self._check(batch)
-        if update_norm and self.actor.norm is not None:
+        if training and self.actor.norm is not None:
             self.actor.norm.update(feat.flatten(start_dim=-2)[valid])
+        if training and self.cfg.prev_action_dropout > 0:
+            keep = torch.rand(prev.shape[:-1]) >= self.cfg.prev_action_dropout
+            prev = prev * keep.unsqueeze(-1)
         mean, std = self.actor(feat, prev)
         logp = torch.distributions.Normal(mean, std).log_prob(target).sum(-1)  # (B, T-1)
         count = valid.sum().clamp(min=1)
@@ -218,7 +226,7 @@ class BCLearner:
 
     def update(self, batch: dict) -> dict[str, float]:
         self.actor.train()
-        loss, metrics = self.loss(batch, update_norm=True)
+        loss, metrics = self.loss(batch, training=True)
         if not torch.isfinite(loss):
             self.skipped_updates += 1
             return metrics | {"skipped_updates": float(self.skipped_updates)}
