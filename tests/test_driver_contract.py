@@ -84,6 +84,13 @@ def driver(request, ros):
 
 def test_driver_advertises_the_contract_names_and_types(driver):
     node, actor, _ = driver
+    ros = actor.ros
+    # The graph cache fills by discovery, after the endpoints match: on a loaded machine a name can be missing
+    # for a while after the first message could flow, so wait for the names and then check their types.
+    ros.spin_until(lambda: {"/robohorizon/observation", "/robohorizon/action"}
+                   <= set(dict(actor.node.get_topic_names_and_types()))
+                   and "/robohorizon/reset" in dict(actor.node.get_service_names_and_types()),
+                   timeout_s=60, what="the contract's names in the ROS graph")
     topics = dict(actor.node.get_topic_names_and_types())
     assert topics["/robohorizon/observation"] == ["robohorizon_msgs/msg/MultiViewObservation"]
     assert topics["/robohorizon/action"] == ["robohorizon_msgs/msg/Action"]
