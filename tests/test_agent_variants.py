@@ -211,3 +211,15 @@ def test_tcn_triplets_pair_the_same_moment_across_cameras_against_the_same_camer
     step_of, cam_of = (lambda x: x[:, 0, 0, 0].astype(int)), (lambda x: x[:, 0, 0, 1].astype(int))
     assert (step_of(positive) == step_of(anchor)).all() and (cam_of(positive) != cam_of(anchor)).all()
     assert (cam_of(negative) == cam_of(anchor)).all() and (abs(step_of(negative) - step_of(anchor)) >= 10).all()
+
+
+def test_agent_set_reaches_the_bc_baselines_config():
+    """`--agent-set bc.prev_action=false` (the BC ablations) goes through the variant into the built BC agent."""
+    from robohorizon_nodes.config import load_section
+    from robohorizon_nodes.train import session
+
+    variant = load_variant("robohorizon", ["bc.prev_action=false", "bc.prev_action_dropout=0.25"])
+    cfg = load_section("train", preset="tiny")
+    learner, policy = session.build_agent("bc", cfg, FEAT_SHAPE, 0.02, bc_overrides=variant.section_overrides("bc"))
+    assert learner.cfg.prev_action is False and learner.cfg.prev_action_dropout == 0.25
+    assert policy.cfg.prev_action is False and learner.cfg.schedule_updates == cfg.bc_updates

@@ -21,7 +21,7 @@ from robohorizon_nodes.config import (CONFIG_DIR, ConfigError, expand_dotted, lo
                                       read_yaml)
 
 VARIANT_DIR = CONFIG_DIR / "agents"
-VARIANT_SECTIONS = ("recognize", "sense", "agent", "replay", "train")
+VARIANT_SECTIONS = ("recognize", "sense", "agent", "bc", "replay", "train")
 FULL_AGENT = "robohorizon"
 
 
