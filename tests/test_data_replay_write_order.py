@@ -144,13 +144,20 @@ def test_the_manifest_is_only_ever_replaced_by_rename_never_written_in_place(tmp
     a0's episode 0, superseded when its episode 1 commits)."""
     inserts = ChunkedInserts(open_replay(tmp_path))
     disk.mark("created")
-    inode = os.stat(tmp_path / MANIFEST).st_ino
+    # Held open so its inode stays allocated: a freed inode number is reused by the next new file, and the
+    # comparison below would then see "the same file" where a rename replaced it.
+    first = open(tmp_path / MANIFEST, "rb")
+    first_bytes = first.read()
+    inode = os.fstat(first.fileno()).st_ino
     insert(inserts, chunks_of(make_episode(12, tag=5))[0][1], 0, False, episode=0)
     for index, chunk, last in chunks_of(make_episode(12, tag=4)):
         insert(inserts, chunk, index, last, episode=1)
     disk.mark("committed and dropped")
     assert len(inserts.replay) == 1 and inserts.dropped_chunks == 1 and inserts.staged_chunks == 0
-    assert os.stat(tmp_path / MANIFEST).st_ino != inode      # a new file took the name; the old one was never opened
+    assert os.stat(tmp_path / MANIFEST).st_ino != inode      # a new file took the name
+    first.seek(0)
+    assert first.read() == first_bytes                       # and the old one was never written in place
+    first.close()
     manifest = _real(tmp_path / MANIFEST)
     renames = [i for i, c in enumerate(disk.calls) if c[0] == "rename" and c[2] == manifest]
     assert len(renames) == 3, disk.calls                     # created, committed, dropped: each its own replace

@@ -149,8 +149,12 @@ def test_supervised_graph_status_restart_after_kill9_and_no_acked_chunk_lost(gra
     status = graph.script("start_graph.sh", "--status", "--run", str(graph.run_dir))
     assert status.returncode == 0, status.stdout + status.stderr
     programs = {"replay", "recorder", "sim_0", "reward_0", "sim_1", "reward_1"}
-    assert {line.split()[0] for line in status.stdout.splitlines()} == programs
-    assert all(" RUNNING " in line for line in status.stdout.splitlines())
+    lines = status.stdout.splitlines()
+    readiness = [line for line in lines if line.startswith("nodes: ")]   # ready vs merely RUNNING, one line
+    program_lines = [line for line in lines if not line.startswith("nodes: ")]
+    assert len(readiness) == 1 and "/6 ready" in readiness[0], status.stdout
+    assert {line.split()[0] for line in program_lines} == programs
+    assert all(" RUNNING " in line for line in program_lines)
     assert {p.name.removesuffix(".log") for p in (graph.run_dir / "logs").glob("*.log")} >= programs
     conf = (graph.run_dir / "supervisord.conf").read_text()
     assert "inet_http_server" not in conf and f'ROS_DOMAIN_ID="{graph.domain_id}"' in conf
