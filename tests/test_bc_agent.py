@@ -176,3 +176,13 @@ def test_prev_action_dropout_zeroes_that_share_of_training_inputs_and_none_at_ev
     assert not bool((seen[-1].abs().sum(-1) == 0)[:, 1:].any())
     with pytest.raises(ValueError, match="prev_action_dropout"):
         BCConfig(prev_action_dropout=1.0).validate()
+
+
+def test_without_the_previous_gripper_the_actor_cannot_see_it_in_training_or_acting():
+    learner = BCLearner(BCConfig(hidden=(16,), prev_action_gripper=False), FEAT, seed=0)
+    feat = torch.from_numpy(np.random.default_rng(4).normal(size=(1, *FEAT)).astype(np.float32))
+    closed, opened = torch.tensor([[0.3, -0.2, 0.1, -1.0]]), torch.tensor([[0.3, -0.2, 0.1, 1.0]])
+    with torch.no_grad():
+        assert torch.equal(learner.actor(feat, closed)[0], learner.actor(feat, opened)[0])
+        moved = torch.tensor([[-0.3, -0.2, 0.1, -1.0]])
+        assert not torch.equal(learner.actor(feat, closed)[0], learner.actor(feat, moved)[0])

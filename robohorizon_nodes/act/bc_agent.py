@@ -50,6 +50,8 @@ class BCConfig:
 
     hidden: tuple[int, ...] = (512, 512)   # FINDINGS.md's probe
     prev_action: bool = True               # the previous action as an input (probe: 36% with it, 2% without)
+    prev_action_gripper: bool = True       # the previous action's gripper among the inputs (False: xyz only, so
+                                           # the gripper decision must come from the features)
     prev_action_dropout: float = 0.0       # share of training steps whose previous action is zeroed, so the
                                            # features must carry the moment to release (docs/train.md: with the
                                            # input the policy copies a closed gripper and never lets go)
@@ -158,6 +160,8 @@ class BCActor(nn.Module):
         if self.cfg.prev_action:
             if prev_action is None:
                 raise ValueError("this BC actor takes the previous action as an input")
+            if not self.cfg.prev_action_gripper:
+                prev_action = torch.cat([prev_action[..., :3], torch.zeros_like(prev_action[..., 3:])], dim=-1)
             x = torch.cat([x, prev_action], dim=-1)
         out = self.net(x)
         mean_raw, std_raw = out.split(ACTION_DIM, dim=-1)
