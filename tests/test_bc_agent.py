@@ -105,7 +105,8 @@ def test_previous_action_input_lets_bc_learn_what_the_features_cannot_tell():
     feat[:, t]) predicts the target. Without the input (or with it misaligned) held-out MSE stays near chance."""
     errors = {}
     for prev in (True, False):
-        learner = BCLearner(BCConfig(hidden=(64,), prev_action=prev, schedule_updates=300), FEAT, seed=0)
+        learner = BCLearner(BCConfig(hidden=(64,), prev_action=prev, prev_action_gripper=True, schedule_updates=300),
+                            FEAT, seed=0)
         for i in range(300):
             learner.update(repeat_batch(i % 8))
         errors[prev] = learner.loss(repeat_batch(99))[1]["bc_mse"]
@@ -161,6 +162,7 @@ def test_a_stored_config_without_the_new_inputs_rebuilds_its_own_network():
     old = BCConfig.from_dict({"hidden": [16], "learning_rate": 3e-4, "min_std": 0.1, "max_std": 1.0,
                               "grad_clip": 100.0, "explore_scale": 1.0})
     assert old.prev_action is False and old.standardize is False and old.hidden == (16,)
+    assert BCConfig.from_dict({"hidden": [16], "prev_action": True}).prev_action_gripper is True
 
 
 def test_prev_action_dropout_zeroes_that_share_of_training_inputs_and_none_at_evaluation():

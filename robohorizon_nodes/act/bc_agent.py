@@ -16,7 +16,8 @@ batch["action"][:, t + 1] holds, so batch["action"][:, t] is the action before i
 
 Inputs and training are what a probe on these features measured to work (FINDINGS.md, "Behaviour cloning on
 frozen features", phone_on_base, 50 held-out seeds): the previous action beside the tokens (``prev_action``:
-without it the gripper chatters, 25.6 toggles per failed episode against 3.8, and success fell from 36% to 2%),
+without it the gripper chatters, 25.6 toggles per failed episode against 3.8, and success fell from 36% to 2%;
+only its xyz by default, ``prev_action_gripper``: with the previous gripper the policy never lets go),
 tokens standardised per dimension (``standardize``: running moments over every training batch, exported with the
 weights so the policy normalises as training did), AdamW at 1e-3 with a one-cycle schedule over the run's
 ``schedule_updates`` (with every choice of the earlier BC at once, Adam 3e-4 constant and neither input change,
@@ -50,8 +51,9 @@ class BCConfig:
 
     hidden: tuple[int, ...] = (512, 512)   # FINDINGS.md's probe
     prev_action: bool = True               # the previous action as an input (probe: 36% with it, 2% without)
-    prev_action_gripper: bool = True       # the previous action's gripper among the inputs (False: xyz only, so
-                                           # the gripper decision must come from the features)
+    prev_action_gripper: bool = False      # measured (docs/train.md, phone_on_base, 700 updates, 2 seeds): with
+                                           # the previous gripper the policy copies "closed" and never releases
+                                           # (8%, 4% success); with the previous xyz only 18%, 34%
     prev_action_dropout: float = 0.0       # share of training steps whose previous action is zeroed, so the
                                            # features must carry the moment to release (docs/train.md: with the
                                            # input the policy copies a closed gripper and never lets go)
@@ -85,7 +87,7 @@ class BCConfig:
     @classmethod
     def from_dict(cls, d: dict) -> "BCConfig":
         """A stored config; fields it predates take the values that reproduce its network (no new inputs)."""
-        legacy = {"prev_action": False, "standardize": False}
+        legacy = {"prev_action": False, "standardize": False, "prev_action_gripper": True}
         fields = {f.name for f in dataclasses.fields(cls)}
         return cls(**(legacy | {k: v for k, v in d.items() if k in fields}))
 
