@@ -183,10 +183,22 @@ def test_in_process_run_reevaluated_gives_the_trainers_own_final_evaluation(in_p
     assert result["reward_source"]["is_plan_compiler_program"] and result["reward_source"]["backend"] == "offline"
     assert result["budget"]["source"] == "loop_state.json" and result["checkpoint"]["updates"] == state["updates"]
     assert result["inputs"] == {"demos": 3, "mae_steps": None}          # a random encoder: no pretraining steps
+    assert result["run_dir"] == str(in_process_run) and result["demos"] == str(info.demos)  # outside the repo
+    assert result["mae"] == "random:0"                                  # a spec that names no path stays as it is
     with pytest.raises(ValueError, match="training-episode seeds: \\[1000001"):
         evaluate_run(in_process_run, episodes=2, seed_base=1_000_001)   # before any episode runs
     with pytest.raises(ValueError, match="demo seeds"):
         evaluate_run(in_process_run, episodes=2, seed_base=2)
+
+
+@pytest.mark.slow
+def test_a_run_inside_the_repository_is_recorded_relative_to_it(in_process_run, monkeypatch):
+    from robohorizon_nodes.results import recorded_paths
+
+    monkeypatch.setattr(recorded_paths, "REPO_ROOT", in_process_run.parent)    # as if the run lay in a checkout
+    result = evaluate_run(in_process_run, episodes=1, seed_base=10_000)
+    assert result["run_dir"] == "run" and result["checkpoint"]["path"] == f"run/{IN_PROCESS_CHECKPOINT}"
+    assert Path(result["demos"]).is_absolute()                          # the demos lie outside that checkout
 
 
 def test_graph_run_seeds_budget_and_reward_source_come_from_its_record(graph_run):

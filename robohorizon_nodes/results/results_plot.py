@@ -14,6 +14,7 @@ import os
 from pathlib import Path
 
 from robohorizon_nodes.data.atomic import atomic_write
+from robohorizon_nodes.results.recorded_paths import from_record
 from robohorizon_nodes.train.metrics import read_metrics
 
 
@@ -35,7 +36,7 @@ def plot_success_curves(records: list[dict], out: str | os.PathLike) -> Path:
     for ax, task in zip(axes[:, 0], tasks):
         labelled = set()
         for r in sorted((r for r in records if r["task"] == task), key=lambda r: r["run_dir"]):
-            points = periodic_evals(r["run_dir"])
+            points = periodic_evals(from_record(r["run_dir"]))
             xs = [p["env_steps"] for p in points] + [r["budget"].get("env_steps", 0)]
             ys = [100 * p["success_rate"] for p in points] + [100 * r["eval"]["success_rate"]]
             label = r["agent"] if r["agent"] not in labelled else None

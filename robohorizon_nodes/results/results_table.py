@@ -27,6 +27,7 @@ import os
 from pathlib import Path
 
 from robohorizon_nodes.data.atomic import atomic_write_text
+from robohorizon_nodes.results.recorded_paths import from_record
 from robohorizon_nodes.sim.tasks import TASKS, make_task
 
 SHORT_HORIZON_MAX_STAGES = 2
@@ -60,7 +61,7 @@ def load_results(folder: str | os.PathLike) -> list[dict]:
             raise ValueError(f"{path}: not a `robohorizon eval` result (format {RESULT_FORMATS[0]})")
         for r in runs:
             r = dict(r, json_file=path.name)
-            key = r["run_dir"]
+            key = str(from_record(r["run_dir"]))   # recorded relative or absolute: one run, one key
             if key not in records or r["evaluated_at"] >= records[key]["evaluated_at"]:
                 records[key] = r
     return list(records.values())

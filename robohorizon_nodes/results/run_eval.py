@@ -31,6 +31,7 @@ from robohorizon_nodes.config import load_section
 from robohorizon_nodes.data.atomic import atomic_write_text
 from robohorizon_nodes.graph.run_record import git_sha
 from robohorizon_nodes.recognize.contract import RewardProgram
+from robohorizon_nodes.results.recorded_paths import from_record, to_record
 from robohorizon_nodes.results.results_table import mean_std, task_class
 from robohorizon_nodes.results.rollout_video import write_rollout_video
 from robohorizon_nodes.results.run_dirs import read_run
@@ -107,15 +108,15 @@ def evaluate_run(run_dir: str | Path, episodes: int = 50, seed_base: int = 10_00
                "max_episode_steps": int(collector.step_limit)}
     spec = env.task.spec
     return {
-        "format": RESULT_FORMAT, "run_dir": str(info.run_dir), "run_name": Path(info.run_dir).name, "kind": info.kind,
+        "format": RESULT_FORMAT, "run_dir": to_record(info.run_dir), "run_name": Path(info.run_dir).name, "kind": info.kind,
         "task": info.task, "horizon": int(spec.horizon), "task_class": task_class(info.task),
         "agent": agent or info.agent, "trainer_agent": info.agent, "preset": info.preset,
-        "training_seed": info.training_seed, "mae": info.mae, "demos": str(info.demos) if info.demos else None,
-        "checkpoint": {"path": str(info.checkpoint), "updates": updates},
-        "reward_source": info.reward_source, "budget": info.budget,
+        "training_seed": info.training_seed, "mae": _recorded_spec(info.mae), "demos": to_record(info.demos) if info.demos else None,
+        "checkpoint": {"path": to_record(info.checkpoint), "updates": updates},
+        "reward_source": _recorded_reward_source(info.reward_source), "budget": info.budget,
         "seeds_checked": {"demo": len(info.demo_seeds), "training_episodes": len(info.training_seeds)},
         "inputs": {"demos": len(info.demo_seeds), "mae_steps": mae_steps(info)},
-        "eval": result, "videos": videos, "notes": info.notes,
+        "eval": result, "videos": [to_record(v) for v in videos], "notes": info.notes,
         "evaluated_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "git_sha": git_sha(Path(__file__).resolve().parents[2]),
         "success_rate": result["success_rate"], "success_ci95": wilson_interval(
@@ -137,6 +138,18 @@ def mae_steps(info) -> int | None:
         return None
 
 
+def _recorded_spec(mae: str | None) -> str | None:
+    """The encoder spec as a result records it: a directory in the repository relative to it; a spec that names
+    no existing path (``random``, a pre-trained model's name) as it is."""
+    if mae is None or not Path(str(mae)).exists():
+        return mae
+    return to_record(mae)
+
+
+def _recorded_reward_source(source: dict) -> dict:
+    return dict(source, program=to_record(source["program"])) if source.get("program") else source
+
+
 def run_tag(run_dir: str | Path) -> str:
     """6 hex digits of the run directory's absolute path: file names of two runs both called "seed0" differ."""
     return hashlib.sha256(str(Path(run_dir).absolute()).encode()).hexdigest()[:6]
@@ -145,7 +158,7 @@ def run_tag(run_dir: str | Path) -> str:
 def save_result(record: dict, folder: str | Path) -> Path:
     """``record`` (one evaluate_run result) as FOLDER/<task>__<agent>__<run>_<hash of run_dir>.json, atomically;
     the file `robohorizon table` reads."""
-    path = Path(folder) / f"{record['task']}__{record['agent']}__{record['run_name']}_{run_tag(record['run_dir'])}.json"
+    path = Path(folder) / f"{record['task']}__{record['agent']}__{record['run_name']}_{run_tag(from_record(record['run_dir']))}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, json.dumps(record, indent=1))
     return path

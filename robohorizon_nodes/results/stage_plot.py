@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from robohorizon_nodes.data.atomic import atomic_write
+from robohorizon_nodes.results.recorded_paths import from_record
 from robohorizon_nodes.train.metrics import read_metrics
 
 TRAIL = 10
@@ -70,7 +71,7 @@ def plot_stage_profiles(records: list[dict], out: str | os.PathLike, tasks: list
                              f"{r['eval']['episodes']} ep)")
             for x, value in zip(xs, reached):          # the number on each bar: a 0 is shown, not just absent
                 ax_bar.text(x, 100 * value + 1, f"{100 * value:.0f}", ha="center", fontsize=6)
-            steps, stage, returns = training_stages(r["run_dir"])
+            steps, stage, returns = training_stages(from_record(r["run_dir"]))
             if len(steps):
                 ax_train.plot(steps, trailing_mean(stage), style, color=colours[r["agent"]], alpha=0.8,
                               label=f"{r['agent']} ({r['run_name']})")
