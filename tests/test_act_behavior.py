@@ -8,9 +8,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from robohorizon_nodes.act.action_space import to_policy, to_sim
 from robohorizon_nodes.act.behavior import Actor, Behavior, bc_loss, horizon_mask, imagination_horizon, lambda_returns
 from robohorizon_nodes.act.truncated_normal import TruncatedNormal
+from robohorizon_nodes.data.action_space import to_policy, to_sim
 from robohorizon_nodes.plan.world_model import WorldModel
 from tests.agent_batches import FEAT_SHAPE, tiny_config
 

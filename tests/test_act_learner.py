@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import torch
 
-from robohorizon_nodes.act.action_space import to_policy, to_sim
 from robohorizon_nodes.act.learner import Learner
 from robohorizon_nodes.act.policy import Policy
+from robohorizon_nodes.data.action_space import to_policy, to_sim
 from tests.agent_batches import FEAT_SHAPE, make_batch, tiny_config
 
 torch.set_num_threads(1)

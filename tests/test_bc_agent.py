@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from robohorizon_nodes.act.action_space import to_policy
 from robohorizon_nodes.act.bc_agent import BCConfig, BCLearner, BCPolicy, one_cycle_lr
+from robohorizon_nodes.data.action_space import to_policy
 
 torch.set_num_threads(1)
 FEAT = (4, 8)

@@ -80,6 +80,20 @@ def test_action_is_the_previous_steps_action_and_zero_where_is_first(tmp_path):
     np.testing.assert_allclose(batch["reward"], value)  # reward of the state at t, not shifted
 
 
+
+def test_an_action_within_the_round_off_slack_past_the_limit_is_served_at_exactly_one(tmp_path):
+    over = MAX_DELTA_M * (1 + 5e-7)   # inside the sim range's float32 slack, so the replay stores it
+    b = EpisodeBuilder("phone_on_base", 0, ("x",))
+    for t in range(4):
+        b.add(images=np.full((4, RES, RES, 3), t, np.uint8), joint_pos=np.zeros(9), joint_vel=np.ones(9),
+              gripper_open=1.0, gripper_opening_m=0.04, state=[0.0], action=[over, -over, 0.0, 1.0], reward=0.0)
+    replay = open_replay(tmp_path, seq_len=4)
+    replay.insert(b.build(), demo=False)
+    action = replay.sample(batch_size=8, clean=True)["action"]
+    served = action[~np.all(action == 0.0, axis=-1)]
+    assert len(served)
+    np.testing.assert_array_equal(served[:, :2], np.tile([1.0, -1.0], (len(served), 1)))  # clipped into [-1, 1]
+
 def test_horizon_labels_on_a_hand_made_keyframe_pattern():
     horizon_id, steps = horizon_labels([3, 7], 10)
     np.testing.assert_array_equal(horizon_id, [0, 0, 0, 1, 1, 1, 1, 2, 2, 2])

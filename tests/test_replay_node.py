@@ -17,8 +17,8 @@ from std_srvs.srv import Trigger
 
 from robohorizon_msgs.srv import InsertChunk, SampleBatch
 from robohorizon_nodes import graph_names
-from robohorizon_nodes.act.action_space import to_policy
 from robohorizon_nodes.config import load_section
+from robohorizon_nodes.data.action_space import to_policy
 from robohorizon_nodes.data.replay_chunks import episode_key
 from robohorizon_nodes.nodes.replay_node import ReplayNode
 from robohorizon_nodes.ros.convert import episode_to_chunk

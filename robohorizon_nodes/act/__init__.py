@@ -2,7 +2,6 @@
 
 Map of the package:
     config.py            AgentConfig, the ``agent`` config section: RSSM, world model, actor-critic, learner sizes
-    action_space.py      sim units <-> policy units [-1, 1]^4 for the 4-d end-effector action
     truncated_normal.py  the actor's truncated normal on [low, high], reparameterised
     behavior.py          the behaviour: actor, critic with a slow target, imagination over key-horizons,
                          lambda-returns, the auxiliary BC loss
@@ -11,6 +10,6 @@ Map of the package:
     policy.py            Policy: front-view features -> action in sim units, recurrent state kept between calls
     bc_agent.py          the BC-alone baseline (BCLearner, BCPolicy) on the same frozen features
 
-Imports run one way: config, action_space, truncated_normal <- behavior <- learner, policy (the world model comes
-from plan/, the frozen features from sense/).
+Imports run one way: config, truncated_normal <- behavior <- learner, policy (the world model comes from plan/, the
+frozen features from sense/, the action space's sim <-> policy units from data/action_space.py).
 """

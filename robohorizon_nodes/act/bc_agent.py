@@ -37,7 +37,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from robohorizon_nodes.act.action_space import ACTION_DIM, to_policy, to_sim
+from robohorizon_nodes.data.action_space import ACTION_DIM, to_policy, to_sim
 from robohorizon_nodes.config import register_section
 from robohorizon_nodes.data.atomic import atomic_torch_save
 

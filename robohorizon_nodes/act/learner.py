@@ -26,10 +26,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from robohorizon_nodes.act.action_space import ACTION_DIM
 from robohorizon_nodes.act.behavior import Behavior, bc_loss
 from robohorizon_nodes.act.config import AgentConfig
 from robohorizon_nodes.config import from_dict
+from robohorizon_nodes.data.action_space import ACTION_DIM
 from robohorizon_nodes.data.atomic import atomic_torch_save
 from robohorizon_nodes.data.episode import PROPRIO_DIM
 from robohorizon_nodes.plan.world_model import WorldModel

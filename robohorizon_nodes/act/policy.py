@@ -18,9 +18,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from robohorizon_nodes.act.action_space import ACTION_DIM, to_policy, to_sim
 from robohorizon_nodes.act.behavior import Actor
 from robohorizon_nodes.act.config import AgentConfig
+from robohorizon_nodes.data.action_space import ACTION_DIM, to_policy, to_sim
 from robohorizon_nodes.data.episode import PROPRIO_DIM
 from robohorizon_nodes.plan.rssm import RSSM, embed_dim, embed_observation, make_encoder
 

@@ -1,6 +1,7 @@
 """Episodes, the on-disk episode store, the replay, and MCAP recording; no ROS imports.
 
 Map of the package:
+    action_space.py    the 4-d end-effector action: sim units <-> policy units [-1, 1]^4, the sim range check
     episode.py         Episode: per-step arrays of the four views, proprioception, actions, task state, rewards
     atomic.py          durable file replacement (temporary name, fsync, rename, fsync the folder)
     episode_store.py   the on-disk episode store: one directory, readable with numpy alone
@@ -16,5 +17,5 @@ Map of the package:
     replay_chunks.py   chunked, idempotent inserts keyed (actor_id, episode_id, chunk_index); stale chunks dropped
 
 Imports run one way: episode <- codec <- mcap_io; atomic, episode <- episode_store; atomic <- replay_storage <-
-replay <- replay_chunks (replay also takes replay_config and augment).
+replay <- replay_chunks (replay also takes replay_config, augment and action_space; codec takes action_space).
 """

@@ -30,6 +30,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from robohorizon_nodes.data.action_space import ACTION_DIM
 from robohorizon_nodes.data.episode import VIEW_NAMES, Episode
 
 WORLD_FRAME = "world"
@@ -252,7 +253,7 @@ def action_fields(action: np.ndarray, *, episode_id: int, step_id: int, yaw_delt
                   stamp_ns: int = 0) -> dict:
     """``action`` = (dx_m, dy_m, dz_m, gripper) with gripper >= 0.5 meaning open, as ``Action`` fields."""
     a = np.asarray(action, dtype=np.float64)
-    if a.shape != (4,):
+    if a.shape != (ACTION_DIM,):
         raise ValueError(f"action: expected shape (4,) = (dx_m, dy_m, dz_m, gripper), got {a.shape}")
     return {"header": {"stamp": stamp_fields(stamp_ns), "frame_id": WORLD_FRAME},
             "episode_id": int_field(episode_id, "uint64", "episode_id"),

@@ -3,7 +3,7 @@ sequences in DreamerV2's alignment (CONTRACT.md, "Replay batch").
 
 What happens when an episode enters (:meth:`Replay.insert`), all before anything touches the disk:
 1. validation: shapes, dtypes, finite values, resolution, view names, joint count, actions in the sim range
-   (``act/action_space.py``: what the batch's policy units in [-1, 1] come from) (``ValueError`` naming the field);
+   (``data/action_space.py``: what the batch's policy units in [-1, 1] come from) (``ValueError`` naming the field);
 2. key-horizon labels: keyframes by the Sense heuristic (``KeyHorizonSegmenter``) -> ``horizon_id`` and
    ``steps_to_horizon_end`` per step (:func:`horizon_labels`);
 3. the front view plus ``augmented_copies`` shifted/jittered copies (:mod:`robohorizon_nodes.data.augment`,
@@ -46,7 +46,7 @@ from typing import Any, Callable, Hashable
 
 import numpy as np
 
-from robohorizon_nodes.act.action_space import sim_range_violation
+from robohorizon_nodes.data.action_space import ACTION_DIM, sim_range_violation, to_policy
 from robohorizon_nodes.data.augment import shifted_jittered_copies
 from robohorizon_nodes.data.episode import JOINT_DIM, PROPRIO_DIM, Episode, proprio_vector
 from robohorizon_nodes.data.replay_config import ReplayConfig
@@ -56,15 +56,6 @@ from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
 Encoder = Callable[[np.ndarray], np.ndarray]  # (n, H, W, 3) uint8 -> (n, N, D) float32
 
 _FINITE_FIELDS = ("joint_pos", "joint_vel", "gripper_open", "gripper_opening_m", "action", "state", "reward")
-_ACTION_DIM = 4
-
-
-def _to_policy(action_sim: np.ndarray, max_delta_m: float) -> np.ndarray:
-    """Sim units -> policy units [-1, 1]^4 (CONTRACT.md); xyz clipped to [-1, 1], the range
-    act/action_space.py's to_sim accepts."""
-    a = np.asarray(action_sim, np.float32)
-    xyz = np.clip(a[..., :3] / max_delta_m, -1.0, 1.0)
-    return np.concatenate([xyz, a[..., 3:4] * 2.0 - 1.0], axis=-1).astype(np.float32)
 
 
 def horizon_labels(keyframes: list[int], length: int) -> tuple[np.ndarray, np.ndarray]:
@@ -216,8 +207,8 @@ class Replay:
         missing = [v for v in self.cfg.stored_views if v not in episode.view_names]
         if missing:
             raise ValueError(f"Episode.view_names: {list(episode.view_names)} lacks {missing}")
-        if episode.action.shape[1] != _ACTION_DIM:
-            raise ValueError(f"Episode.action: expected {_ACTION_DIM} columns, got {episode.action.shape[1]}")
+        if episode.action.shape[1] != ACTION_DIM:
+            raise ValueError(f"Episode.action: expected {ACTION_DIM} columns, got {episode.action.shape[1]}")
         for name in ("joint_pos", "joint_vel"):  # every stored episode keeps its proprio (data/episode.py)
             if getattr(episode, name).shape[1] != JOINT_DIM:
                 raise ValueError(f"Episode.{name}: expected {JOINT_DIM} columns (7 arm + 2 finger joints), "
@@ -271,7 +262,7 @@ class Replay:
     def _load(self, entry: dict) -> None:
         steps = self.storage.load_steps(entry)
         action_in = np.zeros_like(steps["action"])
-        action_in[1:] = _to_policy(steps["action"][:-1], self.max_delta_m)
+        action_in[1:] = to_policy(steps["action"][:-1], self.max_delta_m)
         loaded = {
             "feat": self.storage.load_feat(entry), "action": action_in,
             "reward": steps["reward"].astype(np.float32), "success": steps["success"].astype(bool),
@@ -291,7 +282,7 @@ class Replay:
         """Bytes of a batch of ``batch_size`` x ``seq_len`` as replay_node sends it: float16 features (none while
         the replay is empty), four float32 actions, a float32 reward, three bools and two int32 labels a step."""
         n_tokens, dim = self.feat_shape or (0, 0)
-        return int(batch_size) * int(seq_len) * (n_tokens * dim * 2 + _ACTION_DIM * 4 + 4 + 3 + 2 * 4)
+        return int(batch_size) * int(seq_len) * (n_tokens * dim * 2 + ACTION_DIM * 4 + 4 + 3 + 2 * 4)
 
     def sample_size_refusal(self, batch_size: int, seq_len: int) -> str | None:
         """Why a batch of this size can never be served (None if it can): fewer than one sequence or step, more
@@ -332,7 +323,7 @@ class Replay:
         if (n_demo and not demo_ids) or (n_demo < b and not online_ids):
             raise RuntimeError(f"replay holds {len(demo_ids)} demo and {len(online_ids)} online episodes: "
                                f"cannot sample {n_demo} demo + {b - n_demo} online sequences")
-        out = {"action": np.empty((b, t_len, _ACTION_DIM), np.float32),
+        out = {"action": np.empty((b, t_len, ACTION_DIM), np.float32),
                "reward": np.empty((b, t_len), np.float32), "is_first": np.zeros((b, t_len), bool),
                "is_demo": np.zeros((b, t_len), bool), "success": np.empty((b, t_len), bool),
                "horizon_id": np.empty((b, t_len), np.int32), "steps_to_horizon_end": np.empty((b, t_len), np.int32)}

@@ -12,6 +12,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from robohorizon_nodes.data.action_space import SIM_RANGE_TOLERANCE
+
 
 @dataclasses.dataclass
 class LockstepGate:
@@ -22,8 +24,9 @@ class LockstepGate:
     active: bool = False        # an episode is running (after a reset, until done)
     accepted: int = 0
     rejected: int = 0
-    # Tolerance for float32 round-off of a policy that outputs exactly max_delta_m.
-    tolerance: float = 1e-6
+    # Tolerance for float32 round-off of a policy that outputs exactly max_delta_m: the sim range's own slack,
+    # so whatever the replay would store, the driver accepts.
+    tolerance: float = SIM_RANGE_TOLERANCE
 
     def start_episode(self) -> int:
         self.episode_id += 1

@@ -22,9 +22,10 @@ import gymnasium as gym
 import numpy as np
 
 from robohorizon_nodes.config import load_section
+from robohorizon_nodes.data.action_space import ACTION_DIM
 from robohorizon_nodes.data.episode import VIEW_NAMES, Episode, EpisodeBuilder
 from robohorizon_nodes.sim.config import SimConfig
-from robohorizon_nodes.sim.scene import ACTION_DIM, Observation, Scene
+from robohorizon_nodes.sim.scene import Observation, Scene
 from robohorizon_nodes.sim.task import Task
 from robohorizon_nodes.sim.tasks import TASKS, make_task
 

@@ -34,6 +34,7 @@ import pybullet
 from pybullet_utils.bullet_client import BulletClient
 
 from robohorizon_nodes.config import load_section
+from robohorizon_nodes.data.action_space import ACTION_DIM
 from robohorizon_nodes.data.episode import VIEW_NAMES
 from robohorizon_nodes.sim.assets import lowpoly_panda_urdf
 from robohorizon_nodes.sim.cameras import CameraRig
@@ -44,7 +45,6 @@ from robohorizon_nodes.sim.task import Task
 from robohorizon_nodes.sim.task_spec import completed_stages
 from robohorizon_nodes.sim.tasks import make_task
 
-ACTION_DIM = 4
 TABLE_HALF_M = (0.75, 0.6, 0.025)
 TABLE_CENTRE_XY_M = (-0.1, 0.0)
 SETTLE_PHYSICS_STEPS = 60  # let freshly placed objects come to rest before the first observation

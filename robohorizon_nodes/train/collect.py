@@ -17,9 +17,9 @@ from typing import Callable
 
 import numpy as np
 
+from robohorizon_nodes.data.action_space import ACTION_DIM
 from robohorizon_nodes.data.episode import Episode, EpisodeBuilder, proprio_vector
 from robohorizon_nodes.sim.env import RoboHorizonEnv, add_observation
-from robohorizon_nodes.sim.scene import ACTION_DIM
 
 
 class Collector:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robohorizon_nodes.sim.scene import ACTION_DIM
+from robohorizon_nodes.data.action_space import ACTION_DIM
 
 
 class ScriptedExpertPolicy:

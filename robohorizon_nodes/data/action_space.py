@@ -1,9 +1,12 @@
-"""Sim units <-> policy units for the 4-d end-effector action (CONTRACT.md).
+"""The 4-d end-effector action in sim units and in policy units, and the one range rule between them (CONTRACT.md).
 
 Sim: dx, dy, dz in metres within +-max_delta_m, gripper 1 = open, 0 = closed.
 Policy: a in [-1, 1]^4 = (xyz / max_delta_m, gripper * 2 - 1).
 The sim range is the image of :func:`to_sim` and the pre-image of [-1, 1]^4 under :func:`to_policy`;
 :func:`sim_range_violation` is the one check of it (the replay refuses stored actions outside it).
+
+It sits in data/ because every stage speaks it: the simulator and the drivers take sim units, the replay stores
+them and serves policy units, and the agents in act/ produce policy units.
 """
 
 from __future__ import annotations
@@ -11,8 +14,8 @@ from __future__ import annotations
 import numpy as np
 
 ACTION_DIM = 4
-# Relative slack on |xyz| <= max_delta_m: float32 round-off of an action at exactly the limit (as the drivers'
-# LockstepGate allows).
+# Relative slack on |xyz| <= max_delta_m: float32 round-off of an action at exactly the limit (the drivers'
+# LockstepGate allows the same).
 SIM_RANGE_TOLERANCE = 1e-6
 
 
@@ -26,10 +29,13 @@ def _check(x: np.ndarray, max_delta_m: float, name: str) -> np.ndarray:
 
 
 def to_policy(action_sim: np.ndarray, max_delta_m: float) -> np.ndarray:
-    """(..., 4) sim units -> (..., 4) float32 policy units."""
+    """(..., 4) sim units -> (..., 4) float32 policy units.
+
+    xyz clipped to [-1, 1]: an action within SIM_RANGE_TOLERANCE beyond the limit still maps into the policy range.
+    """
     action_sim = _check(action_sim, max_delta_m, "action_sim")
     out = np.empty_like(action_sim)
-    out[..., :3] = action_sim[..., :3] / np.float32(max_delta_m)
+    out[..., :3] = np.clip(action_sim[..., :3] / np.float32(max_delta_m), -1.0, 1.0)
     out[..., 3] = action_sim[..., 3] * 2.0 - 1.0
     return out
 
