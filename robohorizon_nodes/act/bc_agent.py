@@ -37,7 +37,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from robohorizon_nodes.data.action_space import ACTION_DIM, to_policy, to_sim
+from robohorizon_nodes.data.action_space import ACTION_DIM, as_replayed, to_sim
 from robohorizon_nodes.config import register_section
 from robohorizon_nodes.data.atomic import atomic_torch_save
 
@@ -313,6 +313,6 @@ class BCPolicy:
             if explore:
                 noise = torch.randn(mean.shape, generator=self.generator)
                 a = (mean + self.cfg.explore_scale * std * noise).clamp(-1.0, 1.0)
-        action_sim = to_sim(a[0].numpy(), self.max_delta_m)
-        self.prev_action = torch.from_numpy(to_policy(action_sim, self.max_delta_m))[None]
-        return action_sim
+        # The actor's next input is the action as the replay serves it (the demos' actions it was trained on).
+        self.prev_action = torch.from_numpy(as_replayed(a[0].numpy(), self.max_delta_m))[None]
+        return to_sim(a[0].numpy(), self.max_delta_m)

@@ -20,7 +20,7 @@ from torch import nn
 
 from robohorizon_nodes.act.behavior import Actor
 from robohorizon_nodes.act.config import AgentConfig
-from robohorizon_nodes.data.action_space import ACTION_DIM, to_policy, to_sim
+from robohorizon_nodes.data.action_space import ACTION_DIM, as_replayed, to_sim
 from robohorizon_nodes.data.episode import PROPRIO_DIM
 from robohorizon_nodes.plan.rssm import RSSM, embed_dim, embed_observation, make_encoder
 
@@ -105,9 +105,7 @@ class Policy:
         self.state, _ = self.nets["rssm"].obs_step(self.state, self.prev_action, embed, self.generator, sample=explore)
         dist = self.nets["actor"](RSSM.features(self.state))
         action = dist.rsample(self.generator) if explore else dist.mode()
-        action_sim = to_sim(action[0].numpy(), self.max_delta_m)
-        # The next posterior step gets the action as the replay serves it to the learner (sim units and back:
-        # xyz clipped, the gripper at exactly +-1), not the actor's raw output: the RSSM never saw a gripper of
-        # 0.3 in training, and the driver executed the thresholded one.
-        self.prev_action = torch.from_numpy(to_policy(action_sim, self.max_delta_m))[None]
-        return action_sim
+        # The next posterior step gets the action as the replay serves it to the learner, not the actor's raw
+        # output: the RSSM was trained on those.
+        self.prev_action = torch.from_numpy(as_replayed(action[0].numpy(), self.max_delta_m))[None]
+        return to_sim(action[0].numpy(), self.max_delta_m)

@@ -3,7 +3,8 @@
 Sim: dx, dy, dz in metres within +-max_delta_m, gripper 1 = open, 0 = closed.
 Policy: a in [-1, 1]^4 = (xyz / max_delta_m, gripper * 2 - 1).
 The sim range is the image of :func:`to_sim` and the pre-image of [-1, 1]^4 under :func:`to_policy`;
-:func:`sim_range_violation` is the one check of it (the replay refuses stored actions outside it).
+:func:`sim_range_violation` is the one check of it (the replay refuses stored actions outside it);
+:func:`as_replayed` is an agent's own action as the replay would serve it back.
 
 It sits in data/ because every stage speaks it: the simulator and the drivers take sim units, the replay stores
 them and serves policy units, and the agents in act/ produce policy units.
@@ -52,6 +53,17 @@ def to_sim(a: np.ndarray, max_delta_m: float) -> np.ndarray:
     out[..., :3] = np.clip(out[..., :3], -max_delta_m, max_delta_m)  # float rounding of the product
     out[..., 3] = (a[..., 3] > 0).astype(np.float32)
     return out
+
+
+def as_replayed(a: np.ndarray, max_delta_m: float) -> np.ndarray:
+    """(..., 4) policy units, as the actor chose them -> (..., 4) float32 policy units as the replay serves that
+    action to the learner: through sim units and back (:func:`to_sim` then :func:`to_policy`), so xyz clipped to
+    [-1, 1], NaN -> 0, and the gripper at exactly +-1.
+
+    What an agent feeds back as its previous action: the networks trained on the replay's actions never saw a
+    gripper of 0.3, and the driver executed the thresholded one.
+    """
+    return to_policy(to_sim(a, max_delta_m), max_delta_m)
 
 
 def sim_range_violation(action_sim: np.ndarray, max_delta_m: float) -> str | None:
