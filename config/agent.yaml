@@ -1,4 +1,5 @@
-# Plan + Act stages: RSSM world model, actor-critic, learner (robohorizon_nodes/act/config.py: AgentConfig).
+# Plan + Act stages: RSSM world model, actor-critic, learner (robohorizon_nodes/act/config.py: AgentConfig, which
+# extends the world model's fields in robohorizon_nodes/plan/config.py: WorldModelConfig).
 # Defaults live in the dataclass (MV-MWM's settings, each with its source); presets override them.
 presets:
   # MV-MWM's sizes (../shared/design/MVMWM_DEFAULTS.md): deter/hidden 1024, 4 x 512 heads, lr 3e-4 / 1e-4,

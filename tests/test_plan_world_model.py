@@ -1,14 +1,42 @@
-"""The world model (plan/): KL balancing, discrete sampling, is_first resets, and that it can fit a batch."""
+"""The world model (plan/): its config, KL balancing, discrete sampling, is_first resets, and that it can fit a
+batch."""
+
+import ast
+import dataclasses
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
+from robohorizon_nodes.act.config import AgentConfig
+from robohorizon_nodes.config import from_dict, load_section
+from robohorizon_nodes.plan.config import WorldModelConfig
 from robohorizon_nodes.plan.rssm import sample_one_hot
 from robohorizon_nodes.plan.world_model import WorldModel, categorical_kl, kl_balanced
 from tests.agent_batches import FEAT_SHAPE, make_batch, tiny_config
 
 torch.set_num_threads(1)
+
+PLAN_DIR = Path(__file__).resolve().parents[1] / "robohorizon_nodes" / "plan"
+
+
+def test_a_stored_agent_config_is_one_flat_dict_that_loads_back_with_the_world_models_fields_in_it():
+    stored = json.loads(json.dumps(dataclasses.asdict(AgentConfig())))   # as checkpoints and bundles keep it
+    assert {f.name for f in dataclasses.fields(WorldModelConfig)} < set(stored)
+    assert all(not isinstance(v, dict) for v in stored.values())
+    assert from_dict(AgentConfig, stored) == AgentConfig()
+    tiny = load_section("agent", preset="tiny")
+    assert from_dict(AgentConfig, dataclasses.asdict(tiny)) == tiny
+
+
+def test_plan_imports_nothing_from_act():
+    for path in sorted(PLAN_DIR.glob("*.py")):
+        tree = ast.parse(path.read_text())
+        modules = [n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
+        modules += [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
+        assert not [m for m in modules if m.startswith("robohorizon_nodes.act")], path.name
 
 
 def _tensors(batch):

@@ -1,7 +1,7 @@
 """Act (paper §3.5): actor-critic with key-horizon imagination and BC, the learner and the policy; no ROS imports.
 
 Map of the package:
-    config.py            AgentConfig, the ``agent`` config section: RSSM, world model, actor-critic, learner sizes
+    config.py            AgentConfig, the ``agent`` config section: plan/'s WorldModelConfig + actor-critic, learner
     truncated_normal.py  the actor's truncated normal on [low, high], reparameterised
     behavior.py          the behaviour: actor, critic with a slow target, imagination over key-horizons,
                          lambda-returns, the auxiliary BC loss

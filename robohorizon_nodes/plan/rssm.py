@@ -10,8 +10,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from robohorizon_nodes.act.config import AgentConfig
 from robohorizon_nodes.data.episode import PROPRIO_DIM
+from robohorizon_nodes.plan.config import WorldModelConfig
 from robohorizon_nodes.sense.vit import Block
 
 State = dict[str, torch.Tensor]
@@ -64,7 +64,7 @@ class LayerNormGRUCell(nn.Module):
 class RSSM(nn.Module):
     """Prior p(s_t | s_{t-1}, a_{t-1}) (``img_step``) and posterior q(s_t | s_{t-1}, a_{t-1}, e_t) (``obs_step``)."""
 
-    def __init__(self, cfg: AgentConfig, embed_dim: int, action_dim: int):
+    def __init__(self, cfg: WorldModelConfig, embed_dim: int, action_dim: int):
         super().__init__()
         self.cfg = cfg
         self.stoch, self.classes, self.deter = cfg.stoch, cfg.classes, cfg.deter
@@ -128,7 +128,7 @@ class RSSM(nn.Module):
 class FlattenEncoder(nn.Module):
     """(B, N, D) tokens -> (B, units): flatten + MLP (LayerNorm, ELU)."""
 
-    def __init__(self, cfg: AgentConfig, tokens: int, dim: int):
+    def __init__(self, cfg: WorldModelConfig, tokens: int, dim: int):
         super().__init__()
         self.net = mlp(tokens * dim, cfg.encoder_units, cfg.encoder_layers, None)
         self.out_dim = cfg.encoder_units
@@ -140,7 +140,7 @@ class FlattenEncoder(nn.Module):
 class AttentionPoolEncoder(nn.Module):
     """MV-MWM's input: (B, N, D) -> Dense to width + learned token embeddings -> blocks -> LayerNorm -> mean."""
 
-    def __init__(self, cfg: AgentConfig, tokens: int, dim: int):
+    def __init__(self, cfg: WorldModelConfig, tokens: int, dim: int):
         super().__init__()
         w = cfg.attention_width
         self.proj = nn.Linear(dim, w)
@@ -153,11 +153,11 @@ class AttentionPoolEncoder(nn.Module):
         return self.norm(self.blocks(self.proj(feat) + self.token_embed)).mean(-2)
 
 
-def make_encoder(cfg: AgentConfig, tokens: int, dim: int) -> nn.Module:
+def make_encoder(cfg: WorldModelConfig, tokens: int, dim: int) -> nn.Module:
     return (FlattenEncoder if cfg.encoder == "flatten" else AttentionPoolEncoder)(cfg, tokens, dim)
 
 
-def embed_dim(cfg: AgentConfig, encoder: nn.Module) -> int:
+def embed_dim(cfg: WorldModelConfig, encoder: nn.Module) -> int:
     """Width of the RSSM's observation embedding: the token encoder's, plus the proprioception with agent.proprio."""
     return encoder.out_dim + (PROPRIO_DIM if cfg.proprio else 0)
 

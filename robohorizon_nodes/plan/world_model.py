@@ -12,7 +12,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from robohorizon_nodes.act.config import AgentConfig
+from robohorizon_nodes.plan.config import WorldModelConfig
 from robohorizon_nodes.plan.rssm import RSSM, State, embed_dim, embed_observation, make_encoder, mlp
 from robohorizon_nodes.sense.kmv_mae import symlog
 
@@ -41,7 +41,7 @@ def kl_balanced(post_logits: torch.Tensor, prior_logits: torch.Tensor, balance: 
 
 
 class WorldModel(nn.Module):
-    def __init__(self, cfg: AgentConfig, feat_shape: tuple[int, int], action_dim: int):
+    def __init__(self, cfg: WorldModelConfig, feat_shape: tuple[int, int], action_dim: int):
         super().__init__()
         self.cfg = cfg
         self.tokens, self.dim = (int(x) for x in feat_shape)
