@@ -136,42 +136,7 @@ def test_out_of_range_actions_are_refused_at_insert_and_the_limit_itself_is_acce
     assert res.ok and np.abs(np.asarray(res.actions)).max() <= 1.0, res.message
 
 
-# ---- size caps ---------------------------------------------------------------------------------------------------
-def _long_description(m):
-    m.description = "d" * 300_001
-
-
-def _long_meta(m):
-    m.meta_json = json.dumps({"note": "m" * 300_001})
-
-
-def _many_state_names(m):
-    m.state_names = list(m.state_names) + [f"s{i}" for i in range(60_000)]
-
-
-def _long_actor_id(m):
-    m.actor_id = "a" * 257
-
-
-OVERSIZE = {
-    "description": (_long_description, "more than max_message_bytes 300000"),
-    "meta_json": (_long_meta, "more than max_message_bytes 300000"),
-    "state names": (_many_state_names, "more than max_message_bytes 300000"),
-    "actor_id": (_long_actor_id, "actor_id: a name of 257 characters"),
-}
-
-
-@pytest.mark.parametrize("case", sorted(OVERSIZE))
-def test_the_whole_request_is_capped_strings_included(ros, tmp_path, episode, case):
-    """max_message_bytes counted only arrays: a 70 MB description or meta_json was accepted."""
-    _, insert_client, _, stats = make_node(ros, tmp_path)
-    grow, reason = OVERSIZE[case]
-    msg = chunk_msg(episode, 0)
-    grow(msg)
-    assert_refused_and_nothing_stored(ros, insert_client, stats, tmp_path, msg, reason)
-    assert call_insert(ros, insert_client, chunk_msg(episode, 0)).ok
-
-
+# ---- size caps (strings included: tests/test_replay_node.py REFUSED_CHUNKS) ------------------------------------
 def test_a_sample_that_can_never_be_served_says_so_before_the_rate_limiter(ros, tmp_path, episode):
     """Impossible sizes were answered "rate limited" (a client retries forever), and one huge legal request spent
     the limiter's whole budget."""

@@ -176,19 +176,41 @@ def _unknown_task(m):
     m.task = "juggle_chainsaws"
 
 
-MALFORMED = {
+# max_message_bytes caps the whole request, strings included (counting only the arrays let a 70 MB description
+# or meta_json in); tests/test_replay_hostile_requests.py holds the other harsh requests.
+def _long_description(m):
+    m.description = "d" * 300_001
+
+
+def _long_meta(m):
+    m.meta_json = json.dumps({"note": "m" * 300_001})
+
+
+def _many_state_names(m):
+    m.state_names = list(m.state_names) + [f"s{i}" for i in range(60_000)]
+
+
+def _long_actor_id(m):
+    m.actor_id = "a" * 257
+
+
+REFUSED_CHUNKS = {
     "wrong array size": (_truncate_images, "images: "),
     "nan reward": (_nan_reward, "Episode.reward: holds NaN"),
     "action width": (_three_action_columns, "expected 4 columns"),
     "view names": (_rename_front, "lacks ['front']"),
     "unknown task": (_unknown_task, "unknown task 'juggle_chainsaws'"),
+    "long description": (_long_description, "more than max_message_bytes 300000"),
+    "long meta_json": (_long_meta, "more than max_message_bytes 300000"),
+    "many state names": (_many_state_names, "more than max_message_bytes 300000"),
+    "long actor_id": (_long_actor_id, "actor_id: a name of 257 characters"),
 }
 
 
-@pytest.mark.parametrize("case", sorted(MALFORMED))
-def test_a_malformed_chunk_is_refused_with_its_reason_and_the_node_keeps_serving(ros, tmp_path, episode, case):
+@pytest.mark.parametrize("case", sorted(REFUSED_CHUNKS))
+def test_a_malformed_or_oversize_chunk_is_refused_naming_why_and_the_node_keeps_serving(ros, tmp_path, episode, case):
     _, insert, _, stats = make_node(ros, tmp_path)
-    corrupt, reason = MALFORMED[case]
+    corrupt, reason = REFUSED_CHUNKS[case]
     msg = chunk_msg(episode, 0)
     corrupt(msg)
     res = call_insert(ros, insert, msg)
