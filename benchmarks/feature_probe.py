@@ -8,10 +8,14 @@ first ``--train-episodes`` demos and scored on the rest by held-out R^2 per coor
     random   a randomly initialised KMV-MAE (``random:<seed>``), same shape -- what the pretraining adds
     pixels   the front image block-averaged to ``--pixels`` x ``--pixels`` x 3, in [0, 1] -- what is in the image
 
+    rssm     with ``--agent-run``: the RSSM posterior features (deter + stoch) the world-model agent's actor reads,
+             the run's world model fed each demo's frames (the run's own encoder) and actions, latent as its mode
+             (as the policy acts in evaluation); ``wm_embed``: the world model's input embedding of the same frames
+
 Two frame sets: ``t0`` (each demo's first frame: where the policy must reach from) and ``all`` (every frame).
 Each input column is z-scored on the training split; ridge alpha is picked per (input, target) by 5-fold CV
 grouped by episode on the training split (our choice: a log grid 1e-3..1e5 times the number of columns).
-Run:  python benchmarks/feature_probe.py [--demos runs/pob/demos] [--mae-run runs/pob/kmv_mae]
+Run:  python benchmarks/feature_probe.py [--demos runs/pob/demos] [--mae-run runs/pob/kmv_mae] [--agent-run DIR]
 Last line: JSON {frames: {input: {target: heldout_r2}}, ...}; a target constant on the test frames (the gripper
 at t=0) has no R^2 (nan in the table, null in the JSON).
 """
@@ -74,10 +78,46 @@ def pixel_inputs(front: np.ndarray, side: int) -> np.ndarray:
     return blocks.mean((2, 4)).reshape(n, -1)
 
 
+def agent_inputs(run_dir: str, store, front: np.ndarray, groups: np.ndarray) -> dict[str, np.ndarray]:
+    """{"wm_embed": (n, E), "rssm": (n, F)} for every demo frame: the run's world model observing each demo from its
+    first frame, fed the demo's actions as the replay serves them (policy units, zeros at the start)."""
+    import torch
+
+    from robohorizon_nodes.act.learner import Learner
+    from robohorizon_nodes.config import load_section
+    from robohorizon_nodes.data.action_space import to_policy
+    from robohorizon_nodes.plan.rssm import embed_observation
+    from robohorizon_nodes.results.run_dirs import read_run
+    from robohorizon_nodes.sense.front_encoder import FrontEncoder
+
+    info = read_run(run_dir)
+    if info.agent != "dreamer":
+        raise ValueError(f"--agent-run: {run_dir} trained agent {info.agent!r}; only a world-model run has an RSSM")
+    wm = Learner.load(info.checkpoint).world_model
+    feat = FrontEncoder.from_spec(info.mae)(front)
+    max_delta_m = load_section("sim", preset="cpu").max_delta_m
+    embeds, rssm = [], []
+    with torch.no_grad():
+        for i in range(len(store)):
+            rows = np.flatnonzero(groups == i)
+            action = np.zeros((len(rows), 4), np.float32)
+            action[1:] = to_policy(store.load(i, with_images=False).action[:-1], max_delta_m)
+            embed = embed_observation(wm.encoder, torch.as_tensor(feat[rows]), None)
+            state, feats = wm.rssm.initial(1), []
+            for t in range(len(rows)):
+                state, _ = wm.rssm.obs_step(state, torch.as_tensor(action[t])[None], embed[t][None], None, False)
+                feats.append(wm.rssm.features(state)[0])
+            embeds.append(embed.numpy())
+            rssm.append(torch.stack(feats).numpy())
+    return {"wm_embed": np.concatenate(embeds).astype(np.float64), "rssm": np.concatenate(rssm).astype(np.float64)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--demos", default="/work/main/runs/pob/demos", help="EpisodeStore of demos (read only)")
-    ap.add_argument("--mae-run", default="/work/main/runs/pob/kmv_mae", help="KMV-MAE pretraining run directory")
+    ap.add_argument("--demos", default="runs/pob/demos", help="EpisodeStore of demos (read only)")
+    ap.add_argument("--mae-run", default="runs/pob/kmv_mae", help="KMV-MAE pretraining run directory")
+    ap.add_argument("--agent-run", default=None,
+                    help="a world-model run (robohorizon train --agent dreamer): also probe its RSSM features")
     ap.add_argument("--random-seed", type=int, default=0, help="seed of the randomly initialised KMV-MAE baseline")
     ap.add_argument("--pixels", type=int, default=16, help="side of the block-averaged pixel baseline")
     ap.add_argument("--train-episodes", type=int, default=40, help="first N episodes train, the rest test")
@@ -114,6 +154,9 @@ def main() -> None:
         inputs[name] = enc(front).reshape(len(front), -1).astype(np.float64)
         print(f"encoded {name} {enc.feat_shape} ({time.time() - t0:.0f}s)", flush=True)
     inputs[f"pixels{a.pixels}"] = pixel_inputs(front, a.pixels).astype(np.float64)
+    if a.agent_run:
+        inputs.update(agent_inputs(a.agent_run, store, front, groups))
+        print(f"rolled the world model of {a.agent_run} over the demos ({time.time() - t0:.0f}s)", flush=True)
 
     t0_mask = steps == 0
     print("t=0 spread across episodes (std): "
