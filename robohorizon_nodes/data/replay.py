@@ -42,7 +42,7 @@ import hashlib
 import json
 import os
 import threading
-from typing import Any, Callable, Hashable
+from typing import Any, Callable, Hashable, Protocol
 
 import numpy as np
 
@@ -51,9 +51,15 @@ from robohorizon_nodes.data.augment import shifted_jittered_copies
 from robohorizon_nodes.data.episode import JOINT_DIM, PROPRIO_DIM, Episode, proprio_vector
 from robohorizon_nodes.data.replay_config import ReplayConfig
 from robohorizon_nodes.data.replay_storage import ReplayStorage
-from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
 
 Encoder = Callable[[np.ndarray], np.ndarray]  # (n, H, W, 3) uint8 -> (n, N, D) float32
+
+
+class Segmenter(Protocol):
+    """What the replay asks of Sense's keyframe segmenter (``sense.keyframes.KeyHorizonSegmenter``): an episode's
+    keyframe indices first. The caller hands it in, so data/ stays below sense/."""
+
+    def segment_episode(self, episode: Episode) -> tuple[list[int], Any]: ...
 
 _FINITE_FIELDS = ("joint_pos", "joint_vel", "gripper_open", "gripper_opening_m", "action", "state", "reward")
 
@@ -97,7 +103,7 @@ class Replay:
     """
 
     def __init__(self, root: str | os.PathLike, cfg: ReplayConfig, encoder: Encoder | None,
-                 segmenter: KeyHorizonSegmenter, max_delta_m: float, seed: int = 0, serve_frames: bool = False,
+                 segmenter: Segmenter, max_delta_m: float, seed: int = 0, serve_frames: bool = False,
                  serve_proprio: bool = False):
         cfg.validate()
         self.cfg, self.encoder, self.segmenter = cfg, encoder, segmenter
