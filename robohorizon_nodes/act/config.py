@@ -40,7 +40,7 @@ class AgentConfig(WorldModelConfig):
     # --- optimisation (MV-MWM: Adam eps 1e-5, clip 100, weight decay 1e-6) ---
     # The learner builds all three optimisers, so the world model's learning rate stays beside the others.
     wm_lr: float = 3e-4
-    actor_lr: float = 1e-4
+    actor_lr: float = 1e-4  # MV-MWM; 1e-3 measured no better on demos alone (docs/train.md: 0% both, 500 updates)
     critic_lr: float = 1e-4
     adam_eps: float = 1e-5
     grad_clip: float = 100.0

@@ -102,6 +102,8 @@ class Policy:
                                  f"{None if proprio is None else np.shape(proprio)}")
             proprio_in = torch.as_tensor(np.asarray(proprio, np.float32))[None]
         embed = embed_observation(self.nets["encoder"], torch.from_numpy(feat)[None], proprio_in)
+        # Evaluation takes the posterior's mode where DreamerV2 samples it; sampling measured no better (docs/train.md:
+        # 0% and 4% grasps against 0% and 2% on 50 held-out seeds).
         self.state, _ = self.nets["rssm"].obs_step(self.state, self.prev_action, embed, self.generator, sample=explore)
         dist = self.nets["actor"](RSSM.features(self.state))
         action = dist.rsample(self.generator) if explore else dist.mode()

@@ -55,7 +55,9 @@ class TrainConfig:
     # BC-alone baseline (--agent bc): network and optimiser in the `bc` section (act/bc_agent.py: BCConfig),
     # its one-cycle schedule spans bc_updates.
     bc_preset: str = "cpu"               # preset of the `bc` section for --agent bc
-    bc_updates: int = 5_000              # our choice: BC updates of the baseline (its loss flattens by then on 50 demos)
+    # BC updates of the baseline. Measured on phone_on_base (docs/train.md, 50 held-out seeds, two training seeds
+    # each): 700 -> 18% / 34%, 2,500 -> 52% / 34%, 5,000 -> 42% / 46%; 2,500 gets the same success for half the CPU.
+    bc_updates: int = 2_500
     bc_eval_every_updates: int = 1_000   # our choice: periodic evaluation of the BC baseline, in updates
 
     def validate(self) -> None:
