@@ -108,10 +108,12 @@ def evaluate_run(run_dir: str | Path, episodes: int = 50, seed_base: int = 10_00
                "max_episode_steps": int(collector.step_limit)}
     spec = env.task.spec
     return {
-        "format": RESULT_FORMAT, "run_dir": to_record(info.run_dir), "run_name": Path(info.run_dir).name, "kind": info.kind,
+        "format": RESULT_FORMAT, "run_dir": to_record(info.run_dir), "run_name": Path(info.run_dir).name,
+        "kind": info.kind,
         "task": info.task, "horizon": int(spec.horizon), "task_class": task_class(info.task),
         "agent": agent or info.agent, "trainer_agent": info.agent, "preset": info.preset,
-        "training_seed": info.training_seed, "mae": _recorded_spec(info.mae), "demos": to_record(info.demos) if info.demos else None,
+        "training_seed": info.training_seed, "mae": _recorded_spec(info.mae),
+        "demos": to_record(info.demos),
         "checkpoint": {"path": to_record(info.checkpoint), "updates": updates},
         "reward_source": _recorded_reward_source(info.reward_source), "budget": info.budget,
         "seeds_checked": {"demo": len(info.demo_seeds), "training_episodes": len(info.training_seeds)},
@@ -158,7 +160,8 @@ def run_tag(run_dir: str | Path) -> str:
 def save_result(record: dict, folder: str | Path) -> Path:
     """``record`` (one evaluate_run result) as FOLDER/<task>__<agent>__<run>_<hash of run_dir>.json, atomically;
     the file `robohorizon table` reads."""
-    path = Path(folder) / f"{record['task']}__{record['agent']}__{record['run_name']}_{run_tag(from_record(record['run_dir']))}.json"
+    tag = run_tag(from_record(record["run_dir"]))
+    path = Path(folder) / f"{record['task']}__{record['agent']}__{record['run_name']}_{tag}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, json.dumps(record, indent=1))
     return path
