@@ -48,6 +48,20 @@ class ConfigError(ValueError):
     """A config file or override does not match its dataclass."""
 
 
+def require(cfg: Any, names: tuple[str, ...], *, at_least: float | None = None, above: float | None = None,
+            within: tuple[float, float] | None = None) -> None:
+    """The bound checks every section's ``validate`` makes: each field in ``names`` must be ``>= at_least``,
+    ``> above`` or in the closed interval ``within``; ValueError naming the first field that is not."""
+    for name in names:
+        value = getattr(cfg, name)
+        if at_least is not None and not value >= at_least:
+            raise ValueError(f"{name} must be >= {at_least}, got {value}")
+        if above is not None and not value > above:
+            raise ValueError(f"{name} must be > {above}, got {value}")
+        if within is not None and not within[0] <= value <= within[1]:
+            raise ValueError(f"{name} must be in [{within[0]}, {within[1]}], got {value}")
+
+
 def register_section(name: str):
     """Class decorator marking a dataclass as config section ``name``; the row in :data:`SECTIONS` must name
     it (``module:Class``), so the registry, not import order, decides what a section is."""

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from robohorizon_nodes.config import register_section
+from robohorizon_nodes.config import register_section, require
 from robohorizon_nodes.plan.config import WorldModelConfig
 
 PRECISIONS = ("fp32", "bf16")
@@ -69,22 +69,14 @@ class AgentConfig(WorldModelConfig):
 
     def validate(self) -> None:
         super().validate()
-        for name in ("imag_start_stride", "horizon_cap", "slow_target_every", "batch_size", "seq_len",
-                     "mae_batch_size", "mae_warmup_updates"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        require(self, ("imag_start_stride", "horizon_cap", "slow_target_every", "batch_size", "seq_len",
+                       "mae_batch_size", "mae_warmup_updates"), at_least=1)
         if self.imagination not in IMAGINATIONS:
             raise ValueError(f"imagination must be one of {IMAGINATIONS}, got {self.imagination!r}")
         if self.precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {PRECISIONS}, got {self.precision!r}")
-        for name in ("gamma", "lam", "reward_norm_momentum"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+        require(self, ("gamma", "lam", "reward_norm_momentum"), within=(0, 1))
         if not 0.0 < self.actor_min_std < self.actor_max_std:
             raise ValueError(f"need 0 < actor_min_std < actor_max_std, got {self.actor_min_std}, {self.actor_max_std}")
-        for name in ("entropy_scale", "bc_scale", "weight_decay"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("wm_lr", "actor_lr", "critic_lr", "adam_eps", "grad_clip", "mae_lr"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        require(self, ("entropy_scale", "bc_scale", "weight_decay"), at_least=0)
+        require(self, ("wm_lr", "actor_lr", "critic_lr", "adam_eps", "grad_clip", "mae_lr"), above=0)

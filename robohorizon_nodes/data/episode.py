@@ -179,3 +179,10 @@ class EpisodeBuilder:
         arrays["success"] = arrays["success"].astype(np.bool_)
         return Episode(task=self.task, seed=self.seed, state_names=self.state_names,
                        view_names=self.view_names, description=self.description, meta=self.meta, **arrays)
+
+
+def episode_summary(episode: Episode) -> dict:
+    """Return, success (any step), length and the furthest completed stage of an episode."""
+    return {"seed": int(episode.seed), "return": float(np.sum(episode.reward)),
+            "success": bool(np.any(episode.success)), "steps": int(len(episode) - 1),
+            "max_stage": int(np.max(episode.stage)) if len(episode) else 0}

@@ -67,7 +67,7 @@ class EvalRounds:
         return self.seeds[len(self.round["results"])]
 
     def record(self, summary: dict) -> dict | None:
-        """One finished eval episode (``train.collect.episode_summary``); the written row when the round is done."""
+        """One finished eval episode (``data.episode.episode_summary``); the written row when the round is done."""
         if self.round is None:
             return None
         if summary["seed"] != self.seeds[len(self.round["results"])]:

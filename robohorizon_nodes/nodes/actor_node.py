@@ -43,8 +43,10 @@ from rclpy.node import Node
 from robohorizon_msgs.msg import Action, MultiViewObservation, StepReward
 from robohorizon_msgs.srv import Reset
 from robohorizon_nodes import graph_names
+from robohorizon_nodes.act.control_step import act, encode_front
 from robohorizon_nodes.act.policy import Policy
 from robohorizon_nodes.config import ConfigError
+from robohorizon_nodes.data.episode import episode_summary
 from robohorizon_nodes.graph.chunk_spool import ChunkSpool
 from robohorizon_nodes.graph.durable_counter import DurableCounter
 from robohorizon_nodes.graph.episode_recorder import EpisodeRecorder
@@ -58,7 +60,6 @@ from robohorizon_nodes.ros.service_call import DeadlineCall
 from robohorizon_nodes.ros.weights_follower import WeightsFollower
 from robohorizon_nodes.sense.front_encoder import FrontEncoder
 from robohorizon_nodes.sim.tasks import make_task
-from robohorizon_nodes.train.collect import episode_summary
 
 PARAMETERS = {"actor_id": "", "mode": "train", "task": "phone_on_base", "mae_run": "", "run_dir": "runs/actors",
               "chunk_steps": 100, "spool_max_bytes": 1 << 30, "spool_max_chunks": 10_000,
@@ -195,8 +196,8 @@ class ActorNode(Node):
             return
         if self.p["swap_every_steps"] > 0 and step > 0 and step % self.p["swap_every_steps"] == 0:
             self.weights.swap()
-        feat = self.encoder(obs["images"]["front"][None])[0]
-        action = np.asarray(self.policy.act(feat, explore=self.explore), np.float64)
+        feat = encode_front(self.encoder, obs["images"]["front"])
+        action = act(self.policy, feat, self.explore, obs["joint_pos"], obs["gripper_opening_m"]).astype(np.float64)
         self.rec.set_action(step, action)
         self.last_action = convert.action_to_msg(action, episode_id=self.driver_episode, step_id=step)
         self.action_pub.publish(self.last_action)

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from robohorizon_nodes.config import require
+
 ENCODERS = ("flatten", "attention")
 
 
@@ -52,17 +54,12 @@ class WorldModelConfig:
     proprio: bool = False
 
     def validate(self) -> None:
-        for name in ("deter", "hidden", "stoch", "classes", "encoder_units", "encoder_layers", "attention_width",
-                     "attention_blocks", "attention_heads", "head_units", "head_layers", "decoder_units",
-                     "decoder_layers"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        require(self, ("deter", "hidden", "stoch", "classes", "encoder_units", "encoder_layers", "attention_width",
+                       "attention_blocks", "attention_heads", "head_units", "head_layers", "decoder_units",
+                       "decoder_layers"), at_least=1)
         if self.encoder not in ENCODERS:
             raise ValueError(f"encoder must be one of {ENCODERS}, got {self.encoder!r}")
         if self.attention_width % self.attention_heads:
             raise ValueError(f"attention_width {self.attention_width} must divide by attention_heads")
-        if not 0.0 <= self.kl_balance <= 1.0:
-            raise ValueError(f"kl_balance must be in [0, 1], got {self.kl_balance}")
-        for name in ("kl_free_nats", "kl_scale", "feat_loss_scale", "reward_loss_scale"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        require(self, ("kl_balance",), within=(0, 1))
+        require(self, ("kl_free_nats", "kl_scale", "feat_loss_scale", "reward_loss_scale"), at_least=0)

@@ -11,7 +11,7 @@ import dataclasses
 import os
 from pathlib import Path
 
-from robohorizon_nodes.config import register_section
+from robohorizon_nodes.config import register_section, require
 
 BACKENDS = ("offline", "openai")
 # Where a run's rewards come from (the results table's reward column):
@@ -66,10 +66,8 @@ class RecognizeConfig:
             raise ValueError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
         if self.reward_variant not in REWARD_VARIANTS:
             raise ValueError(f"reward_variant must be one of {REWARD_VARIANTS}, got {self.reward_variant!r}")
-        for name in ("max_attempts", "cpu_seconds", "memory_mb", "max_loop_bound", "gate_demos",
-                     "demo_resolution_px"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        require(self, ("max_attempts", "cpu_seconds", "memory_mb", "max_loop_bound", "gate_demos", "demo_resolution_px"),
+                at_least=1)
         if self.timeout_s <= 0 or self.request_timeout_s <= 0:
             raise ValueError("timeout_s and request_timeout_s must be positive")
         if not 0.0 < self.call_budget_median_ms <= self.call_budget_max_ms:

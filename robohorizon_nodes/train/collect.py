@@ -17,8 +17,9 @@ from typing import Callable
 
 import numpy as np
 
+from robohorizon_nodes.act.control_step import act, encode_front
 from robohorizon_nodes.data.action_space import ACTION_DIM
-from robohorizon_nodes.data.episode import Episode, EpisodeBuilder, proprio_vector
+from robohorizon_nodes.data.episode import Episode, EpisodeBuilder
 from robohorizon_nodes.sim.env import RoboHorizonEnv, add_observation
 
 
@@ -59,26 +60,19 @@ class Collector:
         add_observation(self._builder, self.env.last_observation, spec.state_names)
         self.policy.reset()
         self._explore = bool(explore)
-        self._feat = self.encoder(obs["front"][None])[0]
+        self._feat = encode_front(self.encoder, obs["front"])
         self._feats = [self._feat]
-
-    def _policy_inputs(self) -> dict:
-        if not getattr(self.policy, "uses_proprio", False):
-            return {}
-        o = self.env.last_observation
-        return {"proprio": proprio_vector(o.joint_pos, o.gripper_opening_m)}
 
     def step(self) -> Episode | None:
         """One control step; the finished Episode (rewards from ``reward_fn``) when this step ended it."""
         if self._builder is None:
             raise RuntimeError("Collector.step() before start()")
-        action = np.asarray(self.policy.act(self._feat, explore=self._explore, **self._policy_inputs()), np.float32)
-        if action.shape != (ACTION_DIM,):
-            raise ValueError(f"policy.act returned shape {action.shape}, expected ({ACTION_DIM},)")
+        o = self.env.last_observation
+        action = act(self.policy, self._feat, self._explore, o.joint_pos, o.gripper_opening_m)
         self._builder.set_last_action(action)
         obs, _, terminated, truncated, _ = self.env.step(action)
         add_observation(self._builder, self.env.last_observation, self.env.task.spec.state_names)
-        self._feat = self.encoder(obs["front"][None])[0]   # the last frame too: the replay stores it as copy 0
+        self._feat = encode_front(self.encoder, obs["front"])   # the last frame too: the replay stores it as copy 0
         self._feats.append(self._feat)
         if terminated or truncated or len(self._builder) - 1 >= self.step_limit:
             episode = self._builder.build(ACTION_DIM)
@@ -94,9 +88,3 @@ class Collector:
             pass
         return episode
 
-
-def episode_summary(episode: Episode) -> dict:
-    """Return, success (any step), length and the furthest completed stage of an episode."""
-    return {"seed": int(episode.seed), "return": float(np.sum(episode.reward)),
-            "success": bool(np.any(episode.success)), "steps": int(len(episode) - 1),
-            "max_stage": int(np.max(episode.stage)) if len(episode) else 0}

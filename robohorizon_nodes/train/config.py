@@ -9,7 +9,7 @@ holds the presets ``cpu`` (this 2-core machine), ``paper`` and ``tiny`` (tests).
 from __future__ import annotations
 
 import dataclasses
-from robohorizon_nodes.config import register_section
+from robohorizon_nodes.config import register_section, require
 
 
 @register_section("train")
@@ -61,13 +61,10 @@ class TrainConfig:
     bc_eval_every_updates: int = 1_000   # our choice: periodic evaluation of the BC baseline, in updates
 
     def validate(self) -> None:
-        for name in ("steps", "pretrain_updates", "max_episode_steps", "bc_updates"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("train_ratio", "eval_every", "eval_episodes", "final_eval_episodes", "checkpoint_every",
-                     "policy_sync_every", "graph_publish_every", "num_demos", "mae_steps", "bc_eval_every_updates"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        require(self, ("steps", "pretrain_updates", "max_episode_steps", "bc_updates"), at_least=0)
+        require(self, ("train_ratio", "eval_every", "eval_episodes", "final_eval_episodes", "checkpoint_every",
+                       "policy_sync_every", "graph_publish_every", "num_demos", "mae_steps", "bc_eval_every_updates"),
+                at_least=1)
         if self.threads < 0:
             raise ValueError(f"threads must be >= 0 (0 = every core), got {self.threads}")
         if self.log_every_s <= 0 or self.checkpoint_every_s <= 0:

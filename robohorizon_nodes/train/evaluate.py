@@ -18,8 +18,8 @@ from typing import Callable
 
 import numpy as np
 
-from robohorizon_nodes.data.episode import Episode
-from robohorizon_nodes.train.collect import Collector, episode_summary
+from robohorizon_nodes.data.episode import Episode, episode_summary
+from robohorizon_nodes.train.collect import Collector
 
 
 def eval_seeds(base: int, count: int) -> list[int]:

@@ -26,7 +26,8 @@ from pathlib import Path
 from typing import Callable
 
 from robohorizon_nodes.data.atomic import atomic_write
-from robohorizon_nodes.train.collect import Collector, episode_summary
+from robohorizon_nodes.data.episode import episode_summary
+from robohorizon_nodes.train.collect import Collector
 from robohorizon_nodes.train.config import TrainConfig
 from robohorizon_nodes.train.evaluate import eval_seeds, evaluate
 from robohorizon_nodes.train.metrics import MetricsLog, plot_curve
