@@ -15,7 +15,7 @@ from robohorizon_nodes.graph.chunk_spool import ChunkSpool
 from robohorizon_nodes.graph.durable_counter import DurableCounter
 from robohorizon_nodes.graph.episode_recorder import EpisodeRecorder, chunk_slices
 from robohorizon_nodes.graph.policy_bundle import WeightsCheck, agent_config_yaml, bundle_fields
-from robohorizon_nodes.graph.update_schedule import UpdateSchedule
+from robohorizon_nodes.train.update_schedule import UpdateSchedule
 
 
 # ---- spool ------------------------------------------------------------------------------------------------------
@@ -137,6 +137,7 @@ def test_update_schedule_pretrains_then_follows_the_env_step_ratio():
     assert schedule.may_update(1, env_steps=0) and not schedule.may_update(2, env_steps=15)
     assert schedule.may_update(2, env_steps=16) and not schedule.may_update(3, env_steps=31)
     assert schedule.may_update(3, env_steps=32)
+    assert schedule.rl_update_due(0, env_steps=16) and not schedule.rl_update_due(1, env_steps=31)
 
 
 def test_durable_counter_never_repeats_after_a_restart(tmp_path):

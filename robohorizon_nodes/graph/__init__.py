@@ -8,7 +8,6 @@ Map of the package:
     episode_recorder.py   an episode from lock-step messages, rewards attached by step id; cut into chunks
     policy_bundle.py      policy weights as message fields, and the actor's check before it loads them
     policy_versions.py    which learner state (updates, env steps) each published policy version is
-    update_schedule.py    when the learner may update: demo-only updates first, then one per train_ratio env steps
     eval_rounds.py        periodic evaluation in graph mode: which seed on which weights, one record per round
     progress.py           training progress of a running graph, read from its nodes' log files
     readiness.py          which supervised nodes serve, not only run

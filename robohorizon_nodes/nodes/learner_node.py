@@ -39,7 +39,7 @@ from robohorizon_nodes.graph.durable_counter import DurableCounter
 from robohorizon_nodes.graph.policy_bundle import bundle_fields
 from robohorizon_nodes.graph.policy_versions import VERSIONS_FILE, PolicyVersionLog
 from robohorizon_nodes.graph.run_record import check_graph_agent
-from robohorizon_nodes.graph.update_schedule import UpdateSchedule
+from robohorizon_nodes.train.update_schedule import UpdateSchedule
 from robohorizon_nodes.ros import qos
 from robohorizon_nodes.ros.convert import fill_message
 from robohorizon_nodes.ros.node_main import run_node

@@ -10,6 +10,8 @@ Map of the package:
     reference_policies.py  the scripted expert and uniform random actions: what bounds an evaluation
     metrics.py             RUN_DIR/metrics.jsonl, TensorBoard scalars, the curve PNG
     session.py             the wiring of one run: the agent (world model or BC alone), the replay, the demos
+    update_schedule.py     when a learner may update (demo-only first, then one per train_ratio env steps); the
+                           graph's learner_node follows the same object
     loop.py                TrainLoop: demo-only pretraining, then env steps and learner updates alternating
 
 Imports run one way: collect <- evaluate <- loop (which also takes config and metrics). Reading a finished run

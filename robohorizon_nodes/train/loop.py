@@ -31,6 +31,7 @@ from robohorizon_nodes.train.collect import Collector
 from robohorizon_nodes.train.config import TrainConfig
 from robohorizon_nodes.train.evaluate import eval_seeds, evaluate
 from robohorizon_nodes.train.metrics import MetricsLog, plot_curve
+from robohorizon_nodes.train.update_schedule import UpdateSchedule
 
 STATE_FILE = "loop_state.json"
 LEARNER_FILE = "checkpoint/learner.pt"
@@ -193,12 +194,14 @@ class TrainLoop:
         (a checkpoint is written either way)."""
         cfg, s = self.cfg, self.state
         self.sync_policy()
-        demo_phase = cfg.pretrain_updates if self.agent == "dreamer" else cfg.bc_updates
+        # BC alone has only the demo phase, of bc_updates updates
+        schedule = UpdateSchedule(cfg.pretrain_updates if self.agent == "dreamer" else cfg.bc_updates, cfg.train_ratio)
+        demo_phase = schedule.pretrain_updates
         target_reached = s.env_steps >= cfg.steps if self.agent == "dreamer" else s.updates >= demo_phase
         if s.finished and target_reached:
             return "done"
         s.finished = False                    # a resumed run with a larger --steps goes on
-        while (s.updates if self.agent == "bc" else s.pretrain_updates) < demo_phase:
+        while schedule.demo_only(s.updates if self.agent == "bc" else s.pretrain_updates):
             if stop():
                 return self._stop()
             self.update(demo_only=True)
@@ -212,10 +215,8 @@ class TrainLoop:
                 if stop():
                     return self._stop()
                 summary = self.env_step()
-                rl_updates = s.updates - s.pretrain_updates
-                while rl_updates < s.env_steps // cfg.train_ratio:
+                while schedule.rl_update_due(s.updates - s.pretrain_updates, s.env_steps):
                     self.update(demo_only=False)
-                    rl_updates += 1
                 if summary is not None and s.env_steps - max(s.last_eval_env_steps, 0) >= cfg.eval_every:
                     self.evaluate(cfg.eval_episodes, "periodic")
                     s.last_eval_env_steps = s.env_steps
