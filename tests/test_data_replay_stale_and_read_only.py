@@ -8,7 +8,6 @@ import shutil
 import stat
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -172,31 +171,32 @@ def test_a_replay_opened_without_an_encoder_changes_nothing_on_disk(tmp_path):
     assert not (tmp_path / "missing").exists()
 
 
-@pytest.mark.skipif(shutil.which("setpriv") is None or os.geteuid() != 0, reason="needs root's setpriv to drop to "
-                    "nobody (root ignores chmod a-w)")
-def test_a_read_only_copy_opens_and_samples_as_a_user_who_cannot_write_it(tmp_path):
+def read_only_run(directory: Path, script: str) -> subprocess.CompletedProcess:
+    """Run ``script`` with this interpreter in a private mount namespace where ``directory`` is bind-mounted
+    read-only: the kernel refuses every write there (EROFS), to root too, while the checkout and its venv stay
+    readable wherever the clone lives (a user dropped to nobody cannot read a clone in a private temp dir)."""
+    d = str(directory)
+    shell = (f"mount --bind {d} {d} && mount -o remount,bind,ro {d} {d} && exec \"$0\" -c \"$1\"")
+    return subprocess.run(["unshare", "--mount", "--propagation", "private", "sh", "-c", shell, sys.executable, script],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+
+
+def test_a_read_only_copy_opens_and_samples_where_the_filesystem_refuses_writes(tmp_path):
+    """Runs as root in its own mount namespace (this machine's CI is root with unshare); it fails, not skips,
+    where that is refused."""
     written_replay(tmp_path / "r")
-    copy = Path(tempfile.mkdtemp(prefix="ro_replay_", dir="/tmp"))
-    try:
-        shutil.copytree(tmp_path / "r", copy / "r")
-        subprocess.run(["chmod", "-R", "a-w,a+rX", str(copy)], check=True)
-        before = tree(copy)
-        script = ("from robohorizon_nodes.data.replay import Replay\n"
-                  "from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter\n"
-                  "from tests.test_data_replay import MAX_DELTA_M, cfg\n"
-                  f"r = Replay({str(copy / 'r')!r}, cfg(), None, KeyHorizonSegmenter(), MAX_DELTA_M)\n"
-                  "b = r.sample(batch_size=2, seq_len=5)\n"
-                  "print('ok', r.num_steps(), b['feat'].shape)\n")
-        out = subprocess.run(["setpriv", "--reuid=nobody", "--regid=nogroup", "--clear-groups", sys.executable,
-                              "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=120,
-                             env=dict(os.environ, HOME="/tmp"))
-        assert out.returncode == 0 and out.stdout.startswith("ok 12"), out.stderr[-2000:]
-        assert tree(copy) == before
-        writable = subprocess.run(["setpriv", "--reuid=nobody", "--regid=nogroup", "--clear-groups",
-                                   sys.executable, "-c", script.replace(", None,", ", lambda x: x,")],
-                                  cwd=ROOT, capture_output=True, text=True, timeout=120,
-                                  env=dict(os.environ, HOME="/tmp"))
-        assert writable.returncode != 0 and "Permission denied" in writable.stderr  # the copy really is read-only
-    finally:
-        subprocess.run(["chmod", "-R", "u+w", str(copy)], check=True)
-        shutil.rmtree(copy)
+    copy = tmp_path / "ro"
+    shutil.copytree(tmp_path / "r", copy / "r")
+    before = tree(copy)
+    script = ("from robohorizon_nodes.data.replay import Replay\n"
+              "from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter\n"
+              "from tests.test_data_replay import MAX_DELTA_M, cfg\n"
+              f"r = Replay({str(copy / 'r')!r}, cfg(), None, KeyHorizonSegmenter(), MAX_DELTA_M)\n"
+              "b = r.sample(batch_size=2, seq_len=5)\n"
+              "print('ok', r.num_steps(), b['feat'].shape)\n")
+    out = read_only_run(copy, script)
+    assert out.returncode == 0 and out.stdout.startswith("ok 12"), out.stderr[-2000:]
+    assert tree(copy) == before
+    writable = read_only_run(copy, script.replace(", None,", ", lambda x: x,"))   # an encoder: it would write
+    assert writable.returncode != 0 and "Read-only file system" in writable.stderr, writable.stderr[-2000:]
+    assert tree(copy) == before

@@ -276,9 +276,11 @@ def test_learner_gone_actor_keeps_acting_on_its_last_weights_and_catches_up(ros,
     _, _, actor = make_pair(ros, 0, tmp_path)
     ros.spin_until(lambda: actor.weights.version >= 2, timeout_s=120, what="weights from the learner")
     kill(ros, learner)
-    held, episodes = actor.weights.version, actor.counts["episodes"]
+    # the last version the learner published may still be queued for the actor when the learner dies (measured
+    # under load: version 4 arrived after a kill at 3); nothing newer can come
+    held, episodes = learner.versions.value, actor.counts["episodes"]
     ros.spin_until(lambda: actor.counts["episodes"] >= episodes + 3, timeout_s=120, what="3 episodes, no learner")
-    assert actor.weights.version == held                                # acting on the last weights it had
+    assert 2 <= actor.weights.version <= held                            # acting on the last weights it had
     make_learner(ros, tmp_path, **{"train.checkpoint_every": 4})          # resumes, publishes a newer version
     ros.spin_until(lambda: actor.weights.version > held, timeout_s=120, what="the restarted learner's weights")
     assert actor.counts["no_rewards"] == 0 and actor.counts["abandoned"] == 0
