@@ -216,10 +216,25 @@ def test_tcn_triplets_pair_the_same_moment_across_cameras_against_the_same_camer
 def test_agent_set_reaches_the_bc_baselines_config():
     """`--agent-set bc.prev_action=false` (the BC ablations) goes through the variant into the built BC agent."""
     from robohorizon_nodes.config import load_section
-    from robohorizon_nodes.train import session
+    from robohorizon_nodes.train.agent_kinds import agent_kind
 
     variant = load_variant("robohorizon", ["bc.prev_action=false", "bc.prev_action_dropout=0.25"])
     cfg = load_section("train", preset="tiny")
-    learner, policy = session.build_agent("bc", cfg, FEAT_SHAPE, 0.02, bc_overrides=variant.section_overrides("bc"))
+    learner, policy = agent_kind("bc").build(cfg, FEAT_SHAPE, 0.02, bc_overrides=variant.section_overrides("bc"))
     assert learner.cfg.prev_action is False and learner.cfg.prev_action_dropout == 0.25
     assert policy.cfg.prev_action is False and learner.cfg.schedule_updates == cfg.bc_updates
+
+
+def test_every_agent_kind_is_a_cli_choice_and_unknown_kinds_are_refused():
+    """The CLI lists the kinds without importing torch; this keeps its list and the registry the same."""
+    import argparse
+
+    from robohorizon_nodes.cli.train import add_arguments
+    from robohorizon_nodes.train.agent_kinds import AGENT_KINDS, agent_kind
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    choices = next(a.choices for a in parser._actions if "--agent" in a.option_strings)
+    assert set(choices) == set(AGENT_KINDS)
+    with pytest.raises(ValueError, match="agent must be one of"):
+        agent_kind("dreamerv3")

@@ -122,12 +122,12 @@ def test_the_exported_policy_encodes_with_the_updated_mae():
 
 
 def test_with_mae_online_off_the_mae_is_never_trained_and_not_exported():
-    from robohorizon_nodes.train import session
+    from robohorizon_nodes.train.agent_kinds import agent_kind
 
     mae = tiny_mae()
     before = [p.detach().clone() for p in mae.parameters()]
     train_cfg = load_section("train", preset="tiny")
-    learner, policy = session.build_agent("dreamer", train_cfg, FEAT_SHAPE, 0.02, mae=mae)
+    learner, policy = agent_kind("dreamer").build(train_cfg, FEAT_SHAPE, 0.02, mae=mae)
     assert learner.online_mae is None and policy.front_encoder is None
     for i in range(3):
         learner.update(make_batch(seed=i))

@@ -265,6 +265,7 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float
     from robohorizon_nodes.config import load_section  # noqa: PLC0415
     from robohorizon_nodes.sim.env import RoboHorizonEnv  # noqa: PLC0415
     from robohorizon_nodes.train import session  # noqa: PLC0415
+    from robohorizon_nodes.train.agent_kinds import agent_kind  # noqa: PLC0415
     from robohorizon_nodes.train.collect import Collector  # noqa: PLC0415
     from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds  # noqa: PLC0415
     from robohorizon_nodes.sense.front_encoder import FrontEncoder  # noqa: PLC0415
@@ -284,12 +285,12 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float
     sim_cfg = load_section("sim", preset="cpu", overrides={"resolution": encoder.resolution})
     env = RoboHorizonEnv(args.task, sim_cfg)
     agent_overrides = variant.section_overrides("agent")
+    kind = agent_kind(args.agent)
     replay = session.open_replay(out / "replay", cfg, encoder, sim_cfg.max_delta_m, variant.section_overrides("replay"),
-                                 **session.replay_serving(args.agent, cfg, agent_overrides))
+                                 **kind.replay_serving(cfg, agent_overrides))
     session.fill_demo_pool(replay, demos, args.task, program, recognize_cfg, printer=_say)
-    learner, policy = session.build_agent(args.agent, cfg, encoder.feat_shape, sim_cfg.max_delta_m, agent_overrides,
-                                          mae=getattr(encoder, "model", None),
-                                          bc_overrides=variant.section_overrides("bc"))
+    learner, policy = kind.build(cfg, encoder.feat_shape, sim_cfg.max_delta_m, agent_overrides,
+                                 mae=getattr(encoder, "model", None), bc_overrides=variant.section_overrides("bc"))
     # agent.mae_online: act on the encoder of the policy's current weights (the MAE the learner trains)
     act_encoder = getattr(policy, "front_encoder", None) or encoder
     collector = Collector(env, act_encoder, policy,
@@ -297,12 +298,12 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float
                           max_steps=cfg.max_episode_steps)
     metrics = MetricsLog(out)
     loop = TrainLoop(cfg, out, collector, learner, policy, replay, metrics, agent=args.agent, printer=_say,
-                     batch_shape=session.batch_shape(args.agent, cfg, agent_overrides))
+                     batch_shape=kind.batch_shape(cfg, agent_overrides))
     if args.resume and loop.restore():
         s = loop.state
         _say(f"[resume] {out}: {s.env_steps} env steps, {s.updates} updates, {s.episodes} episodes")
     plan = (f"{cfg.pretrain_updates} demo-only updates, then {cfg.steps} env steps with 1 update / "
-            f"{cfg.train_ratio} env steps" if args.agent == "dreamer" else
+            f"{cfg.train_ratio} env steps" if kind.online else
             f"{cfg.bc_updates} BC updates on the demo pool, no online steps")
     _say(f"[start] {args.agent} on {args.task}: {plan}; setup {time.monotonic() - t_start:.0f} s")
     try:

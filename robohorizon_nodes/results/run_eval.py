@@ -24,9 +24,6 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from robohorizon_nodes.act.bc_agent import BCLearner, BCPolicy
-from robohorizon_nodes.act.learner import Learner
-from robohorizon_nodes.act.policy import Policy
 from robohorizon_nodes.config import load_section
 from robohorizon_nodes.data.atomic import atomic_write_text
 from robohorizon_nodes.graph.run_record import git_sha
@@ -37,6 +34,7 @@ from robohorizon_nodes.results.rollout_video import write_rollout_video
 from robohorizon_nodes.results.run_dirs import read_run
 from robohorizon_nodes.sense.front_encoder import FrontEncoder
 from robohorizon_nodes.sim.env import RoboHorizonEnv
+from robohorizon_nodes.train.agent_kinds import agent_kind
 from robohorizon_nodes.train.collect import Collector
 from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds, evaluate
 from robohorizon_nodes.train.rewards import with_program_rewards
@@ -47,17 +45,12 @@ EVAL_SANDBOX_WALL_S = 300.0
 
 def load_policy(checkpoint: Path, agent: str, feat_shape: tuple[int, int], max_delta_m: float):
     """The eval-mode policy of a learner checkpoint (``agent`` "dreamer" or "bc"); ValueError on a mismatch."""
-    if agent == "bc":
-        LearnerClass, PolicyClass = BCLearner, BCPolicy
-    elif agent == "dreamer":
-        LearnerClass, PolicyClass = Learner, Policy
-    else:
-        raise ValueError(f"agent must be 'dreamer' or 'bc', got {agent!r}")
-    learner = LearnerClass.load(checkpoint)
+    kind = agent_kind(agent)
+    learner = kind.learner_class.load(checkpoint)
     if tuple(learner.feat_shape) != tuple(feat_shape):
         raise ValueError(f"{checkpoint}: trained on features {tuple(learner.feat_shape)}, the run's MAE gives "
                          f"{tuple(feat_shape)} (wrong --mae?)")
-    policy = PolicyClass(learner.cfg, learner.feat_shape, max_delta_m)
+    policy = kind.policy_class(learner.cfg, learner.feat_shape, max_delta_m)
     policy.load_weights(learner.export_policy())
     return policy, int(learner.updates) + int(getattr(learner, "skipped_updates", 0))
 

@@ -9,7 +9,8 @@ Map of the package:
     evaluate.py            success rate of the front-view policy over held-out seeds, eval mode
     reference_policies.py  the scripted expert and uniform random actions: what bounds an evaluation
     metrics.py             RUN_DIR/metrics.jsonl, TensorBoard scalars, the curve PNG
-    session.py             the wiring of one run: the agent (world model or BC alone), the replay, the demos
+    agent_kinds.py         the registry of agent kinds (world model, BC alone): build, schedule, saved-run classes
+    session.py             the wiring of one run: the replay, the demos and their rewards
     update_schedule.py     when a learner may update (demo-only first, then one per train_ratio env steps); the
                            graph's learner_node follows the same object
     loop.py                TrainLoop: demo-only pretraining, then env steps and learner updates alternating

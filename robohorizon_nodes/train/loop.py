@@ -27,6 +27,7 @@ from typing import Callable
 
 from robohorizon_nodes.data.atomic import atomic_write
 from robohorizon_nodes.data.episode import episode_summary
+from robohorizon_nodes.train.agent_kinds import agent_kind
 from robohorizon_nodes.train.collect import Collector
 from robohorizon_nodes.train.config import TrainConfig
 from robohorizon_nodes.train.evaluate import eval_seeds, evaluate
@@ -60,8 +61,7 @@ class TrainLoop:
     def __init__(self, cfg: TrainConfig, run_dir: str | os.PathLike, collector: Collector, learner, policy, replay,
                  metrics: MetricsLog, agent: str = "dreamer", printer: Callable[[str], None] = print,
                  batch_shape: tuple[int, int] | None = None):
-        if agent not in ("dreamer", "bc"):
-            raise ValueError(f"agent must be 'dreamer' or 'bc', got {agent!r}")
+        self.kind = agent_kind(agent)           # ValueError naming the known kinds
         self.cfg, self.run_dir, self.agent = cfg, Path(run_dir), agent
         self.collector, self.learner, self.policy, self.replay = collector, learner, policy, replay
         self.metrics, self.print = metrics, printer
@@ -114,7 +114,7 @@ class TrainLoop:
         batch = self.sample(demo_only=demo_only)
         metrics = self.learner.update(batch)
         self.state.updates += 1
-        self.state.pretrain_updates += int(demo_only and self.agent == "dreamer")
+        self.state.pretrain_updates += int(demo_only and self.kind.online)
         if self.state.updates % self.cfg.policy_sync_every == 0:
             self.sync_policy()
         self._window["update_s"] += time.monotonic() - t0
@@ -194,23 +194,23 @@ class TrainLoop:
         (a checkpoint is written either way)."""
         cfg, s = self.cfg, self.state
         self.sync_policy()
-        # BC alone has only the demo phase, of bc_updates updates
-        schedule = UpdateSchedule(cfg.pretrain_updates if self.agent == "dreamer" else cfg.bc_updates, cfg.train_ratio)
+        # an offline kind (BC alone) has only the demo phase; its updates are all demo updates
+        schedule = UpdateSchedule(self.kind.demo_updates(cfg), cfg.train_ratio)
         demo_phase = schedule.pretrain_updates
-        target_reached = s.env_steps >= cfg.steps if self.agent == "dreamer" else s.updates >= demo_phase
+        target_reached = s.env_steps >= cfg.steps if self.kind.online else s.updates >= demo_phase
         if s.finished and target_reached:
             return "done"
         s.finished = False                    # a resumed run with a larger --steps goes on
-        while schedule.demo_only(s.updates if self.agent == "bc" else s.pretrain_updates):
+        while schedule.demo_only(s.pretrain_updates if self.kind.online else s.updates):
             if stop():
                 return self._stop()
             self.update(demo_only=True)
-            if self.agent == "bc" and s.updates % cfg.bc_eval_every_updates == 0 and s.updates < demo_phase:
+            if not self.kind.online and s.updates % cfg.bc_eval_every_updates == 0 and s.updates < demo_phase:
                 self.evaluate(cfg.eval_episodes, "periodic")
                 s.last_eval_env_steps = s.updates
-            self.progress("demo-pretrain" if self.agent == "dreamer" else "bc")
+            self.progress("demo-pretrain" if self.kind.online else self.agent)
             self._maybe_checkpoint()
-        if self.agent == "dreamer":
+        if self.kind.online:
             while s.env_steps < cfg.steps:
                 if stop():
                     return self._stop()
@@ -240,7 +240,7 @@ class TrainLoop:
         return "stopped"
 
     def plot(self) -> Path:
-        x = "env_steps" if self.agent == "dreamer" else "updates"
+        x = "env_steps" if self.kind.online else "updates"
         return plot_curve(self.run_dir / "metrics.jsonl", self.run_dir / "curve.png", x=x,
                           title=f"{self.collector.env.task.spec.name}: {self.agent}, {self.state.env_steps} env steps, "
                                 f"{self.state.updates} updates")

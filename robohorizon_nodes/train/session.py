@@ -1,7 +1,8 @@
-"""Wiring of one training run: the agent (world model or BC alone), the replay, demos and the run's inputs.
+"""Wiring of one training run: the replay, demos and the run's inputs (the agent: train/agent_kinds.py).
 
-    learner, policy = build_agent("dreamer", train_cfg, feat_shape=(16, 128), max_delta_m=0.02, mae=encoder.model)
-    replay = open_replay(run_dir / "replay", train_cfg, encoder, max_delta_m, **replay_serving("dreamer", train_cfg))
+    kind = agent_kind("dreamer")
+    learner, policy = kind.build(train_cfg, feat_shape=(16, 128), max_delta_m=0.02, mae=encoder.model)
+    replay = open_replay(run_dir / "replay", train_cfg, encoder, max_delta_m, **kind.replay_serving(train_cfg))
     collector_encoder = policy.front_encoder or encoder      # agent.mae_online: the policy's (current) encoder
     fill_demo_pool(replay, demos_dir, task, program, recognize_cfg)   # labelled by the gated program; idempotent
 """
@@ -14,61 +15,10 @@ from pathlib import Path
 from robohorizon_nodes.config import load_section
 from robohorizon_nodes.train.config import TrainConfig
 
-AGENTS = ("dreamer", "bc")
-
-
-def build_agent(kind: str, cfg: TrainConfig, feat_shape: tuple[int, int], max_delta_m: float,
-                agent_overrides: dict | None = None, mae=None, bc_overrides: dict | None = None):
-    """(learner, policy) with CONTRACT.md's interface; the policy has random weights until ``load_weights``.
-    ``agent_overrides`` / ``bc_overrides``: fields of the `agent` / `bc` section over its preset (an agent
-    variant's, train/variants.py, or ``--agent-set``). BC's one-cycle schedule spans ``cfg.bc_updates`` unless
-    the overrides set ``schedule_updates``.
-
-    mae: the pretrained KMVMAE; with agent.mae_online the learner trains a copy of it and the policy holds the
-    encoder of every exported version (``policy.front_encoder``); otherwise it is not used."""
-    if kind == "dreamer":
-        import copy  # noqa: PLC0415
-
-        from robohorizon_nodes.act.learner import Learner  # noqa: PLC0415
-        from robohorizon_nodes.act.policy import Policy  # noqa: PLC0415
-
-        agent_cfg = load_section("agent", preset=cfg.agent_preset, overrides=agent_overrides)
-        if agent_cfg.mae_online and mae is None:
-            raise ValueError(f"agent preset {cfg.agent_preset!r} sets mae_online: build_agent needs the KMV-MAE")
-        online = mae if agent_cfg.mae_online else None
-        return (Learner(agent_cfg, feat_shape, cfg.seed, mae=copy.deepcopy(online)),
-                Policy(agent_cfg, feat_shape, max_delta_m, seed=cfg.seed + 1,
-                       mae_cfg=online.cfg if online is not None else None))
-    if kind == "bc":
-        from robohorizon_nodes.act.bc_agent import BCLearner, BCPolicy  # noqa: PLC0415
-
-        bc_cfg = load_section("bc", preset=cfg.bc_preset,
-                              overrides={"schedule_updates": cfg.bc_updates} | dict(bc_overrides or {}))
-        return BCLearner(bc_cfg, feat_shape, cfg.seed), BCPolicy(bc_cfg, feat_shape, max_delta_m, seed=cfg.seed + 1)
-    raise ValueError(f"agent must be one of {AGENTS}, got {kind!r}")
-
-
-def batch_shape(kind: str, cfg: TrainConfig, agent_overrides: dict | None = None) -> tuple[int, int] | None:
-    """(sequences, steps) per batch: the agent config's for the world model, the replay's for BC alone."""
-    if kind != "dreamer":
-        return None
-
-    agent_cfg = load_section("agent", preset=cfg.agent_preset, overrides=agent_overrides)
-    return agent_cfg.batch_size, agent_cfg.seq_len
-
-
-def replay_serving(kind: str, cfg: TrainConfig, agent_overrides: dict | None = None) -> dict[str, bool]:
-    """What the agent's batches must carry besides the cached features: {serve_frames, serve_proprio}."""
-    if kind != "dreamer":
-        return {"serve_frames": False, "serve_proprio": False}
-    agent_cfg = load_section("agent", preset=cfg.agent_preset, overrides=agent_overrides)
-    return {"serve_frames": agent_cfg.mae_online, "serve_proprio": agent_cfg.proprio}
-
-
 def open_replay(root: str | os.PathLike, cfg: TrainConfig, encoder, max_delta_m: float,
                 replay_overrides: dict | None = None, serve_frames: bool = False, serve_proprio: bool = False):
     """replay_overrides: fields of the `replay` section over its preset (an agent variant's). serve_frames /
-    serve_proprio: see ``replay_serving``. With serve_frames the replay must store every view the MAE trains on (its
+    serve_proprio: see ``AgentKind.replay_serving`` (train/agent_kinds.py). With serve_frames the replay must store every view the MAE trains on (its
     multi-view batch comes from the replay): ValueError naming ``replay.stored_views`` if not."""
     from robohorizon_nodes.data.episode import VIEW_NAMES  # noqa: PLC0415
     from robohorizon_nodes.data.replay import Replay  # noqa: PLC0415
