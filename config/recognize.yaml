@@ -4,8 +4,7 @@
 presets:
   cpu: {}
   paper:
-    backend: openai
-    model: gpt-4o
+    backend: openai                # model: gpt-4o, the default
     max_attempts: 5
   local_llm:
     # A model served by `python -m llama_cpp.server` (docs/local_llm.md); any non-empty key works.

@@ -6,9 +6,7 @@ presets:
   cpu:
     capacity_steps: 100000
     batch_size: 16
-    seq_len: 50
     stored_views: [front]
-    augmented_copies: 4
     samples_per_insert: 1.0        # 16 sequences per update every 16 env steps (MV-MWM's update every 16 steps)
     error_buffer: 16000.0          # 1,000 updates x 16 sequences of slack below (the learner may run ahead)
     # The graph's actors follow the learner's ratio: on 2 cores two free-running actors took the CPU and collected
@@ -16,12 +14,7 @@ presets:
     # They may lead by 800 env steps (800 x 1.0 sequences), then pause at the next episode until the learner samples.
     rate_limit_inserts: true
     insert_error_buffer: 800.0
-  # MV-MWM's sizes: 2e6 steps, 48 x 50 (12 demo + 36 online); all four views kept so the MAE can keep training
-  # online as in MV-MWM.
+  # MV-MWM's sizes are the dataclass defaults (2e6 steps, 48 x 50 = 12 demo + 36 online, all four views kept so
+  # the MAE can keep training online as in MV-MWM); the paper preset sets only the resolution.
   paper:
     resolution: 96                 # sense/sim paper presets (96 px)
-    capacity_steps: 2000000
-    batch_size: 48
-    seq_len: 50
-    stored_views: [front, left_shoulder, right_shoulder, wrist]
-    augmented_copies: 4

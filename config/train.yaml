@@ -30,7 +30,6 @@ presets:
     num_demos: 3                   # the sense preset holds 2 out
     mae_steps: 3
     agent_preset: tiny
-    replay_preset: cpu
     bc_preset: tiny
     bc_updates: 4
     bc_eval_every_updates: 2

@@ -72,6 +72,16 @@ def test_no_yaml_has_a_defaults_block():
 
 
 @pytest.mark.parametrize("name", available_sections())
+def test_a_preset_sets_only_what_differs_from_the_defaults(name):
+    """Each default lives in its dataclass; a preset key that restates it is a second copy that can drift."""
+    defaults = dataclasses.asdict(section_class(name)())
+    for preset, values in config.read_presets(name).items():
+        restated = [k for k, v in values.items() if not isinstance(v, dict) and k in defaults
+                    and (defaults[k] == v or (isinstance(defaults[k], tuple) and list(defaults[k]) == v))]
+        assert not restated, f"config/{name}.yaml preset {preset!r} restates the defaults of {restated}"
+
+
+@pytest.mark.parametrize("name", available_sections())
 def test_load_section_without_a_preset_equals_the_dataclass_defaults(name):
     assert load_section(name) == section_class(name)()
     for preset in config.presets_of(name):  # and every preset at least loads and validates
