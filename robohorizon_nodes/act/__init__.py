@@ -9,6 +9,8 @@ Map of the package:
                          exports the policy's weights, checkpoints
     policy.py            Policy: front-view features -> action in sim units, recurrent state kept between calls
     bc_agent.py          the BC-alone baseline (BCLearner, BCPolicy) on the same frozen features
+    control_step.py      one control step (front image -> features -> action, proprioception when the policy reads
+                         it), shared by the one-process Collector and actor_node
 
 Imports run one way: config, truncated_normal <- behavior <- learner, policy (the world model comes from plan/, the
 frozen features from sense/, the action space's sim <-> policy units from data/action_space.py).
