@@ -138,3 +138,22 @@ def test_to_sim_never_emits_an_out_of_range_action(a, max_delta_m):
     assert out.shape == (4,) and np.isfinite(out).all()
     assert np.all(np.abs(out[:3]) <= np.float32(max_delta_m))
     assert out[3] in (0.0, 1.0)
+
+
+def test_bc_without_the_truncation_normaliser_is_the_untruncated_normal_nll_and_the_learner_honours_it():
+    """agent.bc_truncated_nll=False: the BC term is the Gaussian NLL (the BC baseline's), which differs from the
+    truncated one most at the bounds, where the expert's gripper always is."""
+    loc, scale = torch.tensor([[0.9, -0.2, 0.0, 0.95]]), torch.tensor([[0.3, 0.2, 0.5, 0.4]])
+    x = torch.tensor([[1.0, -0.1, 0.3, 1.0]])
+    dist = TruncatedNormal(loc, scale)
+    gauss = torch.distributions.Normal(loc, scale).log_prob(x).sum(-1)
+    assert dist.log_prob(x, normalised=False).item() == pytest.approx(gauss.item(), abs=1e-5)
+    assert dist.log_prob(x).item() == pytest.approx((gauss - dist.mass.log().sum(-1)).item(), abs=1e-5)
+    from robohorizon_nodes.act.learner import Learner
+    from tests.agent_batches import make_batch
+
+    losses = {}
+    for flag in (True, False):
+        learner = Learner(tiny_config(bc_truncated_nll=flag), FEAT_SHAPE, seed=0)
+        losses[flag] = learner.update(make_batch(seed=0))["bc_loss"]
+    assert losses[True] != pytest.approx(losses[False], abs=1e-4)

@@ -80,15 +80,16 @@ class Critic(nn.Module):
 
 
 def bc_loss(actor: Actor, features: torch.Tensor, action: torch.Tensor, is_demo: torch.Tensor,
-            is_first: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+            is_first: torch.Tensor, normalised: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
     """-ln pi(a_e | s_t) on demo transitions. features (T, B, F) of the posterior states (detached by the caller),
     action, is_demo, is_first (B, T, ...) batch layout. The expert action for s_t is action[:, t+1] (the batch
     stores at t+1 the action that led there, CONTRACT.md); valid where t and t+1 are demo steps of one episode.
+    ``normalised``: the truncated normal's own log-density (True) or the untruncated one's (agent.bc_truncated_nll).
     Returns (loss, number of valid transitions)."""
     target = action[:, 1:].transpose(0, 1)  # (T-1, B, A)
     valid = (is_demo[:, :-1] & is_demo[:, 1:] & ~is_first[:, 1:]).transpose(0, 1).float()  # (T-1, B)
     count = valid.sum()
-    nll = -actor(features[:-1]).log_prob(target)
+    nll = -actor(features[:-1]).log_prob(target, normalised=normalised)
     return (nll * valid).sum() / count.clamp(min=1), count
 
 

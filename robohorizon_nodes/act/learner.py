@@ -197,7 +197,8 @@ class Learner:
                 actor_loss, critic_loss, ac_metrics = behavior_losses(self.world_model, start, starts_left,
                                                                       self.generator)
                 features = self.world_model.rssm.features({k: v.detach() for k, v in post.items()})
-                demo_loss, demo_count = bc_loss(self.behavior.actor, features, action, is_demo, is_first)
+                demo_loss, demo_count = bc_loss(self.behavior.actor, features, action, is_demo, is_first,
+                                                normalised=cfg.bc_truncated_nll)
             total_actor = actor_loss + cfg.bc_scale * demo_loss
             if not (torch.isfinite(total_actor) and torch.isfinite(critic_loss)):
                 self.behavior.reward_magnitude.copy_(magnitude)

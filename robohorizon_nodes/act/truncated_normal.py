@@ -34,9 +34,12 @@ class TruncatedNormal:
     def mode(self) -> torch.Tensor:
         return self.loc.clamp(self.low, self.high)
 
-    def log_prob(self, x: torch.Tensor) -> torch.Tensor:
+    def log_prob(self, x: torch.Tensor, normalised: bool = True) -> torch.Tensor:
+        """Log-density of x; ``normalised=False`` leaves out the truncation's normaliser -log Z, i.e. the log-density
+        of the untruncated normal (what the BC baseline's loss uses)."""
         z = (x - self.loc) / self.scale
-        return (-0.5 * z.pow(2) - self.scale.log() - _LOG_SQRT_2PI - self.mass.log()).sum(-1)
+        logp = -0.5 * z.pow(2) - self.scale.log() - _LOG_SQRT_2PI
+        return (logp - self.mass.log() if normalised else logp).sum(-1)
 
     def entropy(self) -> torch.Tensor:
         pdf = lambda x: torch.exp(-0.5 * x.pow(2) - _LOG_SQRT_2PI)  # noqa: E731
