@@ -38,8 +38,9 @@ class AgentConfig(WorldModelConfig):
     bc_scale: float = 1.0  # weight of -ln pi(a_e | s_t) on demo transitions (MV-MWM: 1, no schedule)
     # The BC term's density: True = the truncated normal's own (MV-MWM's actor distribution, with -log Z); False =
     # the untruncated normal's, as the BC baseline. The expert's gripper is always at a bound (+-1) and its xyz
-    # often is; measured on frozen tokens (actor refitted by BC alone, 2,500 updates, 50 held-out seeds,
-    # phone_on_base, docs/train.md "the actor's head"): without -log Z grasp 78% / success 22% against 38% / 12%.
+    # often is. Measured on frozen tokens (an actor refitted by BC alone, 2,500 updates, 50 held-out seeds,
+    # phone_on_base, docs/train.md "what limits the agent's actor"), two fit seeds: without -log Z grasp 78% / 74%
+    # and success 22% / 38%, against 38% / 52% and 12% / 18% with it.
     bc_truncated_nll: bool = True
 
     # --- optimisation (MV-MWM: Adam eps 1e-5, clip 100, weight decay 1e-6) ---
