@@ -4,7 +4,8 @@ evaluate it closed loop on held-out seeds.
 The inputs are a world-model run's: its replay's demo pool, its reward program, its encoder, its agent config.
 The actor reads either the RSSM's posterior state (``--input state``: of the run's world model, or of a fresh one
 trained on demo batches alone for ``--wm-updates`` updates, the cheap part of an agent update) or the BC
-baseline's inputs (``--input tokens``: standardised frozen tokens + the previous xyz, no world model). Its head is
+baseline's inputs (``--input tokens``: standardised frozen tokens + the previous xyz, no world model) or, between
+the two, the world model's input embedding of the observation + the previous xyz (``--input embed``). Its head is
 the agent's Actor (``--head actor``: truncated normal, NLL with the truncation's normaliser) or the same without
 the normaliser (``--head nonorm``: agent.bc_truncated_nll=false). Fitting: features of ``--batches`` demo batches
 of 16 x 50 (augmented copies, sampled latents, as the learner sees them), then ``--bc-updates`` AdamW updates
@@ -59,8 +60,10 @@ class RefitPolicy:
             feat_t = torch.from_numpy(np.asarray(feat, np.float32))[None]
             embed = embed_observation(self.wm.encoder, feat_t, None)
             self.state, _ = self.wm.rssm.obs_step(self.state, self.prev, embed, None, sample=False)
-            x = (self.wm.rssm.features(self.state) if self.mode == "state"
-                 else torch.cat([feat_t.flatten(1), self.prev[:, :3]], -1))
+            if self.mode == "state":
+                x = self.wm.rssm.features(self.state)
+            else:
+                x = torch.cat([embed if self.mode == "embed" else feat_t.flatten(1), self.prev[:, :3]], -1)
             action = self.actor((x - self.mu) / self.sd).mode()[0].numpy()
         self.prev = torch.from_numpy(as_replayed(action, self.max_delta_m))[None]
         return to_sim(action, self.max_delta_m)
@@ -69,7 +72,7 @@ class RefitPolicy:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("run", help="a world-model run directory (robohorizon train --in-process --agent dreamer)")
-    ap.add_argument("--input", choices=("state", "tokens"), default="state")
+    ap.add_argument("--input", choices=("state", "embed", "tokens"), default="state")
     ap.add_argument("--head", choices=("actor", "nonorm"), default="actor")
     ap.add_argument("--wm-updates", type=int, default=-1,
                     help="-1: the run's world model; N >= 0: a fresh one after N demo-only world-model updates")
@@ -135,17 +138,18 @@ def main() -> None:
         for _ in range(a.batches):
             b = replay.sample(16, 50, demo_only=True, rng=rng)
             feat, action, first = tensors(b)
+            n, t = feat.shape[:2]
+            embed = embed_observation(wm.encoder, feat.flatten(0, 1), None).view(n, t, -1)
             if a.input == "state":
-                n, t = feat.shape[:2]
-                embed = embed_observation(wm.encoder, feat.flatten(0, 1), None).view(n, t, -1)
                 post, _ = wm.rssm.observe(embed.transpose(0, 1), action.transpose(0, 1), first.transpose(0, 1), gen)
                 inputs.append(wm.rssm.features(post))
             else:
-                inputs.append(torch.cat([feat.flatten(2), action[..., :3]], -1).transpose(0, 1))
+                obs = embed if a.input == "embed" else feat.flatten(2)
+                inputs.append(torch.cat([obs, action[..., :3]], -1).transpose(0, 1))
             actions.append(action), firsts.append(first), demos.append(torch.as_tensor(b["is_demo"]))
     x = torch.cat(inputs, 1)
     acts, firsts, demos = torch.cat(actions), torch.cat(firsts), torch.cat(demos)
-    if a.input == "tokens":   # standardised per dimension, as the BC baseline's input
+    if a.input != "state":   # standardised per dimension, as the BC baseline's input
         mu, sd = x.flatten(0, 1).mean(0), x.flatten(0, 1).std(0) + 1e-3
     else:
         mu, sd = torch.zeros(x.shape[-1]), torch.ones(x.shape[-1])
