@@ -81,6 +81,8 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=50)
     ap.add_argument("--seed-base", type=int, default=10_000)
     ap.add_argument("--seed", type=int, default=0, help="the fit's seed: actor init, batches, fresh world model")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="with --wm-updates N: an agent config field of the fresh world model (e.g. encoder_units=1024)")
     a = ap.parse_args()
     for name in ("bc_updates", "batches", "episodes"):
         if getattr(a, name) < 1:
@@ -113,6 +115,12 @@ def main() -> None:
         ap.error(f"{a.run} trained agent {info.agent!r}; a world-model run is needed (its replay and world model)")
     run_learner = Learner.load(info.checkpoint)
     cfg = run_learner.cfg
+    if a.set:
+        if a.wm_updates < 0:
+            ap.error("--set changes a fresh world model: give --wm-updates N")
+        from robohorizon_nodes.config import parse_override, with_overrides
+
+        cfg = with_overrides(cfg, dict(parse_override(kv) for kv in a.set), where="--set")
     learner = run_learner if a.wm_updates < 0 else Learner(cfg, run_learner.feat_shape, seed=a.seed)
     wm = learner.world_model
     replay = Replay(f"{info.run_dir}/replay", load_section("replay", preset="cpu", overrides={"resolution": 64}), None,
@@ -188,7 +196,7 @@ def main() -> None:
     k = int(round(result["success_rate"] * result["episodes"]))
     row = {"run": str(info.run_dir), "task": info.task, "input": a.input, "head": a.head,
            "wm_updates": int(run_learner.updates) if a.wm_updates < 0 else a.wm_updates, "seed": a.seed,
-           "bc_updates": a.bc_updates, "batches": a.batches, "episodes": result["episodes"],
+           "set": a.set, "bc_updates": a.bc_updates, "batches": a.batches, "episodes": result["episodes"],
            "seeds": result["seeds"], "success_rate": result["success_rate"],
            "success_ci95": wilson(k, result["episodes"]), "stage_reached": result["stage_reached"],
            "bc_nll": round(float(loss.detach()), 3), "elapsed_s": round(time.time() - t0, 1)}
