@@ -220,7 +220,8 @@ def test_agent_set_reaches_the_bc_baselines_config():
 
     variant = load_variant("robohorizon", ["bc.prev_action=false", "bc.prev_action_dropout=0.25"])
     cfg = load_section("train", preset="tiny")
-    learner, policy = agent_kind("bc").build(cfg, FEAT_SHAPE, 0.02, bc_overrides=variant.section_overrides("bc"))
+    kind = agent_kind("bc")
+    learner, policy = kind.build(cfg, kind.config(cfg, bc_overrides=variant.section_overrides("bc")), FEAT_SHAPE, 0.02)
     assert learner.cfg.prev_action is False and learner.cfg.prev_action_dropout == 0.25
     assert policy.cfg.prev_action is False and learner.cfg.schedule_updates == cfg.bc_updates
 

@@ -127,7 +127,8 @@ def test_with_mae_online_off_the_mae_is_never_trained_and_not_exported():
     mae = tiny_mae()
     before = [p.detach().clone() for p in mae.parameters()]
     train_cfg = load_section("train", preset="tiny")
-    learner, policy = agent_kind("dreamer").build(train_cfg, FEAT_SHAPE, 0.02, mae=mae)
+    kind = agent_kind("dreamer")
+    learner, policy = kind.build(train_cfg, kind.config(train_cfg), FEAT_SHAPE, 0.02, mae=mae)
     assert learner.online_mae is None and policy.front_encoder is None
     for i in range(3):
         learner.update(make_batch(seed=i))

@@ -286,11 +286,12 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float
     env = RoboHorizonEnv(args.task, sim_cfg)
     agent_overrides = variant.section_overrides("agent")
     kind = agent_kind(args.agent)
+    learner_cfg = kind.config(cfg, agent_overrides, variant.section_overrides("bc"))
     replay = session.open_replay(out / "replay", cfg, encoder, sim_cfg.max_delta_m, variant.section_overrides("replay"),
-                                 **kind.replay_serving(cfg, agent_overrides))
+                                 **kind.replay_serving(learner_cfg))
     session.fill_demo_pool(replay, demos, args.task, program, recognize_cfg, printer=_say)
-    learner, policy = kind.build(cfg, encoder.feat_shape, sim_cfg.max_delta_m, agent_overrides,
-                                 mae=getattr(encoder, "model", None), bc_overrides=variant.section_overrides("bc"))
+    learner, policy = kind.build(cfg, learner_cfg, encoder.feat_shape, sim_cfg.max_delta_m,
+                                 mae=getattr(encoder, "model", None))
     # agent.mae_online: act on the encoder of the policy's current weights (the MAE the learner trains)
     act_encoder = getattr(policy, "front_encoder", None) or encoder
     collector = Collector(env, act_encoder, policy,
@@ -298,7 +299,7 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float
                           max_steps=cfg.max_episode_steps)
     metrics = MetricsLog(out)
     loop = TrainLoop(cfg, out, collector, learner, policy, replay, metrics, agent=args.agent, printer=_say,
-                     batch_shape=kind.batch_shape(cfg, agent_overrides))
+                     batch_shape=kind.batch_shape(learner_cfg))
     if args.resume and loop.restore():
         s = loop.state
         _say(f"[resume] {out}: {s.env_steps} env steps, {s.updates} updates, {s.episodes} episodes")

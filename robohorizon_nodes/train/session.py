@@ -1,8 +1,9 @@
 """Wiring of one training run: the replay, demos and the run's inputs (the agent: train/agent_kinds.py).
 
     kind = agent_kind("dreamer")
-    learner, policy = kind.build(train_cfg, feat_shape=(16, 128), max_delta_m=0.02, mae=encoder.model)
-    replay = open_replay(run_dir / "replay", train_cfg, encoder, max_delta_m, **kind.replay_serving(train_cfg))
+    learner_cfg = kind.config(train_cfg)
+    learner, policy = kind.build(train_cfg, learner_cfg, feat_shape=(16, 128), max_delta_m=0.02, mae=encoder.model)
+    replay = open_replay(run_dir / "replay", train_cfg, encoder, max_delta_m, **kind.replay_serving(learner_cfg))
     collector_encoder = policy.front_encoder or encoder      # agent.mae_online: the policy's (current) encoder
     fill_demo_pool(replay, demos_dir, task, program, recognize_cfg)   # labelled by the gated program; idempotent
 """
@@ -18,8 +19,9 @@ from robohorizon_nodes.train.config import TrainConfig
 def open_replay(root: str | os.PathLike, cfg: TrainConfig, encoder, max_delta_m: float,
                 replay_overrides: dict | None = None, serve_frames: bool = False, serve_proprio: bool = False):
     """replay_overrides: fields of the `replay` section over its preset (an agent variant's). serve_frames /
-    serve_proprio: see ``AgentKind.replay_serving`` (train/agent_kinds.py). With serve_frames the replay must store every view the MAE trains on (its
-    multi-view batch comes from the replay): ValueError naming ``replay.stored_views`` if not."""
+    serve_proprio: see ``AgentKind.replay_serving`` (train/agent_kinds.py). With serve_frames the replay must store
+    every view the MAE trains on (its multi-view batch comes from the replay): ValueError naming
+    ``replay.stored_views`` if not."""
     from robohorizon_nodes.data.episode import VIEW_NAMES  # noqa: PLC0415
     from robohorizon_nodes.data.replay import Replay  # noqa: PLC0415
     from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter  # noqa: PLC0415
