@@ -4,6 +4,7 @@ chunks"); and a replay opened without an encoder writes nothing, not even ``stag
 "Read-only")."""
 
 import os
+import shlex
 import shutil
 import stat
 import subprocess
@@ -175,8 +176,8 @@ def read_only_run(directory: Path, script: str) -> subprocess.CompletedProcess:
     """Run ``script`` with this interpreter in a private mount namespace where ``directory`` is bind-mounted
     read-only: the kernel refuses every write there (EROFS), to root too, while the checkout and its venv stay
     readable wherever the clone lives (a user dropped to nobody cannot read a clone in a private temp dir)."""
-    d = str(directory)
-    shell = (f"mount --bind {d} {d} && mount -o remount,bind,ro {d} {d} && exec \"$0\" -c \"$1\"")
+    d = shlex.quote(str(directory))
+    shell = f"mount --bind {d} {d} && mount -o remount,bind,ro {d} {d} && exec \"$0\" -c \"$1\""
     return subprocess.run(["unshare", "--mount", "--propagation", "private", "sh", "-c", shell, sys.executable, script],
                           cwd=ROOT, capture_output=True, text=True, timeout=120)
 
