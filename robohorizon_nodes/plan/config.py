@@ -32,6 +32,11 @@ class WorldModelConfig:
     attention_width: int = 128  # MV-MWM
     attention_blocks: int = 2  # MV-MWM
     attention_heads: int = 4  # MV-MWM
+    # True: the encoder standardises each token dimension by running moments of every training batch (buffers
+    # exported with its weights) and the decoder reconstructs the standardised tokens. MV-MWM feeds its MAE's
+    # tokens raw (False); the cpu KMV-MAE's (750 steps) per-dimension std spans 0.12-1.38 around means of up to
+    # 3.1, and the BC baseline standardises them the same way (docs/train.md).
+    feat_standardize: bool = False
 
     # --- heads: feature decoder, reward, actor, critic (MV-MWM: 4 x 512) ---
     head_units: int = 512

@@ -12,6 +12,7 @@ from torch import nn
 
 from robohorizon_nodes.data.episode import PROPRIO_DIM
 from robohorizon_nodes.plan.config import WorldModelConfig
+from robohorizon_nodes.plan.running_norm import RunningNorm
 from robohorizon_nodes.sense.vit import Block
 
 State = dict[str, torch.Tensor]
@@ -130,11 +131,12 @@ class FlattenEncoder(nn.Module):
 
     def __init__(self, cfg: WorldModelConfig, tokens: int, dim: int):
         super().__init__()
+        self.feat_norm = RunningNorm(tokens * dim) if cfg.feat_standardize else None
         self.net = mlp(tokens * dim, cfg.encoder_units, cfg.encoder_layers, None)
         self.out_dim = cfg.encoder_units
 
     def forward(self, feat: torch.Tensor) -> torch.Tensor:
-        return self.net(feat.flatten(-2))
+        return self.net(standardized(self, feat).flatten(-2))
 
 
 class AttentionPoolEncoder(nn.Module):
@@ -143,6 +145,7 @@ class AttentionPoolEncoder(nn.Module):
     def __init__(self, cfg: WorldModelConfig, tokens: int, dim: int):
         super().__init__()
         w = cfg.attention_width
+        self.feat_norm = RunningNorm(tokens * dim) if cfg.feat_standardize else None
         self.proj = nn.Linear(dim, w)
         self.token_embed = nn.Parameter(torch.randn(tokens, w) * 0.02)
         self.blocks = nn.Sequential(*[Block(w, cfg.attention_heads, 4.0) for _ in range(cfg.attention_blocks)])
@@ -150,7 +153,14 @@ class AttentionPoolEncoder(nn.Module):
         self.out_dim = w
 
     def forward(self, feat: torch.Tensor) -> torch.Tensor:
-        return self.norm(self.blocks(self.proj(feat) + self.token_embed)).mean(-2)
+        return self.norm(self.blocks(self.proj(standardized(self, feat)) + self.token_embed)).mean(-2)
+
+
+def standardized(encoder: nn.Module, feat: torch.Tensor) -> torch.Tensor:
+    """(..., N, D) tokens as the encoder reads them: standardised per dimension with agent.feat_standardize."""
+    if encoder.feat_norm is None:
+        return feat
+    return encoder.feat_norm(feat.flatten(-2)).view(feat.shape)
 
 
 def make_encoder(cfg: WorldModelConfig, tokens: int, dim: int) -> nn.Module:

@@ -13,7 +13,7 @@ import torch
 from torch import nn
 
 from robohorizon_nodes.plan.config import WorldModelConfig
-from robohorizon_nodes.plan.rssm import RSSM, State, embed_dim, embed_observation, make_encoder, mlp
+from robohorizon_nodes.plan.rssm import RSSM, State, embed_dim, embed_observation, make_encoder, mlp, standardized
 from robohorizon_nodes.sense.kmv_mae import symlog
 
 
@@ -66,10 +66,14 @@ class WorldModel(nn.Module):
             raise ValueError(f"proprio: agent.proprio is {cfg.proprio} but proprio was "
                              f"{'given' if proprio is not None else 'not given'}")
         flat_proprio = None if proprio is None else proprio.flatten(0, 1)
+        if self.training and self.encoder.feat_norm is not None:
+            self.encoder.feat_norm.update(feat)
         embed = embed_observation(self.encoder, feat.flatten(0, 1), flat_proprio).view(b, t, -1).transpose(0, 1)
         post, prior = self.rssm.observe(embed, action.transpose(0, 1), is_first.transpose(0, 1), generator)
         features = self.rssm.features(post)  # (T, B, F)
-        target = feat.transpose(0, 1).flatten(2)  # (T, B, N*D)
+        # The decoder reconstructs the tokens as the encoder reads them: standardised with agent.feat_standardize,
+        # so every dimension weighs alike in the summed MSE rather than the high-variance ones.
+        target = standardized(self.encoder, feat).transpose(0, 1).flatten(2)  # (T, B, N*D)
         feat_loss = (self.decoder(features).float() - target).pow(2).sum(-1).mean()
         reward_loss = (self.reward(features) - symlog(reward.transpose(0, 1))).pow(2).mean()
         kl_loss, kl = kl_balanced(post["logits"], prior["logits"], cfg.kl_balance, cfg.kl_free_nats)
