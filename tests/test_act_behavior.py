@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from robohorizon_nodes.act.actor_input import PREV_ACTION_DIMS, actor_input_dim
 from robohorizon_nodes.act.behavior import Actor, Behavior, bc_loss, horizon_mask, imagination_horizon, lambda_returns
 from robohorizon_nodes.act.truncated_normal import TruncatedNormal
 from robohorizon_nodes.data.action_space import to_policy, to_sim
@@ -66,6 +67,40 @@ def test_behavior_imagines_each_start_only_within_its_key_horizon():
     changed = lambda_returns(r2, v2, h, 0.99, 0.95)
     torch.testing.assert_close(changed[1, 0], base[1, 0])
     torch.testing.assert_close(changed[:, 1:], base[:, 1:])
+
+
+def test_with_actor_obs_imagined_steps_feed_the_actor_the_decoders_tokens_and_the_sampled_action():
+    """agent.actor_obs: the actor reads [state, start_obs] at s_0 and [state, decoder(state), xyz of the action
+    that led there] at every imagined step after it."""
+    cfg = tiny_config(feat_standardize=True, actor_obs=True)
+    torch.manual_seed(0)
+    wm = WorldModel(cfg, FEAT_SHAPE, 4)
+    obs_dim = FEAT_SHAPE[0] * FEAT_SHAPE[1] + PREV_ACTION_DIMS
+    assert actor_input_dim(wm.rssm.feature_dim, FEAT_SHAPE, True) == wm.rssm.feature_dim + obs_dim
+    behavior = Behavior(cfg, wm.rssm.feature_dim, 4, wm.rssm.feature_dim + obs_dim)
+    seen, taken = [], []
+    forward, img_step = behavior.actor.forward, wm.rssm.img_step
+
+    def spy_actor(x):
+        seen.append(x.detach().clone())
+        return forward(x)
+
+    def spy_step(state, action, generator):
+        taken.append(action.detach().clone())
+        return img_step(state, action, generator)
+    behavior.actor.forward, wm.rssm.img_step = spy_actor, spy_step
+    start = wm.rssm.initial(2)
+    start["deter"] = torch.randn(2, cfg.deter)
+    start_obs = torch.randn(2, obs_dim)
+    with torch.no_grad():
+        features, _ = behavior.imagine(wm, start, 3, torch.Generator().manual_seed(0), start_obs)
+    assert len(seen) == 3 and len(taken) == 3
+    torch.testing.assert_close(seen[0], torch.cat([features[0], start_obs], -1))
+    width = features.shape[-1]
+    for k in (1, 2):
+        torch.testing.assert_close(seen[k][:, :width], features[k])
+        torch.testing.assert_close(seen[k][:, width:-PREV_ACTION_DIMS], wm.decoder(features[k]).float())
+        torch.testing.assert_close(seen[k][:, -PREV_ACTION_DIMS:], taken[k - 1][:, :PREV_ACTION_DIMS])
 
 
 def test_bc_target_for_state_t_is_the_next_action_and_skips_episode_starts():

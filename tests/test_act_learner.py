@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 
+from robohorizon_nodes.act.actor_input import actor_input, observed
 from robohorizon_nodes.act.learner import Learner
 from robohorizon_nodes.act.policy import Policy
 from robohorizon_nodes.data.action_space import to_policy, to_sim
@@ -139,20 +140,26 @@ def test_exported_policy_loads_checks_its_sha256_and_acts_in_range():
         policy.load_weights(bad)
 
 
-def test_policy_eval_matches_the_learners_actor_mode_on_the_same_states():
+@pytest.mark.parametrize("feat_standardize,actor_obs", [(False, False), (True, False), (True, True)])
+def test_policy_eval_matches_the_learners_actor_mode_on_the_same_states(feat_standardize, actor_obs):
     """The policy's recurrent step is the learner's posterior step (same weights, latent mode, action mode), fed
-    the previous action as the replay serves it to the learner (sim units and back: the gripper at exactly +-1)."""
-    learner = Learner(tiny_config(), FEAT_SHAPE, seed=0)
+    the previous action as the replay serves it to the learner (sim units and back: the gripper at exactly +-1);
+    with agent.feat_standardize the encoder's running moments travel in the bundle, with agent.actor_obs the actor
+    reads the standardised tokens and the previous xyz beside the state."""
+    cfg = tiny_config(feat_standardize=feat_standardize, actor_obs=actor_obs)
+    learner = Learner(cfg, FEAT_SHAPE, seed=0)
     learner.update(make_batch())
-    policy = Policy(tiny_config(), FEAT_SHAPE, max_delta_m=1.0)
+    policy = Policy(cfg, FEAT_SHAPE, max_delta_m=1.0)
     policy.load_weights(learner.export_policy())
     feats = make_batch(batch=1, steps=4)["feat"][0]
     wm, actor = learner.world_model, learner.behavior.actor
     state, prev = wm.rssm.initial(1), torch.zeros(1, 4)
     with torch.no_grad():
         for f in feats:
-            state, _ = wm.rssm.obs_step(state, prev, wm.encoder(torch.as_tensor(f)[None]), sample=False)
-            mode = actor(wm.rssm.features(state)).mode()
+            f_t = torch.as_tensor(f)[None]
+            state, _ = wm.rssm.obs_step(state, prev, wm.encoder(f_t), sample=False)
+            obs = observed(wm.encoder, f_t, prev) if actor_obs else None
+            mode = actor(actor_input(wm.rssm.features(state), obs)).mode()
             got = policy.act(f, explore=False)
             np.testing.assert_allclose(got[:3], mode[0, :3].numpy(), rtol=1e-5, atol=1e-6)
             assert got[3] == float(mode[0, 3] > 0)

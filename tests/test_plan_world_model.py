@@ -119,3 +119,27 @@ def test_world_model_overfits_a_tiny_batch():
     last = {k: float(metrics[k].detach()) for k in ("feat_loss", "reward_loss")}
     assert last["feat_loss"] < first["feat_loss"] / 10, (first, last)
     assert last["reward_loss"] < first["reward_loss"] / 10, (first, last)
+
+
+def test_feat_standardize_reads_and_reconstructs_tokens_in_standard_units():
+    """With agent.feat_standardize a per-dimension affine change of the tokens (scale 40, shift -7) changes neither
+    the embedding nor the reconstruction loss of the same initial weights; without it both change."""
+    batch = make_batch(batch=4, steps=8)
+    scale = np.linspace(0.5, 40.0, FEAT_SHAPE[0] * FEAT_SHAPE[1], dtype=np.float32).reshape(FEAT_SHAPE)
+    scaled = dict(batch, feat=batch["feat"] * scale - 7.0)
+    for standardize in (True, False):
+        out = []
+        for b in (batch, scaled):
+            torch.manual_seed(0)
+            model = WorldModel(tiny_config(feat_standardize=standardize), FEAT_SHAPE, 4)
+            _, metrics, _ = model.loss(*_tensors(b), generator=torch.Generator().manual_seed(0))
+            with torch.no_grad():
+                embed = model.encoder(torch.as_tensor(b["feat"]).flatten(0, 1))
+            out.append((float(metrics["feat_loss"]), embed))
+        (loss_raw, embed_raw), (loss_scaled, embed_scaled) = out
+        if standardize:  # equal up to the norm's eps (1e-3 added to stds of ~0.1-1: measured 0.5% on the loss)
+            assert loss_scaled == pytest.approx(loss_raw, rel=0.02)
+            torch.testing.assert_close(embed_scaled, embed_raw, rtol=0.02, atol=0.02)
+        else:
+            assert loss_scaled > 10 * loss_raw
+            assert (embed_scaled - embed_raw).abs().max() > 0.1

@@ -129,9 +129,9 @@ def test_a_sim_and_recorder_process_graph_recording_decodes_with_rosbags(node_pr
     assert rec.stop() == 0, rec.log_text()
     assert sim.stop() == 0, sim.log_text()
     decoded = read_with_rosbags(out)
-    observations, actions = decoded[OBSERVATION_TOPIC], decoded[ACTION_TOPIC]
+    observations, actions = decoded.get(OBSERVATION_TOPIC, []), decoded.get(ACTION_TOPIC, [])
     assert [o.step_id for o in observations] == list(range(len(COMMANDS) + 1)), rec.log_text()
-    assert [a.step_id for a in actions] == list(range(len(COMMANDS)))
+    assert [a.step_id for a in actions] == list(range(len(COMMANDS))), rec.log_text()
     for received, recorded in zip(seen, observations):
         kept = recorded.step_id % 2 == 0
         assert bytes(recorded.wrist.data) == (bytes(received.wrist.data) if kept else b"")

@@ -19,6 +19,7 @@ import copy
 import torch
 from torch import nn
 
+from robohorizon_nodes.act.actor_input import actor_input, imagined
 from robohorizon_nodes.act.config import AgentConfig
 from robohorizon_nodes.act.truncated_normal import TruncatedNormal
 from robohorizon_nodes.plan.rssm import State, mlp
@@ -94,10 +95,12 @@ def bc_loss(actor: Actor, features: torch.Tensor, action: torch.Tensor, is_demo:
 
 
 class Behavior(nn.Module):
-    def __init__(self, cfg: AgentConfig, feature_dim: int, action_dim: int):
+    """actor_dim: the actor's input width (act/actor_input.py; = feature_dim unless agent.actor_obs)."""
+
+    def __init__(self, cfg: AgentConfig, feature_dim: int, action_dim: int, actor_dim: int | None = None):
         super().__init__()
         self.cfg = cfg
-        self.actor = Actor(cfg, feature_dim, action_dim)
+        self.actor = Actor(cfg, feature_dim if actor_dim is None else actor_dim, action_dim)
         self.critic = Critic(cfg, feature_dim)
         self.target_critic = copy.deepcopy(self.critic).requires_grad_(False)
         self.register_buffer("reward_magnitude", torch.ones(()))  # running mean of |imagined r|, starts at 1
@@ -105,28 +108,35 @@ class Behavior(nn.Module):
     def update_target(self) -> None:
         self.target_critic.load_state_dict(self.critic.state_dict())
 
-    def imagine(self, world_model: WorldModel, start: State, steps: int,
-                generator: torch.Generator | None) -> tuple[torch.Tensor, torch.Tensor]:
-        """start: dict of (B, ...) -> features (steps + 1, B, F) of s_0 .. s_steps, entropies (steps, B)."""
-        state = start
+    def imagine(self, world_model: WorldModel, start: State, steps: int, generator: torch.Generator | None,
+                start_obs: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """start: dict of (B, ...), start_obs (B, O) the starts' observation input with agent.actor_obs (else None)
+        -> features (steps + 1, B, F) of s_0 .. s_steps, entropies (steps, B)."""
+        state, obs = start, start_obs
         features = [world_model.rssm.features(state)]
         entropies = []
         for _ in range(steps):
-            dist = self.actor(features[-1].detach())  # gradient reaches the actor through the action only
+            # gradient reaches the actor through the action only
+            dist = self.actor(actor_input(features[-1], obs).detach())
             entropies.append(dist.entropy())
-            state = world_model.rssm.img_step(state, dist.rsample(generator), generator)
+            action = dist.rsample(generator)
+            state = world_model.rssm.img_step(state, action, generator)
             features.append(world_model.rssm.features(state))
+            if obs is not None:
+                obs = imagined(world_model, features[-1], action)
         return torch.stack(features), torch.stack(entropies)
 
     def losses(self, world_model: WorldModel, start: State, steps_to_horizon_end: torch.Tensor,
-               generator: torch.Generator | None) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
-        """start: dict of (B, ...) detached posterior states, steps_to_horizon_end (B,) ->
-        (actor loss, critic loss, metrics). The world model's parameters must be frozen by the caller."""
+               generator: torch.Generator | None, start_obs: torch.Tensor | None = None
+               ) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
+        """start: dict of (B, ...) detached posterior states, steps_to_horizon_end (B,), start_obs (B, O) with
+        agent.actor_obs -> (actor loss, critic loss, metrics). The world model's parameters must be frozen by the
+        caller."""
         cfg = self.cfg
         horizon = imagination_horizon(steps_to_horizon_end, cfg.horizon_cap, fixed=cfg.imagination == "fixed")
         steps = int(horizon.max())
         mask = horizon_mask(horizon, steps)  # (H, B)
-        features, entropy = self.imagine(world_model, start, steps, generator)
+        features, entropy = self.imagine(world_model, start, steps, generator, start_obs)
         reward = symexp(world_model.reward(features[1:]))  # (H, B) reward units
         with torch.no_grad():
             mean_abs = (reward.abs() * mask).sum() / mask.sum()

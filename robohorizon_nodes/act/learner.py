@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from robohorizon_nodes.act.actor_input import actor_input, actor_input_dim, observed
 from robohorizon_nodes.act.behavior import Behavior, bc_loss
 from robohorizon_nodes.act.config import AgentConfig
 from robohorizon_nodes.config import from_dict
@@ -116,7 +117,9 @@ class Learner:
             raise ValueError("mae: given, but agent.mae_online is false (the features are cached and the MAE frozen)")
         torch.manual_seed(self.seed)
         self.world_model = WorldModel(cfg, self.feat_shape, ACTION_DIM)
-        self.behavior = Behavior(cfg, self.world_model.rssm.feature_dim, ACTION_DIM)
+        feature_dim = self.world_model.rssm.feature_dim
+        self.behavior = Behavior(cfg, feature_dim, ACTION_DIM,
+                                 actor_input_dim(feature_dim, self.feat_shape, cfg.actor_obs))
         self.wm_opt = _adam(self.world_model.parameters(), cfg.wm_lr, cfg)
         self.actor_opt = _adam(self.behavior.actor.parameters(), cfg.actor_lr, cfg)
         self.critic_opt = _adam(self.behavior.critic.parameters(), cfg.critic_lr, cfg)
@@ -193,12 +196,17 @@ class Learner:
             starts_left = steps_left.transpose(0, 1)[::stride].flatten()
             magnitude = self.behavior.reward_magnitude.clone()
             with frozen(self.world_model), self._autocast():
+                obs = None   # (T, B, O): the observation input of each posterior step, with agent.actor_obs
+                if cfg.actor_obs:
+                    with torch.no_grad():
+                        obs = observed(self.world_model.encoder, feat, action).transpose(0, 1)
+                start_obs = None if obs is None else obs[::stride].flatten(0, 1)
                 behavior_losses = self._compiled[1] if self._compiled else self.behavior.losses
                 actor_loss, critic_loss, ac_metrics = behavior_losses(self.world_model, start, starts_left,
-                                                                      self.generator)
+                                                                      self.generator, start_obs)
                 features = self.world_model.rssm.features({k: v.detach() for k, v in post.items()})
-                demo_loss, demo_count = bc_loss(self.behavior.actor, features, action, is_demo, is_first,
-                                                normalised=cfg.bc_truncated_nll)
+                demo_loss, demo_count = bc_loss(self.behavior.actor, actor_input(features, obs), action, is_demo,
+                                                is_first, normalised=cfg.bc_truncated_nll)
             total_actor = actor_loss + cfg.bc_scale * demo_loss
             if not (torch.isfinite(total_actor) and torch.isfinite(critic_loss)):
                 self.behavior.reward_magnitude.copy_(magnitude)

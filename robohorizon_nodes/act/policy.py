@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from robohorizon_nodes.act.actor_input import actor_input, actor_input_dim, observed
 from robohorizon_nodes.act.behavior import Actor
 from robohorizon_nodes.act.config import AgentConfig
 from robohorizon_nodes.data.action_space import ACTION_DIM, as_replayed, to_sim
@@ -37,7 +38,8 @@ class Policy:
         self.max_delta_m = float(max_delta_m)
         encoder = make_encoder(cfg, *self.feat_shape)
         rssm = RSSM(cfg, embed_dim(cfg, encoder), ACTION_DIM)
-        self.nets = nn.ModuleDict({"encoder": encoder, "rssm": rssm, "actor": Actor(cfg, rssm.feature_dim, ACTION_DIM)})
+        actor = Actor(cfg, actor_input_dim(rssm.feature_dim, self.feat_shape, cfg.actor_obs), ACTION_DIM)
+        self.nets = nn.ModuleDict({"encoder": encoder, "rssm": rssm, "actor": actor})
         self.front_encoder = None
         if cfg.mae_online:
             from robohorizon_nodes.sense.front_encoder import FrontEncoder  # noqa: PLC0415
@@ -101,11 +103,13 @@ class Policy:
                 raise ValueError(f"proprio: agent.proprio needs a finite ({PROPRIO_DIM},) vector, got "
                                  f"{None if proprio is None else np.shape(proprio)}")
             proprio_in = torch.as_tensor(np.asarray(proprio, np.float32))[None]
-        embed = embed_observation(self.nets["encoder"], torch.from_numpy(feat)[None], proprio_in)
+        feat_t = torch.from_numpy(feat)[None]
+        embed = embed_observation(self.nets["encoder"], feat_t, proprio_in)
         # Evaluation takes the posterior's mode where DreamerV2 samples it; sampling measured no better (docs/train.md:
         # 0% and 4% grasps against 0% and 2% on 50 held-out seeds).
         self.state, _ = self.nets["rssm"].obs_step(self.state, self.prev_action, embed, self.generator, sample=explore)
-        dist = self.nets["actor"](RSSM.features(self.state))
+        obs = observed(self.nets["encoder"], feat_t, self.prev_action) if self.cfg.actor_obs else None
+        dist = self.nets["actor"](actor_input(RSSM.features(self.state), obs))
         action = dist.rsample(self.generator) if explore else dist.mode()
         # The next posterior step gets the action as the replay serves it to the learner, not the actor's raw
         # output: the RSSM was trained on those.

@@ -1,0 +1,37 @@
+"""What the actor reads: the RSSM state's features, and with agent.actor_obs the observation beside them.
+
+With actor_obs the actor also reads the front tokens standardised as the world model's encoder reads them and the
+previous action's xyz, the inputs on which behaviour cloning learns (docs/train.md: an actor refitted by BC on the
+RSSM state reached 6-12% where the same fit on these inputs reached 22-38%). A posterior step has the observed
+tokens; an imagined step has the decoder's reconstruction of them (the decoder's target is the standardised tokens,
+so both are in one unit) and the action just sampled. The critic keeps reading the state alone.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from robohorizon_nodes.plan.rssm import standardized
+from robohorizon_nodes.plan.world_model import WorldModel
+
+PREV_ACTION_DIMS = 3   # xyz: the expert's gripper is a switch the state already tracks (BC: prev_action_gripper)
+
+
+def actor_input_dim(feature_dim: int, feat_shape: tuple[int, int], actor_obs: bool) -> int:
+    return feature_dim + (int(feat_shape[0]) * int(feat_shape[1]) + PREV_ACTION_DIMS if actor_obs else 0)
+
+
+def observed(encoder: nn.Module, feat: torch.Tensor, prev_action: torch.Tensor) -> torch.Tensor:
+    """Observed tokens (..., N, D) and the action that led to them (..., A) -> (..., N*D + 3); encoder: the world
+    model's (its running moments standardise the tokens)."""
+    return torch.cat([standardized(encoder, feat).flatten(-2), prev_action[..., :PREV_ACTION_DIMS]], -1)
+
+
+def imagined(world_model: WorldModel, features: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+    """An imagined state's features (..., F) and the action that led there (..., A) -> (..., N*D + 3)."""
+    return torch.cat([world_model.decoder(features).float(), action[..., :PREV_ACTION_DIMS]], -1)
+
+
+def actor_input(features: torch.Tensor, obs: torch.Tensor | None) -> torch.Tensor:
+    return features if obs is None else torch.cat([features, obs.to(features.dtype)], -1)
