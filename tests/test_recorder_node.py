@@ -104,6 +104,38 @@ def test_image_steps_are_stored_as_the_bytes_that_arrived(ros, tmp_path, episode
 
 
 @pytest.mark.e2e
+def test_a_stopped_recorder_writes_the_messages_that_had_already_arrived(ros, tmp_path):
+    """run_node's drain after a stop signal: actions delivered to the recorder but not yet taken by its executor
+    end up in the file."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    from robohorizon_nodes.ros.node_main import drain
+
+    rec = RecorderNode(context=ros.context, parameter_overrides=[Parameter("output", value=str(tmp_path / "r.mcap"))])
+    rec_executor = SingleThreadedExecutor(context=ros.context)   # spun only where this test says
+    rec_executor.add_node(rec)
+    try:
+        peer = ros.add(Node("recorder_drain_peer", namespace=graph_names.DEFAULT_NAMESPACE, context=ros.context))
+        act_pub = peer.create_publisher(Action, graph_names.ACTION_TOPIC, qos.LOCKSTEP)
+        arrived: list[bytes] = []
+        peer.create_subscription(Action, graph_names.ACTION_TOPIC, arrived.append, qos.LOCKSTEP, raw=True)
+
+        def subscribed():
+            rec_executor.spin_once(timeout_sec=0.01)
+            return ACTION_TOPIC in rec.recorder.counts and act_pub.get_subscription_count() >= 2
+        ros.spin_until(subscribed, 60.0, "the recorder to subscribe to the action topic")
+        for t in range(8):
+            act_pub.publish(action_to_msg(np.array([0.01, 0.0, 0.0, 1.0], np.float32), episode_id=1, step_id=t))
+        ros.spin_until(lambda: len(arrived) == 8, 60.0, "the actions at a second subscriber")
+        assert rec.recorder.counts[ACTION_TOPIC] == 0   # delivered, not yet taken: the stop comes now
+        drain(rec_executor, rec, max_s=30.0)
+        assert rec.activity() == rec.recorder.counts[ACTION_TOPIC] == 8
+    finally:
+        rec.close()
+        rec_executor.remove_node(rec)
+        rec.destroy_node()
+
+
 def test_a_sim_and_recorder_process_graph_recording_decodes_with_rosbags(node_processes, tmp_path):
     """The graph's own processes: sim_node publishes, recorder_node (image_every_n 2) writes; rosbags reads every
     message of the file, and the observations it decodes are the ones the actor received."""

@@ -55,6 +55,11 @@ class RecorderNode(Node):
                 self._subs[name] = self.create_subscription(msg_class, name, write, qos.LOCKSTEP, raw=True)
                 self.get_logger().info(f"recording {name} ({datatype})")
 
+    def activity(self) -> int:
+        """Messages written so far: run_node spins after a stop until this holds still, so a recording keeps what
+        had already arrived when it was stopped."""
+        return sum(self.recorder.counts.values())
+
     def close(self) -> None:
         if not self.recorder.closed:
             self.recorder.close()
