@@ -22,7 +22,7 @@ import torch
 from robohorizon_nodes.cli.main import main as cli_main
 from robohorizon_nodes.config import load_section
 from robohorizon_nodes.sim.env import RoboHorizonEnv
-from robohorizon_nodes.train import session
+from robohorizon_nodes.train import demos as demo_io
 from robohorizon_nodes.train.collect import Collector
 from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds, evaluate
 from robohorizon_nodes.train.reference_policies import ScriptedExpertPolicy, UniformRandomPolicy
@@ -108,7 +108,7 @@ def test_check_disjoint_names_demo_and_training_episode_overlaps():
 @pytest.fixture(scope="module")
 def demo_store(tmp_path_factory):
     out = tmp_path_factory.mktemp("demos") / "store"
-    session.generate_demos(TASK, 3, out, 64, printer=lambda s: None)
+    demo_io.generate_demos(TASK, 3, out, 64, printer=lambda s: None)
     return out
 
 
@@ -158,7 +158,7 @@ def graph_run(demo_store, tmp_path_factory):
     counter = DurableCounter(run / "actors" / "actor0" / "episode_id.json")
     for _ in range(3):
         counter.next()
-    demos = session.load_demo_store(demo_store, TASK, with_images=False)
+    demos = demo_io.load_demo_store(demo_store, TASK, with_images=False)
     run_reward_program(TASK, demos, run / "reward" / "pair0" / TASK)
     (run / "logs" / "learner.log").write_text(
         "[INFO] [1797292882.980156401] [robohorizon.learner_node]: learner_node ready\n"

@@ -21,7 +21,7 @@ import torch
 from robohorizon_nodes.config import ConfigError, load_section
 from robohorizon_nodes.recognize.sandbox import run_reward_program as sandbox_run
 from robohorizon_nodes.sim.env import RoboHorizonEnv
-from robohorizon_nodes.train import session
+from robohorizon_nodes.train import demos as demo_io
 from robohorizon_nodes.train.collect import Collector
 from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds, evaluate
 from robohorizon_nodes.train.rewards import run_reward_program, with_program_rewards
@@ -36,16 +36,16 @@ torch.set_num_threads(1)
 def demo_store(tmp_path_factory):
     """Three scripted-expert demos of the task at 64 px (the KMV-MAE's resolution; its pretraining holds 2 out)."""
     out = tmp_path_factory.mktemp("demos") / "store"
-    session.generate_demos(TASK, 3, out, 64, printer=lambda s: None)
-    demos = session.load_demo_store(out, TASK, with_images=False)
+    demo_io.generate_demos(TASK, 3, out, 64, printer=lambda s: None)
+    demos = demo_io.load_demo_store(out, TASK, with_images=False)
     prog = run_reward_program(TASK, demos, out.parent)        # the store labelled, as `robohorizon reward` does
-    session.label_store(out, TASK, prog, load_section("recognize"))
+    demo_io.label_store(out, TASK, prog, load_section("recognize"))
     return out
 
 
 @pytest.fixture(scope="module")
 def program(demo_store, tmp_path_factory):
-    demos = session.load_demo_store(demo_store, TASK, with_images=False)
+    demos = demo_io.load_demo_store(demo_store, TASK, with_images=False)
     return run_reward_program(TASK, demos, tmp_path_factory.mktemp("prog"))
 
 
@@ -117,7 +117,7 @@ def test_collector_episode_aligns_with_env_and_rewards_equal_the_gated_program(p
 
 def test_eval_seeds_are_disjoint_from_demo_seeds_and_are_the_ones_run(demo_store):
     cfg = load_section("train", preset="cpu")
-    demo_seeds = [d.seed for d in session.load_demo_store(demo_store, TASK, with_images=False)]
+    demo_seeds = [d.seed for d in demo_io.load_demo_store(demo_store, TASK, with_images=False)]
     assert demo_seeds == [0, 1, 2]
     seeds = eval_seeds(cfg.eval_seed_base, cfg.final_eval_episodes)
     assert len(seeds) >= 50 and min(seeds) >= 1_000 and len(set(seeds)) == len(seeds)

@@ -216,7 +216,7 @@ def run(args: argparse.Namespace) -> int:
 
     if cfg.threads > 0:
         torch.set_num_threads(cfg.threads)
-    from robohorizon_nodes.train import session  # noqa: PLC0415
+    from robohorizon_nodes.train import demos as demo_io  # noqa: PLC0415
 
     t_start = time.monotonic()
     from robohorizon_nodes.recognize.label import RewardProgramError  # noqa: PLC0415
@@ -225,12 +225,12 @@ def run(args: argparse.Namespace) -> int:
     generated = not demos
     if generated:
         demos = out / "demos"
-        if not (demos / "meta" / "info.json").is_file() or not session.load_demo_store(demos, args.task, False):
+        if not (demos / "meta" / "info.json").is_file() or not demo_io.load_demo_store(demos, args.task, False):
             res = _mae_resolution(cfg, mae, variant)
             _say(f"[demos] generating {cfg.num_demos} expert demos of {args.task} at {res} px into {demos}")
-            session.generate_demos(args.task, cfg.num_demos, demos, res, printer=_say)
+            demo_io.generate_demos(args.task, cfg.num_demos, demos, res, printer=_say)
     try:
-        demo_states = session.load_demo_store(demos, args.task, with_images=False)
+        demo_states = demo_io.load_demo_store(demos, args.task, with_images=False)
         program = run_reward_program(args.task, demo_states, out, variant.section("recognize"))
     except RewardProgramError as exc:
         print(f"robohorizon train: {exc}", file=sys.stderr)
@@ -238,7 +238,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         return _fail(str(exc))
     if generated and any(ep.reward_labels is None for ep in demo_states):
-        session.label_store(demos, args.task, program, variant.section("recognize"))   # pretraining reads them
+        demo_io.label_store(demos, args.task, program, variant.section("recognize"))   # pretraining reads them
     if not mae:
         try:
             mae = _pretrain_mae(cfg, args.task, Path(demos), out, variant)
@@ -264,7 +264,7 @@ def run(args: argparse.Namespace) -> int:
 def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float, variant) -> int:
     from robohorizon_nodes.config import load_section  # noqa: PLC0415
     from robohorizon_nodes.sim.env import RoboHorizonEnv  # noqa: PLC0415
-    from robohorizon_nodes.train import session  # noqa: PLC0415
+    from robohorizon_nodes.train import demos as demo_io, session  # noqa: PLC0415
     from robohorizon_nodes.train.agent_kinds import agent_kind  # noqa: PLC0415
     from robohorizon_nodes.train.collect import Collector  # noqa: PLC0415
     from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds  # noqa: PLC0415
@@ -274,7 +274,7 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float
     from robohorizon_nodes.train.rewards import with_program_rewards  # noqa: PLC0415
 
     encoder = FrontEncoder.from_spec(mae)
-    demo_states = session.load_demo_store(demos, args.task, with_images=False)
+    demo_states = demo_io.load_demo_store(demos, args.task, with_images=False)
     # online episode i starts from train_seed_base + i, and a run of cfg.steps env steps starts at most steps + 1
     check_disjoint(eval_seeds(cfg.eval_seed_base, cfg.final_eval_episodes), [d.seed for d in demo_states],
                    range(cfg.train_seed_base, cfg.train_seed_base + cfg.steps + 2))
@@ -289,7 +289,7 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float
     learner_cfg = kind.config(cfg, agent_overrides, variant.section_overrides("bc"))
     replay = session.open_replay(out / "replay", cfg, encoder, sim_cfg.max_delta_m, variant.section_overrides("replay"),
                                  **kind.replay_serving(learner_cfg))
-    session.fill_demo_pool(replay, demos, args.task, program, recognize_cfg, printer=_say)
+    demo_io.fill_demo_pool(replay, demos, args.task, program, recognize_cfg, printer=_say)
     learner, policy = kind.build(cfg, learner_cfg, encoder.feat_shape, sim_cfg.max_delta_m,
                                  mae=getattr(encoder, "model", None))
     # agent.mae_online: act on the encoder of the policy's current weights (the MAE the learner trains)

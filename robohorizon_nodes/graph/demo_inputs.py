@@ -19,22 +19,22 @@ from robohorizon_nodes.config import load_section
 
 def prepare_demo_store(task: str, demos: Path | None, run_dir: Path, resolution: int, num_demos: int,
                        printer: Callable[[str], None] = print) -> Path:
-    from robohorizon_nodes.train import session  # noqa: PLC0415  (sim and torch only when a run starts)
+    from robohorizon_nodes.train import demos as demo_io  # noqa: PLC0415  (sim and torch only when a run starts)
     from robohorizon_nodes.train.rewards import run_reward_program  # noqa: PLC0415
 
     if demos is None:
         demos = run_dir / "demos"
         if not (demos / "meta" / "info.json").is_file() or not _has_task(demos, task):
             printer(f"[demos] generating {num_demos} expert demos of {task} at {resolution} px into {demos}")
-            session.generate_demos(task, num_demos, demos, resolution, printer=printer)
-    states = session.load_demo_store(demos, task, with_images=False)     # ValueError: no episode of task
+            demo_io.generate_demos(task, num_demos, demos, resolution, printer=printer)
+    states = demo_io.load_demo_store(demos, task, with_images=False)     # ValueError: no episode of task
     unlabelled = sum(ep.reward_labels is None for ep in states)
     if unlabelled:
         printer(f"[demos] {unlabelled} of {len(states)} {task} demos in {demos} have no reward labels: labelling "
                 f"them with the run's gated reward program ({run_dir / 'reward_program.py'})")
         recognize_cfg = load_section("recognize")
         program = run_reward_program(task, states, run_dir, recognize_cfg)
-        session.label_store(demos, task, program, recognize_cfg)
+        demo_io.label_store(demos, task, program, recognize_cfg)
     printer(f"[demos] {len(states)} labelled {task} demos in {demos}")
     return demos
 

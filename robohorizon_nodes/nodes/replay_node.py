@@ -38,7 +38,7 @@ simply take turns).
 
 On start, before any service exists: ``demo_store`` (an episode store from `robohorizon demos`, labelled by
 `robohorizon reward --task T --demos DIR`) puts every ``task`` demo into the demo pool, key ``demo-<seed>``, skipping
-those already there (train/session.fill_demo_pool, as the one-process trainer does); a store whose episodes carry no
+those already there (train/demos.fill_demo_pool, as the one-process trainer does); a store whose episodes carry no
 reward labels is refused (ConfigError: the node does not start). Without demos the learner cannot sample.
 
 Parameters: the ``replay`` config section (``preset`` and every ReplayConfig field, ros/params.py), and ``root`` (the
@@ -78,7 +78,7 @@ from robohorizon_nodes.sense.front_encoder import FrontEncoder
 from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
 from robohorizon_nodes.sim.config import SimConfig
 from robohorizon_nodes.sim.tasks import task_names
-from robohorizon_nodes.train.session import fill_demo_pool
+from robohorizon_nodes.train.demos import fill_demo_pool
 
 REASON_CHARS = 1_000  # our choice: a refusal's reason in a reply or log line (a hostile field may be megabytes)
 

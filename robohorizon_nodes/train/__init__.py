@@ -10,7 +10,9 @@ Map of the package:
     reference_policies.py  the scripted expert and uniform random actions: what bounds an evaluation
     metrics.py             RUN_DIR/metrics.jsonl, TensorBoard scalars, the curve PNG
     agent_kinds.py         the registry of agent kinds (world model, BC alone): build, schedule, saved-run classes
-    session.py             the wiring of one run: the replay, the demos and their rewards
+    demos.py               the demo store: generate the expert's demos, load them, label them, fill the replay's
+                           demo pool (the graph's replay_node fills it the same way)
+    session.py             the wiring of one run: its replay
     update_schedule.py     when a learner may update (demo-only first, then one per train_ratio env steps); the
                            graph's learner_node follows the same object
     loop.py                TrainLoop: demo-only pretraining, then env steps and learner updates alternating
