@@ -6,10 +6,10 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROBOHORIZON_NETWORK_DISCOVERY", None)
 # Always a test domain, never the shell's: a graph a user (or a colleague) runs beside the tests, e.g. on the
 # launch scripts' default 42, must not receive the tests' nodes (measured: a shell's ROS_DOMAIN_ID=77 kept by
-# setdefault put a test session into a running 77 graph). tests/ros_harness.py: TEST_DOMAINS.
-from tests.ros_harness import TEST_DOMAINS  # noqa: E402
+# setdefault put a test session into a running 77 graph). tests/ros_harness.py: TEST_DOMAINS, slot_domains.
+from tests.ros_harness import slot_domains  # noqa: E402
 
-os.environ["ROS_DOMAIN_ID"] = str(TEST_DOMAINS[os.getpid() % len(TEST_DOMAINS)])
+os.environ["ROS_DOMAIN_ID"] = str(slot_domains()[0])
 
 import pytest  # noqa: E402
 

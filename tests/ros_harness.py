@@ -11,10 +11,12 @@ or holds open.
 
 from __future__ import annotations
 
+import fcntl
 import itertools
 import os
 import signal
 import subprocess
+import tempfile
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -28,11 +30,39 @@ _domain_counter = itertools.count()
 # Domains the tests use: outside 0..100, where people run graphs (the launch scripts default to 42), and below 171
 # so a graph that must run beside a test session has 171..232 (Fast DDS's last valid id) to itself.
 TEST_DOMAINS = range(101, 171)
+# Test runs side by side on one host (a fresh-clone CI run beside a developer's) each hold one slot, an flock on a
+# file, and use only that slot's domains: spread by pid alone, two runs can share a domain, and then one run's
+# service client is answered by the other run's node (a first insert answered "already staged").
+SLOTS = 5
+_slot: tuple[int, int] | None = None
+
+
+def slot_domains() -> range:
+    """This process's share of TEST_DOMAINS, claimed on first use and held until the process exits."""
+    global _slot
+    if _slot is None:
+        lock_dir = Path(tempfile.gettempdir()) / "robohorizon-test-domains"
+        lock_dir.mkdir(exist_ok=True)
+        for k in range(SLOTS):
+            fd = os.open(lock_dir / f"slot-{k}.lock", os.O_CREAT | os.O_RDWR, 0o666)   # not inherited by children
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                continue
+            _slot = (k, fd)
+            break
+        else:
+            raise RuntimeError(f"{SLOTS} test processes on this host already hold every slot of the test ROS domains "
+                               f"({lock_dir}); wait for one to finish")
+    width = len(TEST_DOMAINS) // SLOTS
+    return TEST_DOMAINS[_slot[0] * width:(_slot[0] + 1) * width]
 
 
 def unique_domain_id() -> int:
-    """A domain id unique within this pytest process, spread by pid across parallel runs (TEST_DOMAINS)."""
-    return TEST_DOMAINS[(os.getpid() * 7 + next(_domain_counter)) % len(TEST_DOMAINS)]
+    """A domain id of this process's slot (slot_domains), cycling; its first is the process's default (conftest)."""
+    domains = slot_domains()
+    return domains[1 + next(_domain_counter) % (len(domains) - 1)]
 
 
 class RosHarness:
