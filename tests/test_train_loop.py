@@ -182,6 +182,21 @@ def test_cli_end_to_end_resume_and_refusing_to_clobber(demo_store, tmp_path):
     assert json.loads((out / "eval.json").read_text())["env_steps"] == 40
 
 
+def test_a_demo_only_world_model_run_resumed_with_more_pretrain_updates_trains_them_and_evaluates_again(
+        demo_store, tmp_path):
+    mae = tiny_mae(demo_store, tmp_path / "mae", steps=1)
+    out = tmp_path / "run"
+    args = ("--mae", str(mae), "--demos", str(demo_store), "--out", str(out), "--steps", "0")
+    first = _run_cli(*args)
+    assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]
+    assert json.loads((out / "eval.json").read_text())["updates"] == 2
+    more = _run_cli(*args, "--resume", "--set", "pretrain_updates=4")
+    assert more.returncode == 0, more.stdout[-3000:] + more.stderr[-3000:]
+    state = json.loads((out / "loop_state.json").read_text())
+    assert (state["env_steps"], state["updates"], state["pretrain_updates"]) == (0, 4, 4)
+    assert json.loads((out / "eval.json").read_text())["updates"] == 4
+
+
 def test_cli_bc_baseline_and_bad_input(demo_store, tmp_path):
     cfg = load_section("train", preset="tiny")
     mae = tiny_mae(demo_store, tmp_path / "mae", steps=2)

@@ -197,7 +197,10 @@ class TrainLoop:
         # an offline kind (BC alone) has only the demo phase; its updates are all demo updates
         schedule = UpdateSchedule(self.kind.demo_updates(cfg), cfg.train_ratio)
         demo_phase = schedule.pretrain_updates
-        target_reached = s.env_steps >= cfg.steps if self.kind.online else s.updates >= demo_phase
+        if self.kind.online:   # a demo-only run (no env step yet) resumed with more pretrain_updates goes on
+            target_reached = s.env_steps >= cfg.steps and (s.env_steps > 0 or s.pretrain_updates >= demo_phase)
+        else:
+            target_reached = s.updates >= demo_phase
         if s.finished and target_reached:
             return "done"
         s.finished = False                    # a resumed run with a larger --steps goes on
