@@ -140,7 +140,7 @@ def test_exported_policy_loads_checks_its_sha256_and_acts_in_range():
         policy.load_weights(bad)
 
 
-@pytest.mark.parametrize("feat_standardize,actor_obs", [(False, False), (True, False), (True, True)])
+@pytest.mark.parametrize("feat_standardize,actor_obs", [(False, False), (True, False), (False, True), (True, True)])
 def test_policy_eval_matches_the_learners_actor_mode_on_the_same_states(feat_standardize, actor_obs):
     """The policy's recurrent step is the learner's posterior step (same weights, latent mode, action mode), fed
     the previous action as the replay serves it to the learner (sim units and back: the gripper at exactly +-1);

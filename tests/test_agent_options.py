@@ -78,8 +78,3 @@ def test_compile_runs_and_gives_the_eager_losses():
     np.testing.assert_allclose(got, want, rtol=1e-3, atol=1e-4)
     assert compiled.skipped_updates == 0
 
-
-def test_actor_obs_without_feat_standardize_is_refused_by_name():
-    with pytest.raises(ValueError, match="actor_obs.*feat_standardize"):
-        tiny_config(actor_obs=True)
-    assert tiny_config(actor_obs=True, feat_standardize=True).actor_obs

@@ -42,9 +42,9 @@ class AgentConfig(WorldModelConfig):
     # phone_on_base, docs/train.md "what limits the agent's actor"), two fit seeds: without -log Z grasp 78% / 74%
     # and success 22% / 38%, against 38% / 52% and 12% / 18% with it.
     bc_truncated_nll: bool = True
-    # True: the actor reads the standardised front tokens and the previous action's xyz beside the state
-    # (act/actor_input.py; in imagination the decoder's tokens); needs feat_standardize, the decoder's units.
-    # Default False: MV-MWM's actor reads the state alone.
+    # True: the actor reads the front tokens as the encoder reads them (standardised with feat_standardize) and
+    # the previous action's xyz beside the state (act/actor_input.py; in imagination the decoder's tokens, which
+    # are in the same units). Default False: MV-MWM's actor reads the state alone.
     actor_obs: bool = False
 
     # --- optimisation (MV-MWM: Adam eps 1e-5, clip 100, weight decay 1e-6) ---
@@ -90,6 +90,4 @@ class AgentConfig(WorldModelConfig):
             raise ValueError(f"need 0 < actor_min_std < actor_max_std, got {self.actor_min_std}, {self.actor_max_std}")
         require(self, ("entropy_scale", "bc_scale", "weight_decay"), at_least=0)
         require(self, ("wm_lr", "actor_lr", "critic_lr", "adam_eps", "grad_clip", "mae_lr"), above=0)
-        if self.actor_obs and not self.feat_standardize:
-            raise ValueError("actor_obs: the actor reads tokens in the decoder's units, which needs "
-                             "feat_standardize: true")
+
