@@ -1,10 +1,11 @@
 """What the actor reads: the RSSM state's features, and with agent.actor_obs the observation beside them.
 
 With actor_obs the actor also reads the front tokens as the world model's encoder reads them (standardised with
-agent.feat_standardize) and the previous action's xyz, the inputs on which behaviour cloning learns (docs/train.md: an actor refitted by BC on the
-RSSM state reached 6-12% where the same fit on these inputs reached 22-38%). A posterior step has the observed
-tokens; an imagined step has the decoder's reconstruction of them (the decoder's target is the tokens as the
-encoder reads them, so both are in one unit) and the action just sampled. The critic keeps reading the state alone.
+agent.feat_standardize) and the previous action's xyz, the inputs on which behaviour cloning learns (docs/train.md:
+an actor refitted by BC on the RSSM state reached 6-12% where the same fit on these inputs reached 22-38%). A
+posterior step has the observed tokens; an imagined step has the decoder's reconstruction of them (the decoder's
+target is the tokens as the encoder reads them, so both are in one unit) and the action just sampled. The critic
+keeps reading the state alone.
 """
 
 from __future__ import annotations
