@@ -90,4 +90,3 @@ class AgentConfig(WorldModelConfig):
             raise ValueError(f"need 0 < actor_min_std < actor_max_std, got {self.actor_min_std}, {self.actor_max_std}")
         require(self, ("entropy_scale", "bc_scale", "weight_decay"), at_least=0)
         require(self, ("wm_lr", "actor_lr", "critic_lr", "adam_eps", "grad_clip", "mae_lr"), above=0)
-
