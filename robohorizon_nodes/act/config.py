@@ -35,7 +35,10 @@ class AgentConfig(WorldModelConfig):
     actor_max_std: float = 1.0
     slow_target_every: int = 100  # critic target copied every N updates
     reward_norm_momentum: float = 0.99  # imagined rewards / running mean of |r|
-    bc_scale: float = 1.0  # weight of -ln pi(a_e | s_t) on demo transitions (MV-MWM: 1, no schedule)
+    # Weight of -ln pi(a_e | s_t) on demo transitions (MV-MWM: 1, no schedule). Measured with actor_obs and
+    # feat_standardize, 1,000 demo-only updates, 50 held-out seeds, two training seeds (docs/train.md): 10 gives
+    # 34% / 20% success against 10% / 8% at 1; the default stays MV-MWM's until a run with env steps measures it.
+    bc_scale: float = 1.0
     # The BC term's density: True = the truncated normal's own (MV-MWM's actor distribution, with -log Z); False =
     # the untruncated normal's, as the BC baseline. The expert's gripper is always at a bound (+-1) and its xyz
     # often is. Measured on frozen tokens (an actor refitted by BC alone, 2,500 updates, 50 held-out seeds,
