@@ -192,3 +192,43 @@ def test_bc_without_the_truncation_normaliser_is_the_untruncated_normal_nll_and_
         learner = Learner(tiny_config(bc_truncated_nll=flag), FEAT_SHAPE, seed=0)
         losses[flag] = learner.update(make_batch(seed=0))["bc_loss"]
     assert losses[True] != pytest.approx(losses[False], abs=1e-4)
+
+
+def _imagination_losses(cfg, steps_left=(5, 5, 5, 2)):
+    torch.manual_seed(0)
+    wm = WorldModel(cfg, FEAT_SHAPE, 4)
+    behavior = Behavior(cfg, wm.rssm.feature_dim, 4)
+    start = wm.rssm.initial(len(steps_left))
+    start["deter"] = torch.randn(len(steps_left), cfg.deter) * 3
+    with torch.no_grad():  # rewards big enough that the returns spread by more than the floor of 1
+        wm.reward_head[-1].bias.fill_(3.0)
+    out = behavior.losses(wm, start, torch.tensor(steps_left), torch.Generator().manual_seed(0))
+    return behavior, out
+
+
+def test_return_norm_divides_the_actor_objective_by_the_returns_percentile_spread_and_leaves_the_critic():
+    """agent.return_norm (decay 0: the spread of this batch alone): actor loss = raw actor loss / max(1, P95 - P5)
+    of the imagined lambda-returns; the critic's loss is the raw one."""
+    raw_cfg = tiny_config(horizon_cap=5, entropy_scale=0.0)
+    _, (raw_actor, raw_critic, raw_metrics) = _imagination_losses(raw_cfg)
+    behavior, (actor, critic, metrics) = _imagination_losses(
+        tiny_config(horizon_cap=5, entropy_scale=0.0, return_norm=True, return_norm_decay=0.0))
+    spread = float(metrics["return_range"])
+    assert spread > 1.5, spread   # else the floor hides the division
+    torch.testing.assert_close(actor, raw_actor / spread, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(critic, raw_critic)
+    assert "return_range" not in raw_metrics and not hasattr(Behavior(raw_cfg, 8, 4), "return_range")
+    assert "return_range" in behavior.state_dict()
+
+
+def test_return_norm_keeps_a_running_spread_from_zero_and_floors_it_at_one():
+    cfg = tiny_config(horizon_cap=5, entropy_scale=0.0, return_norm=True, return_norm_decay=0.99)
+    raw = tiny_config(horizon_cap=5, entropy_scale=0.0)
+    behavior, (actor, _, metrics) = _imagination_losses(cfg)
+    _, (raw_actor, _, _) = _imagination_losses(raw)
+    assert 0 < float(metrics["return_range"]) < 1          # 1% of one batch's spread: the floor of 1 applies
+    torch.testing.assert_close(actor, raw_actor)
+    saved = behavior.norm_state()
+    behavior.return_range.fill_(7.0)
+    behavior.restore_norm_state(saved)                      # a skipped update undoes the running statistics
+    assert float(behavior.return_range) == float(saved["return_range"])

@@ -104,6 +104,17 @@ class Behavior(nn.Module):
         self.critic = Critic(cfg, feature_dim)
         self.target_critic = copy.deepcopy(self.critic).requires_grad_(False)
         self.register_buffer("reward_magnitude", torch.ones(()))  # running mean of |imagined r|, starts at 1
+        if cfg.return_norm:  # only then, so checkpoints without it keep loading
+            self.register_buffer("return_range", torch.zeros(()))  # running 5-95 percentile spread, from 0
+
+    def norm_state(self) -> dict[str, torch.Tensor]:
+        """Copies of the running statistics an update moves (for undoing a skipped update)."""
+        names = ("reward_magnitude", "return_range") if self.cfg.return_norm else ("reward_magnitude",)
+        return {n: getattr(self, n).clone() for n in names}
+
+    def restore_norm_state(self, saved: dict[str, torch.Tensor]) -> None:
+        for name, value in saved.items():
+            getattr(self, name).copy_(value)
 
     def update_target(self) -> None:
         self.target_critic.load_state_dict(self.critic.state_dict())
@@ -148,10 +159,20 @@ class Behavior(nn.Module):
         discount = cfg.gamma ** torch.arange(steps, dtype=torch.float32)[:, None]  # DreamerV2's weights
         weight = (discount * mask).detach()
         total = weight.sum()
-        actor_loss = -(weight * (returns + cfg.entropy_scale * entropy)).sum() / total
+        objective = returns
+        if cfg.return_norm:
+            with torch.no_grad():
+                valid = returns[mask > 0].float()
+                spread = torch.quantile(valid, 0.95) - torch.quantile(valid, 0.05)
+                d = cfg.return_norm_decay
+                self.return_range.copy_(d * self.return_range + (1 - d) * spread)
+            objective = returns / self.return_range.clamp(min=1.0)
+        actor_loss = -(weight * (objective + cfg.entropy_scale * entropy)).sum() / total
         critic_pred = self.critic(features[:-1].detach())
         critic_loss = (weight * 0.5 * (critic_pred - returns.detach()).pow(2)).sum() / total
         metrics = {"imag_horizon_mean": horizon.float().mean(), "imag_return_mean": (returns * mask).sum() / mask.sum(),
                    "imag_reward_mean": (reward * mask).sum() / mask.sum(), "reward_magnitude": self.reward_magnitude,
                    "actor_entropy": (entropy * mask).sum() / mask.sum()}
+        if cfg.return_norm:
+            metrics["return_range"] = self.return_range
         return actor_loss, critic_loss, metrics

@@ -35,6 +35,13 @@ class AgentConfig(WorldModelConfig):
     actor_max_std: float = 1.0
     slow_target_every: int = 100  # critic target copied every N updates
     reward_norm_momentum: float = 0.99  # imagined rewards / running mean of |r|
+    # True: the actor's imagination term is -R / max(1, S), S a running mean (decay return_norm_decay) of the
+    # spread between the 5th and 95th percentile of the imagined lambda-returns (DreamerV3's return
+    # normalisation); the critic still regresses the raw returns. Default False: MV-MWM's -R. Why it is here:
+    # on demos alone the imagined return climbs 12 -> 45 over 1,500 updates while the BC term keeps its weight,
+    # and success falls with it (docs/train.md).
+    return_norm: bool = False
+    return_norm_decay: float = 0.99  # DreamerV3's
     # Weight of -ln pi(a_e | s_t) on demo transitions (MV-MWM: 1, no schedule). Measured with actor_obs and
     # feat_standardize, 1,000 demo-only updates, 50 held-out seeds, two training seeds (docs/train.md): 10 gives
     # 34% / 20% success against 10% / 8% at 1; the default stays MV-MWM's until a run with env steps measures it.

@@ -194,7 +194,7 @@ class Learner:
             stride = cfg.imag_start_stride  # (T/stride * B, ...) posterior states as imagination starts
             start = {k: v.detach()[::stride].flatten(0, 1) for k, v in post.items()}
             starts_left = steps_left.transpose(0, 1)[::stride].flatten()
-            magnitude = self.behavior.reward_magnitude.clone()
+            norm_state = self.behavior.norm_state()
             with frozen(self.world_model), self._autocast():
                 obs = None   # (T, B, O): the observation input of each posterior step, with agent.actor_obs
                 if cfg.actor_obs:
@@ -209,7 +209,7 @@ class Learner:
                                                 is_first, normalised=cfg.bc_truncated_nll)
             total_actor = actor_loss + cfg.bc_scale * demo_loss
             if not (torch.isfinite(total_actor) and torch.isfinite(critic_loss)):
-                self.behavior.reward_magnitude.copy_(magnitude)
+                self.behavior.restore_norm_state(norm_state)
                 skipped = True
             else:
                 ok = self._actor_critic_step(total_actor, critic_loss)
