@@ -192,12 +192,12 @@ class Killed(Exception):
 
 def test_a_learner_killed_while_writing_a_checkpoint_never_maps_a_newer_version_to_fewer_updates(ros, tmp_path,
                                                                                                monkeypatch):
-    from robohorizon_nodes.nodes import learner_node
+    from robohorizon_nodes.graph import learner_cycle
 
     make_replay(ros, tmp_path, demos=1)
     settings = {"train.pretrain_updates": 40, "train.checkpoint_every": 4, "train.graph_publish_every": 3}
     learner = make_learner(ros, tmp_path, **settings)
-    real_save, saves = learner_node.atomic_torch_save, []
+    real_save, saves = learner_cycle.atomic_torch_save, []
 
     def save_then_die_in_the_second(state, path):
         saves.append(int(state["updates"]))
@@ -206,7 +206,7 @@ def test_a_learner_killed_while_writing_a_checkpoint_never_maps_a_newer_version_
             raise Killed(f"killed while writing the checkpoint at {state['updates']} updates")
         real_save(state, path)
 
-    monkeypatch.setattr(learner_node, "atomic_torch_save", save_then_die_in_the_second)
+    monkeypatch.setattr(learner_cycle, "atomic_torch_save", save_then_die_in_the_second)
     with pytest.raises(Killed):
         ros.spin_until(lambda: False, timeout_s=300, what="the second checkpoint write")
     monkeypatch.undo()

@@ -9,6 +9,7 @@ Map of the package:
     actor_cycle.py        an actor's episode cycle: reset, act on each observation, resend/abandon, finish, ship
     policy_bundle.py      policy weights as message fields, and the actor's check before it loads them
     policy_versions.py    which learner state (updates, env steps) each published policy version is
+    learner_cycle.py      the graph learner's cycle: prefetch, the update schedule, publish, checkpoint, resume
     eval_rounds.py        periodic evaluation in graph mode: which seed on which weights, one record per round
     progress.py           training progress of a running graph, read from its nodes' log files
     readiness.py          which supervised nodes serve, not only run
@@ -18,6 +19,7 @@ Map of the package:
     demo_inputs.py        the expert demos a graph run starts from, made before any node starts
     launcher.py           start, inspect and stop one supervised graph (start_graph.sh, stop_graph.sh)
 
-Imports run one way: episode_recorder <- actor_cycle; progress <- policy_versions, readiness; policy_versions <- eval_rounds; supervisor_config,
-policy_versions <- graph_spec <- launcher (which also takes demo_inputs, readiness and run_record).
+Imports run one way: episode_recorder <- actor_cycle; durable_counter, policy_versions <- learner_cycle;
+progress <- policy_versions, readiness; policy_versions <- eval_rounds; supervisor_config, policy_versions <-
+graph_spec <- launcher (which also takes demo_inputs, readiness and run_record).
 """

@@ -119,6 +119,10 @@ class ActorNode(Node):
     def state(self) -> str:
         return self.cycle.state
 
+    @property
+    def rounds(self) -> EvalRounds | None:
+        return self.cycle.rounds
+
     def tick(self) -> None:
         self.weights.tick()
         self.cycle.tick()

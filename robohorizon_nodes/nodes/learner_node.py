@@ -15,6 +15,8 @@ resumes no older than its newest version and a newer version never maps to fewer
 cpu preset: 50 MB, ~0.2 s per publish, measured at load 5.6). A learner whose checkpoint is gone publishes nothing
 until its update count is back at the newest version's.
 
+The cycle itself (requests, schedule, publish, checkpoint, resume) is graph/learner_cycle.py.
+
 Parameters: ``run_dir``, ``sample_deadline_s`` (per request; retried with backoff), ``wait_poll_s``,
 ``log_every_s``; the ``agent`` section (``preset``, every AgentConfig field) and the ``train`` section with the
 prefix ``train.`` (``train.preset``, ``train.train_ratio``, ...; its ``agent_preset`` is not used here).
@@ -24,8 +26,6 @@ The Learner is built at the first batch (its feature shape is the replay's) or f
 from __future__ import annotations
 
 import sys
-import time
-from pathlib import Path
 
 import torch
 from rclpy.node import Node
@@ -33,13 +33,9 @@ from rclpy.node import Node
 from robohorizon_msgs.msg import PolicyWeights
 from robohorizon_msgs.srv import GetWeights, SampleBatch
 from robohorizon_nodes import graph_names
-from robohorizon_nodes.act.learner import Learner
-from robohorizon_nodes.data.atomic import atomic_torch_save
-from robohorizon_nodes.graph.durable_counter import DurableCounter
+from robohorizon_nodes.graph.learner_cycle import LearnerCycle
 from robohorizon_nodes.graph.policy_bundle import bundle_fields
-from robohorizon_nodes.graph.policy_versions import VERSIONS_FILE, PolicyVersionLog
 from robohorizon_nodes.graph.run_record import check_graph_agent
-from robohorizon_nodes.train.update_schedule import UpdateSchedule
 from robohorizon_nodes.ros import qos
 from robohorizon_nodes.ros.convert import fill_message
 from robohorizon_nodes.ros.node_main import run_node
@@ -48,133 +44,51 @@ from robohorizon_nodes.ros.sample_batch import response_to_batch
 from robohorizon_nodes.ros.service_call import DeadlineCall
 
 PARAMETERS = {"run_dir": "runs/learner", "sample_deadline_s": 30.0, "wait_poll_s": 0.5, "log_every_s": 10.0}
-CHECKPOINT = "learner.pt"
 
 
 class LearnerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("learner_node", namespace=kwargs.pop("namespace", graph_names.DEFAULT_NAMESPACE), **kwargs)
-
         self.agent_cfg = declare_section(self, "agent")
         check_graph_agent(self.agent_cfg, "learner_node")
         self.train_cfg = declare_section(self, "train", prefix="train.")
         self.p = declare_node_parameters(self, PARAMETERS)
         if self.train_cfg.threads > 0:
             torch.set_num_threads(self.train_cfg.threads)
-        self.run_dir = Path(self.p["run_dir"])
-        self.run_dir.mkdir(parents=True, exist_ok=True)
-        self.schedule = UpdateSchedule(self.train_cfg.pretrain_updates, self.train_cfg.train_ratio)
-        self.versions = DurableCounter(self.run_dir / "policy_version.json")
-        self.version_log = PolicyVersionLog(self.run_dir / VERSIONS_FILE)
-        self.learner: Learner | None = None
-        self.env_steps = 0
-        self.batch = None                # the prefetched batch waiting for its update
-        self.last_reply_t = 0.0
         self.latest: PolicyWeights | None = None
-        self.stats = {"wait_s": 0.0, "update_s": 0.0, "t": time.monotonic(), "updates": 0}
-        self._last_checkpoint = 0
-        self._held_back = False          # publishing withheld: the version log is ahead of this learner
-
-        self.sample = DeadlineCall(self, SampleBatch, graph_names.REPLAY_SAMPLE, self.p["sample_deadline_s"])
+        self.sample = _SamplePort(self, self.p["sample_deadline_s"])
         self.policy_pub = self.create_publisher(PolicyWeights, graph_names.POLICY, qos.LATCHED)
         self.create_service(GetWeights, graph_names.GET_WEIGHTS_SERVICE, self.on_get_weights)
-        if (self.run_dir / CHECKPOINT).is_file():
-            self.learner = Learner.load(self.run_dir / CHECKPOINT)
-            counters = torch.load(self.run_dir / CHECKPOINT, weights_only=False)["graph"]
-            self.env_steps = int(counters["env_steps"])
-            self._last_checkpoint = self.calls
-            self.get_logger().info(f"resumed {self.run_dir / CHECKPOINT}: {self.calls} updates, env steps "
-                                   f"{self.env_steps}, last version {self.versions.value}")
-        newest = self.version_log.newest()
-        if newest is not None:   # the replay's count only grows: it was at least this when that version went out
-            self.env_steps = max(self.env_steps, int(newest["env_steps"]))
-        if self.learner is not None:
-            self.publish()
-        self.create_timer(0.005, self.tick)
-        self.get_logger().info(f"learner_node ready: run_dir={self.run_dir} batch {self.agent_cfg.batch_size} x "
-                               f"{self.agent_cfg.seq_len}, pretrain {self.schedule.pretrain_updates}, "
+        self.cycle = LearnerCycle(self.agent_cfg, self.train_cfg, self.p["run_dir"], self.sample, self.emit,
+                                  wait_poll_s=self.p["wait_poll_s"], log_every_s=self.p["log_every_s"],
+                                  log=self.get_logger())
+        self.create_timer(0.005, self.cycle.tick)
+        self.get_logger().info(f"learner_node ready: run_dir={self.cycle.run_dir} batch {self.agent_cfg.batch_size} "
+                               f"x {self.agent_cfg.seq_len}, pretrain {self.schedule.pretrain_updates}, "
                                f"{self.schedule.train_ratio} env steps per update")
 
+    # what tests and tools read of the learner's state
     @property
     def calls(self) -> int:
-        """Update calls so far (skipped non-finite ones too, as the one-process loop counts them)."""
-        return 0 if self.learner is None else self.learner.updates + self.learner.skipped_updates
+        return self.cycle.calls
 
-    def request(self, updates_done: int) -> None:
-        req = SampleBatch.Request(batch_size=self.agent_cfg.batch_size, sequence_length=self.agent_cfg.seq_len,
-                                  seed=-1, clean=False, demo_only=self.schedule.demo_only(updates_done))
-        self.sample.send(req)
+    @property
+    def env_steps(self) -> int:
+        return self.cycle.env_steps
 
-    def tick(self) -> None:
-        now = time.monotonic()
-        response = self.sample.poll()
-        if response is not None:
-            self.last_reply_t = now
-            if response.ok:
-                try:
-                    self.batch, online_steps = response_to_batch(response)
-                    self.env_steps = max(self.env_steps, online_steps)
-                except ValueError as exc:
-                    self.sample.fail(f"malformed batch: {exc}")
-            else:
-                self.sample.fail(f"refused: {response.message}")
-        may = self.schedule.may_update(self.calls, self.env_steps)
-        if self.sample.idle and self.sample.ready() and (
-                self.batch is None or (not may and now - self.last_reply_t > self.p["wait_poll_s"])):
-            self.request(self.calls + (1 if self.batch is not None else 0))
-        if self.batch is None or not may:
-            if may:
-                self.stats["wait_s"] += now - self.stats.get("last_tick", now)
-            self.stats["last_tick"] = now
-            return
-        batch, self.batch = self.batch, None
-        if self.sample.idle and self.sample.ready():  # prefetch: the next batch is on its way during the update
-            self.request(self.calls + 1)
-        self.update(batch)
-        self.stats["last_tick"] = time.monotonic()
+    @property
+    def schedule(self):
+        return self.cycle.schedule
 
-    def update(self, batch: dict) -> None:
-        t0 = time.monotonic()
-        if self.learner is None:
-            self.learner = Learner(self.agent_cfg, batch["feat"].shape[2:], self.train_cfg.seed)
-        try:
-            self.learner.update(batch)
-        except ValueError as exc:  # a batch with NaN/inf: the learner changed nothing
-            self.get_logger().warning(f"batch refused by the learner: {exc}")
-            return
-        self.stats["update_s"] += time.monotonic() - t0
-        self.stats["updates"] += 1
-        if self.calls % self.train_cfg.graph_publish_every == 0:
-            self.publish()
-        if self.calls - self._last_checkpoint >= self.train_cfg.checkpoint_every:
-            self.checkpoint()
-        self.log_progress()
+    @property
+    def versions(self):
+        return self.cycle.versions
 
-    def publish(self) -> None:
-        ahead = self.version_log.ahead_of(self.calls)
-        if ahead is not None:
-            if not self._held_back:
-                self.get_logger().warning(f"not publishing: {self.calls} updates, behind version {ahead['version']} "
-                                          f"at {ahead['updates']} updates (its checkpoint is gone); publishing again "
-                                          f"once past it")
-            self._held_back = True
-            return
-        self._held_back = False
-        self.checkpoint()   # durable before the version can reach anyone (module docstring)
-        bundle = self.learner.export_policy()
-        msg = fill_message(PolicyWeights(), bundle_fields(bundle, self.versions.next(), self.agent_cfg))
-        self.version_log.append(msg.version, self.calls, self.env_steps)  # before it goes out (policy_versions.py)
+    def emit(self, bundle: dict, version: int) -> None:
+        msg = fill_message(PolicyWeights(), bundle_fields(bundle, version, self.agent_cfg))
         msg.header.stamp = self.get_clock().now().to_msg()
         self.latest = msg
         self.policy_pub.publish(msg)
-
-    def checkpoint(self) -> None:
-        if self.learner is None:
-            return
-        state = self.learner.state_dict()
-        state["graph"] = {"env_steps": self.env_steps, "version": self.versions.value}
-        atomic_torch_save(state, self.run_dir / CHECKPOINT)
-        self._last_checkpoint = self.calls
 
     def on_get_weights(self, request: GetWeights.Request, response: GetWeights.Response) -> GetWeights.Response:
         if self.latest is None or self.latest.version < max(int(request.min_version), 1):
@@ -185,19 +99,40 @@ class LearnerNode(Node):
         response.ok, response.weights = True, self.latest
         return response
 
-    def log_progress(self) -> None:
-        s, now = self.stats, time.monotonic()
-        if now - s["t"] < self.p["log_every_s"]:
-            return
-        busy = s["wait_s"] + s["update_s"]
-        self.get_logger().info(f"updates {self.calls} (+{s['updates']} in {now - s['t']:.0f} s), env steps "
-                               f"{self.env_steps}, version {self.versions.value}, waiting for data "
-                               f"{100 * s['wait_s'] / max(busy, 1e-9):.0f}% of the time")
-        self.stats.update(wait_s=0.0, update_s=0.0, t=now, updates=0)
-
     def close(self) -> None:
-        self.sample.cancel()
-        self.checkpoint()
+        self.sample.call.cancel()
+        self.cycle.close()
+
+
+class _SamplePort:
+    """replay_node's ``sample`` service as graph/learner_cycle.py sees it (deadline, backoff, decoded batches)."""
+
+    def __init__(self, node: Node, deadline_s: float):
+        self.call = DeadlineCall(node, SampleBatch, graph_names.REPLAY_SAMPLE, deadline_s)
+
+    @property
+    def idle(self) -> bool:
+        return self.call.idle
+
+    def ready(self) -> bool:
+        return self.call.ready()
+
+    def send(self, batch_size: int, seq_len: int, demo_only: bool) -> None:
+        self.call.send(SampleBatch.Request(batch_size=batch_size, sequence_length=seq_len, seed=-1, clean=False,
+                                           demo_only=demo_only))
+
+    def poll(self):
+        response = self.call.poll()
+        if response is None:
+            return None
+        if not response.ok:
+            self.call.fail(f"refused: {response.message}")
+            return None
+        try:
+            return response_to_batch(response)
+        except ValueError as exc:
+            self.call.fail(f"malformed batch: {exc}")
+            return None
 
 
 def main(argv=None) -> int:

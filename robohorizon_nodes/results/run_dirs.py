@@ -48,7 +48,7 @@ from robohorizon_nodes.sim.tasks import make_task
 from robohorizon_nodes.train.config import TrainConfig
 
 IN_PROCESS_CHECKPOINT = "checkpoint/learner.pt"     # train/loop.py LEARNER_FILE
-GRAPH_CHECKPOINT = "learner/learner.pt"             # graph_spec: learner run_dir RUN/learner, learner_node CHECKPOINT
+GRAPH_CHECKPOINT = "learner/learner.pt"             # graph_spec: learner run_dir RUN/learner, graph/learner_cycle CHECKPOINT
 
 
 class RunDirError(ValueError):
