@@ -35,7 +35,8 @@ RUN_MARKER_VAR = "ROBOHORIZON_GRAPH_RUN"
 DEFAULT_RUN = "runs/graph"
 # Passed through to the nodes only with the multi-machine opt-in (README "Past one machine").
 NETWORK_VARS = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS", "ROS_DISCOVERY_SERVER",
-                "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE", "ROS_SUPER_CLIENT")
+                "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE", "ROS_SUPER_CLIENT",
+                "FASTDDS_BUILTIN_TRANSPORTS")
 
 
 def node_environment(run_dir: Path, environ: dict[str, str] | None = None) -> dict[str, str]:
