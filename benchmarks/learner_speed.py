@@ -54,11 +54,15 @@ def frames_batch(data: dict, resolution: int, seed: int = 0) -> dict:
 
 
 def measure(deter: int, threads: int, precision: str, updates: int, batch: int, steps: int, encoder: str,
-            stride: int | None, compile_: bool = False, mae_online: bool = False) -> dict:
+            stride: int | None, compile_: bool = False, mae_online: bool = False, device: str = "cpu") -> dict:
     import torch
 
     from robohorizon_nodes.act.learner import Learner
     from robohorizon_nodes.config import load_section
+    from robohorizon_nodes.torch_device import resolve_device
+
+    dev = resolve_device(device)
+    sync = torch.cuda.synchronize if dev.type == "cuda" else (lambda: None)   # CUDA runs ahead of the host
 
     torch.set_num_threads(threads)
     cfg = load_section("agent", preset="cpu", overrides={"deter": deter, "hidden": deter, "precision": precision,
@@ -74,15 +78,19 @@ def measure(deter: int, threads: int, precision: str, updates: int, batch: int, 
         torch.manual_seed(0)
         mae = KMVMAE(load_section("sense", preset="cpu"))     # 16 tokens x 128, 64 px: the cached cells' features
         data = frames_batch(data, mae.cfg.resolution)
-    learner = Learner(cfg, (16, 128), seed=0, mae=mae)
+    learner = Learner(cfg, (16, 128), seed=0, mae=mae, device=device)
     t_first = time.perf_counter()
     learner.update(data)  # warm-up: allocator, kernels (and the compilation with --compile)
+    sync()
     first_update_s = time.perf_counter() - t_first
     t0 = time.perf_counter()
     for _ in range(updates):
         metrics = learner.update(data)
+    sync()
     dt = time.perf_counter() - t0
-    return {"deter": deter, "threads": threads, "precision": precision, "encoder": encoder, "batch": batch,
+    return {"device": str(learner.device),
+            "peak_gpu_mb": round(torch.cuda.max_memory_allocated(dev) / 2**20, 1) if dev.type == "cuda" else 0.0,
+            "deter": deter, "threads": threads, "precision": precision, "encoder": encoder, "batch": batch,
             "imag_start_stride": cfg.imag_start_stride, "compile": compile_, "mae_online": mae_online,
             "mae_batch_size": cfg.mae_batch_size if mae_online else 0, "first_update_s": round(first_update_s, 2),
             "seq_len": steps, "updates_per_s": round(updates / dt, 3), "s_per_update": round(dt / updates, 3),
@@ -103,34 +111,43 @@ def main() -> None:
     ap.add_argument("--compile", action="store_true", help="agent.compile: torch.compile the learner's losses")
     ap.add_argument("--mae-online", action="store_true",
                     help="agent.mae_online: frames batch, one KMV-MAE step + re-encoding per update")
+    ap.add_argument("--device", nargs="*", default=["auto"],
+                    help="learner devices to measure side by side: auto (CUDA when present), cpu, cuda, cuda:<i>")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
         print(json.dumps(measure(args.deter[0], args.threads[0], args.precision[0], args.updates, args.batch,
-                                 args.seq_len, args.encoder, args.stride, args.compile, args.mae_online)))
+                                 args.seq_len, args.encoder, args.stride, args.compile, args.mae_online,
+                                 args.device[0])))
         return
     grid = []
-    for deter in args.deter:
-        for threads in args.threads:
-            for precision in args.precision:
-                cmd = [sys.executable, __file__, "--child", "--deter", str(deter), "--threads", str(threads),
-                       "--precision", precision, "--encoder", args.encoder, "--updates", str(args.updates),
-                       "--batch", str(args.batch), "--seq-len", str(args.seq_len)]
-                cmd += [] if args.stride is None else ["--stride", str(args.stride)]
-                cmd += (["--compile"] if args.compile else []) + (["--mae-online"] if args.mae_online else [])
-                out = subprocess.run(cmd, capture_output=True, text=True, env=os.environ.copy())
-                if out.returncode:
-                    raise SystemExit(f"cell deter {deter} threads {threads} {precision} failed:\n{out.stderr}")
-                cell = json.loads(out.stdout.strip().splitlines()[-1])
-                grid.append(cell)
-                print(f"deter {deter:5d}  threads {threads}  {precision}  {cell['updates_per_s']:6.3f} updates/s  "
-                      f"peak RSS {cell['peak_rss_mb']:7.1f} MB  (batch {args.batch} x {args.seq_len}, {args.encoder}, "
-                      f"stride {cell['imag_start_stride']}{', compiled' if args.compile else ''}"
-                      f"{', MAE online' if args.mae_online else ''}; first update {cell['first_update_s']} s)",
-                      flush=True)
+    cells = [(device, deter, threads, precision) for device in args.device for deter in args.deter
+             for threads in args.threads for precision in args.precision]
+    for device, deter, threads, precision in cells:
+        cmd = [sys.executable, __file__, "--child", "--device", device, "--deter", str(deter),
+               "--threads", str(threads), "--precision", precision, "--encoder", args.encoder,
+               "--updates", str(args.updates),
+               "--batch", str(args.batch), "--seq-len", str(args.seq_len)]
+        cmd += [] if args.stride is None else ["--stride", str(args.stride)]
+        cmd += (["--compile"] if args.compile else []) + (["--mae-online"] if args.mae_online else [])
+        out = subprocess.run(cmd, capture_output=True, text=True, env=os.environ.copy())
+        if out.returncode:
+            raise SystemExit(f"cell {device} deter {deter} threads {threads} {precision} failed:\n{out.stderr}")
+        cell = json.loads(out.stdout.strip().splitlines()[-1])
+        grid.append(cell)
+        print(f"{cell['device']:6s}  deter {deter:5d}  threads {threads}  {precision}  "
+              f"{cell['updates_per_s']:6.3f} updates/s  "
+              f"peak RSS {cell['peak_rss_mb']:7.1f} MB  (batch {args.batch} x {args.seq_len}, {args.encoder}, "
+              f"stride {cell['imag_start_stride']}{', compiled' if args.compile else ''}"
+              f"{', MAE online' if args.mae_online else ''}; first update {cell['first_update_s']} s)",
+              flush=True)
     best = [c for c in grid if c["deter"] == 256 and c["threads"] == 2] or [c for c in grid if c["deter"] == 256]
     top = max(best, key=lambda c: c["updates_per_s"]) if best else None
-    print(json.dumps({"grid": grid, "load_avg": os.getloadavg(),
+    per_device = {}
+    for c in grid:
+        per_device[c["device"]] = max(per_device.get(c["device"], 0.0), c["updates_per_s"])
+    print(json.dumps({"grid": grid, "load_avg": os.getloadavg(), "devices": sorted(per_device),
+                      "best_updates_per_s_by_device": per_device,
                       "deter256_updates_per_s": top and top["updates_per_s"],
                       "deter256_peak_rss_mb": top and top["peak_rss_mb"]}))
 

@@ -6,6 +6,8 @@ Stage folders follow the paper: ``recognize`` (§3.2), ``sense`` (§3.3), ``plan
 Map of the package:
     config.py       the config registry: every section's dataclass, presets from ``config/<section>.yaml``
     graph_names.py  the graph's topic, service and message-type names
+    device_spec.py  the ``device`` setting's spelling (auto, cpu, cuda, cuda:<i>), checked without torch
+    torch_device.py that setting as a torch.device, and batches moved there (pinned memory on CUDA)
     sim/            PyBullet scene, Franka Panda, four cameras, the task suite and scripted experts
     data/           episodes, the episode store, the replay, MCAP recording
     recognize/      §3.2: prompts, backends, the plan compiler, the reward-program gate

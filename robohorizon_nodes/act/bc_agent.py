@@ -41,6 +41,7 @@ from robohorizon_nodes.data.action_space import ACTION_DIM, as_replayed, to_sim
 from robohorizon_nodes.config import register_section
 from robohorizon_nodes.data.atomic import atomic_torch_save
 from robohorizon_nodes.plan.running_norm import RunningNorm
+from robohorizon_nodes.torch_device import resolve_device, to_device
 
 BUNDLE_VERSION = 1
 
@@ -142,17 +143,18 @@ class BCActor(nn.Module):
 
 def _state_bytes(module: nn.Module) -> bytes:
     buf = io.BytesIO()
-    torch.save(module.state_dict(), buf)
+    torch.save({k: v.detach().cpu() for k, v in module.state_dict().items()}, buf)   # policies act on the CPU
     return buf.getvalue()
 
 
 class BCLearner:
     """CONTRACT.md's Learner for the BC actor: ``update``, ``export_policy``, ``save`` / ``load`` / ``restore``."""
 
-    def __init__(self, cfg: BCConfig, feat_shape: tuple[int, int], seed: int = 0):
+    def __init__(self, cfg: BCConfig, feat_shape: tuple[int, int], seed: int = 0, device: str = "cpu"):
         self.cfg, self.feat_shape, self.seed = cfg, tuple(int(x) for x in feat_shape), int(seed)
+        self.device = resolve_device(device)
         torch.manual_seed(self.seed)
-        self.actor = BCActor(cfg, self.feat_shape)
+        self.actor = BCActor(cfg, self.feat_shape).to(self.device)
         self.opt = torch.optim.AdamW(self.actor.parameters(), lr=one_cycle_lr(cfg, 0), eps=1e-5,
                                      weight_decay=cfg.weight_decay)
         self.updates = 0
@@ -180,16 +182,16 @@ class BCLearner:
             valid &= demo[:, :-1] & demo[:, 1:]
         prev = np.clip(action[:, :-1], -1.0, 1.0).astype(np.float32)
         prev[np.asarray(batch["is_first"], bool)[:, :-1]] = 0.0      # no action before an episode's first step
-        return (torch.from_numpy(np.ascontiguousarray(feat[:, :-1], np.float32)),
-                torch.from_numpy(np.clip(action[:, 1:], -1.0, 1.0).astype(np.float32)),
-                torch.from_numpy(valid), torch.from_numpy(prev))
+        return (to_device(feat[:, :-1], self.device, np.float32),
+                to_device(np.clip(action[:, 1:], -1.0, 1.0).astype(np.float32), self.device),
+                to_device(valid, self.device), to_device(prev, self.device))
 
     def loss(self, batch: dict, training: bool = False) -> tuple[torch.Tensor, dict]:
         feat, target, valid, prev = self._check(batch)
         if training and self.actor.norm is not None:
             self.actor.norm.update(feat.flatten(start_dim=-2)[valid])
         if training and self.cfg.prev_action_dropout > 0:
-            keep = torch.rand(prev.shape[:-1]) >= self.cfg.prev_action_dropout
+            keep = torch.rand(prev.shape[:-1]).to(self.device) >= self.cfg.prev_action_dropout
             prev = prev * keep.unsqueeze(-1)
         mean, std = self.actor(feat, prev)
         logp = torch.distributions.Normal(mean, std).log_prob(target).sum(-1)  # (B, T-1)
@@ -241,9 +243,9 @@ class BCLearner:
         torch.set_rng_state(state["torch_rng"])
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> "BCLearner":
+    def load(cls, path: str | os.PathLike, device: str = "cpu") -> "BCLearner":
         state = torch.load(path, map_location="cpu", weights_only=False)
-        learner = cls(BCConfig.from_dict(state["config"]), tuple(state["feat_shape"]), state["seed"])
+        learner = cls(BCConfig.from_dict(state["config"]), tuple(state["feat_shape"]), state["seed"], device=device)
         learner.restore(path)
         return learner
 

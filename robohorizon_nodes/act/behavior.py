@@ -156,7 +156,8 @@ class Behavior(nn.Module):
         reward = reward / (self.reward_magnitude + 1e-8)
         value = self.target_critic(features[1:])
         returns = lambda_returns(reward, value, horizon, cfg.gamma, cfg.lam)
-        discount = cfg.gamma ** torch.arange(steps, dtype=torch.float32)[:, None]  # DreamerV2's weights
+        # DreamerV2's weights
+        discount = cfg.gamma ** torch.arange(steps, dtype=torch.float32, device=mask.device)[:, None]
         weight = (discount * mask).detach()
         total = weight.sum()
         objective = returns

@@ -34,6 +34,7 @@ from robohorizon_nodes.data.action_space import ACTION_DIM
 from robohorizon_nodes.data.atomic import atomic_torch_save
 from robohorizon_nodes.data.episode import PROPRIO_DIM
 from robohorizon_nodes.plan.world_model import WorldModel
+from robohorizon_nodes.torch_device import resolve_device, to_device
 
 FLOAT_KEYS = ("feat", "action", "reward")
 BOOL_KEYS = ("is_first", "is_demo")
@@ -99,8 +100,9 @@ def _adam(params, lr: float, cfg: AgentConfig) -> torch.optim.Optimizer:
 class Learner:
     """mae: with agent.mae_online, the pretrained KMVMAE to keep training (the learner owns it from then on)."""
 
-    def __init__(self, cfg: AgentConfig, feat_shape: tuple[int, int], seed: int, mae=None):
+    def __init__(self, cfg: AgentConfig, feat_shape: tuple[int, int], seed: int, mae=None, device: str = "cpu"):
         self.cfg = cfg
+        self.device = resolve_device(device)
         self.feat_shape = (int(feat_shape[0]), int(feat_shape[1]))
         self.seed = int(seed)
         self.online_mae = None
@@ -109,6 +111,10 @@ class Learner:
 
             if mae is None:
                 raise ValueError("agent.mae_online: the learner trains the KMV-MAE online and needs it (mae=...)")
+            if self.device.type != "cpu":   # the online MAE's masking and batches are built on the CPU
+                if device != "auto":
+                    raise ValueError(f"agent.mae_online trains the KMV-MAE on the CPU only; got device {device!r}")
+                self.device = torch.device("cpu")
             self.online_mae = OnlineMAE(mae, cfg, self.seed + 2)
             if self.online_mae.feat_shape != self.feat_shape:
                 raise ValueError(f"mae: encodes {self.online_mae.feat_shape} features, learner feat_shape "
@@ -116,14 +122,14 @@ class Learner:
         elif mae is not None:
             raise ValueError("mae: given, but agent.mae_online is false (the features are cached and the MAE frozen)")
         torch.manual_seed(self.seed)
-        self.world_model = WorldModel(cfg, self.feat_shape, ACTION_DIM)
+        self.world_model = WorldModel(cfg, self.feat_shape, ACTION_DIM).to(self.device)
         feature_dim = self.world_model.rssm.feature_dim
         self.behavior = Behavior(cfg, feature_dim, ACTION_DIM,
-                                 actor_input_dim(feature_dim, self.feat_shape, cfg.actor_obs))
+                                 actor_input_dim(feature_dim, self.feat_shape, cfg.actor_obs)).to(self.device)
         self.wm_opt = _adam(self.world_model.parameters(), cfg.wm_lr, cfg)
         self.actor_opt = _adam(self.behavior.actor.parameters(), cfg.actor_lr, cfg)
         self.critic_opt = _adam(self.behavior.critic.parameters(), cfg.critic_lr, cfg)
-        self.generator = torch.Generator().manual_seed(self.seed + 1)
+        self.generator = torch.Generator(device=self.device).manual_seed(self.seed + 1)
         self.updates = 0
         self.skipped_updates = 0
         self._compiled = None   # agent.compile: (world-model loss, behaviour losses); errors propagate, no fallback
@@ -132,7 +138,7 @@ class Learner:
 
     # ---- one update ---------------------------------------------------------------------------------------------
     def _autocast(self):
-        return torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.cfg.precision == "bf16")
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.cfg.precision == "bf16")
 
     def _step(self, opt: torch.optim.Optimizer, loss: torch.Tensor, params) -> bool:
         """Backward, clip, step; False (and no step) when the loss or the gradient norm is not finite."""
@@ -176,13 +182,14 @@ class Learner:
                                                  batch["is_first"])
             feat = self.online_mae.encode_front(batch["front"])
         else:
-            feat = torch.as_tensor(np.asarray(batch["feat"], dtype=np.float32))
-        proprio = torch.as_tensor(np.asarray(batch["proprio"], dtype=np.float32)) if cfg.proprio else None
-        action = torch.as_tensor(np.asarray(batch["action"], dtype=np.float32))
-        reward = torch.as_tensor(np.asarray(batch["reward"], dtype=np.float32))
-        is_first = torch.as_tensor(np.asarray(batch["is_first"], dtype=bool))
-        is_demo = torch.as_tensor(np.asarray(batch["is_demo"], dtype=bool))
-        steps_left = torch.as_tensor(np.asarray(batch["steps_to_horizon_end"], dtype=np.int64))
+            feat = to_device(batch["feat"], self.device, np.float32)
+        dev = self.device
+        proprio = to_device(batch["proprio"], dev, np.float32) if cfg.proprio else None
+        action = to_device(batch["action"], dev, np.float32)
+        reward = to_device(batch["reward"], dev, np.float32)
+        is_first = to_device(batch["is_first"], dev, bool)
+        is_demo = to_device(batch["is_demo"], dev, bool)
+        steps_left = to_device(batch["steps_to_horizon_end"], dev, np.int64)
         skipped = False
 
         with self._autocast():
@@ -231,7 +238,8 @@ class Learner:
         """What the Policy needs: the world model's encoder and RSSM, and the actor; with agent.mae_online also the
         KMV-MAE's front encoder (``mae.*``: the weights ``encode_front`` reads, not the MAE's decoder)."""
         parts = {"encoder": self.world_model.encoder, "rssm": self.world_model.rssm, "actor": self.behavior.actor}
-        state = {f"{name}.{k}": v.detach().clone() for name, mod in parts.items() for k, v in mod.state_dict().items()}
+        state = {f"{name}.{k}": v.detach().cpu().clone() for name, mod in parts.items()
+                 for k, v in mod.state_dict().items()}   # on the CPU: actors act there (torch_device.py)
         if self.online_mae is not None:
             from robohorizon_nodes.sense.kmv_mae import front_encoder_state  # noqa: PLC0415
 
@@ -273,7 +281,10 @@ class Learner:
         self.wm_opt.load_state_dict(state["wm_opt"])
         self.actor_opt.load_state_dict(state["actor_opt"])
         self.critic_opt.load_state_dict(state["critic_opt"])
-        self.generator.set_state(state["generator"])
+        try:
+            self.generator.set_state(state["generator"])
+        except RuntimeError:    # a checkpoint from the other kind of device: its imagination stream cannot carry over
+            self.generator.manual_seed(self.seed + 1 + int(state["updates"]))
         if self.online_mae is not None:
             if "online_mae" not in state:
                 raise ValueError(f"checkpoint {path} has no online MAE state, but agent.mae_online is set")
@@ -282,7 +293,7 @@ class Learner:
         self.updates, self.skipped_updates = int(state["updates"]), int(state["skipped_updates"])
 
     @classmethod
-    def load(cls, path: str | Path) -> "Learner":
+    def load(cls, path: str | Path, device: str = "cpu") -> "Learner":
         state = torch.load(Path(path), map_location="cpu", weights_only=False)
         mae = None
         if "online_mae" in state:      # agent.mae_online: rebuild the MAE the checkpoint trained (weights in restore)
@@ -291,6 +302,6 @@ class Learner:
 
             mae = KMVMAE(from_dict(SenseConfig, state["online_mae"]["sense_config"], where=str(path)))
         learner = cls(from_dict(AgentConfig, state["config"], where=str(path)), tuple(state["feat_shape"]),
-                      state["seed"], mae=mae)
+                      state["seed"], mae=mae, device=device)
         learner.restore(path)
         return learner

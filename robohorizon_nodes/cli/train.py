@@ -61,6 +61,8 @@ import sys
 import time
 from pathlib import Path
 
+from robohorizon_nodes.device_spec import DEVICE_HELP
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--task", required=True, metavar="T", help="task name (see `robohorizon tasks`)")
@@ -76,6 +78,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="dreamer = world model + actor-critic + BC (default); bc = the BC-alone baseline")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a train config value, e.g. --set eval_episodes=10 (repeatable)")
+    parser.add_argument("--device", default=None, metavar="D",
+                        help=f"the learner's device: {DEVICE_HELP}; the same as --set device=D (default auto); "
+                             "actors and evaluation act on the CPU")
     parser.add_argument("--agent-config", default=None, metavar="NAME|FILE",
                         help="an agent variant of the results table: config/agents/<NAME>.yaml (robohorizon, "
                              "robohorizon_wo_llm, robohorizon_wo_key, mv_mwm, mwm, tcn_wm, clip_wm, mae_wm) or a "
@@ -180,10 +185,18 @@ def run(args: argparse.Namespace) -> int:
     from robohorizon_nodes.train.variants import load_variant  # noqa: PLC0415
 
     variant = load_variant(args.agent_config, args.agent_set)     # ConfigError -> exit 2 in cli.main
+    if args.device is not None:      # one spelling for both modes: graph mode hands --set on to its nodes
+        args.set = [*args.set, f"device={args.device}"]
     overrides = dict(parse_override(s) for s in args.set)
     if args.steps is not None:
         overrides["steps"] = args.steps
     cfg = variant.section("train", preset=args.preset, overrides=overrides)   # ConfigError -> exit 2 in cli.main
+    from robohorizon_nodes.torch_device import resolve_device  # noqa: PLC0415
+
+    try:                     # before the demos and the encoder: a CUDA that is not there fails in a second
+        resolve_device(cfg.device)
+    except ValueError as exc:
+        return _fail(str(exc))
     mode = "in-process" if args.in_process else "graph"
     if mode == "graph" and args.agent != "dreamer":
         return _fail(f"--agent {args.agent}: the graph trains the dreamer agent only; add --in-process")

@@ -61,7 +61,7 @@ class LearnerCycle:
         self._held_back = False             # publishing withheld: the version log is ahead of this learner
         self.stats = {"wait_s": 0.0, "update_s": 0.0, "t": clock(), "updates": 0, "last_tick": None}
         if (self.run_dir / CHECKPOINT).is_file():
-            self.learner = Learner.load(self.run_dir / CHECKPOINT)
+            self.learner = Learner.load(self.run_dir / CHECKPOINT, device=train_cfg.device)
             counters = torch.load(self.run_dir / CHECKPOINT, weights_only=False)["graph"]
             self.env_steps = int(counters["env_steps"])
             self._last_checkpoint = self.calls
@@ -103,7 +103,8 @@ class LearnerCycle:
     def update(self, batch: dict) -> None:
         t0 = self.clock()
         if self.learner is None:
-            self.learner = Learner(self.agent_cfg, batch["feat"].shape[2:], self.train_cfg.seed)
+            self.learner = Learner(self.agent_cfg, batch["feat"].shape[2:], self.train_cfg.seed,
+                                   device=self.train_cfg.device)
         try:
             self.learner.update(batch)
         except ValueError as exc:  # a batch with NaN/inf: the learner changed nothing

@@ -76,13 +76,14 @@ def _build_dreamer(cfg, agent_cfg, feat_shape, max_delta_m, mae):
     if agent_cfg.mae_online and mae is None:
         raise ValueError(f"agent preset {cfg.agent_preset!r} sets mae_online: the world model needs the KMV-MAE")
     online = mae if agent_cfg.mae_online else None
-    return (Learner(agent_cfg, feat_shape, cfg.seed, mae=copy.deepcopy(online)),
+    return (Learner(agent_cfg, feat_shape, cfg.seed, mae=copy.deepcopy(online), device=cfg.device),
             Policy(agent_cfg, feat_shape, max_delta_m, seed=cfg.seed + 1,
                    mae_cfg=online.cfg if online is not None else None))
 
 
 def _build_bc(cfg, bc_cfg, feat_shape, max_delta_m, mae):
-    return BCLearner(bc_cfg, feat_shape, cfg.seed), BCPolicy(bc_cfg, feat_shape, max_delta_m, seed=cfg.seed + 1)
+    return (BCLearner(bc_cfg, feat_shape, cfg.seed, device=cfg.device),
+            BCPolicy(bc_cfg, feat_shape, max_delta_m, seed=cfg.seed + 1))
 
 
 AGENT_KINDS: dict[str, AgentKind] = {

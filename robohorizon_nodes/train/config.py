@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 from robohorizon_nodes.config import register_section, require
+from robohorizon_nodes.device_spec import check_device_spec
 
 
 @register_section("train")
@@ -47,6 +48,8 @@ class TrainConfig:
                                          # At the cpu preset (5 x 200-step phone_on_base episodes every 2,000 env steps)
                                          # that is +50% of the training pairs' CPU, on 2 cores the learner needs
     threads: int = 1                     # torch CPU threads (FINDINGS: 1 thread next to a running simulator)
+    device: str = "auto"                 # the learner's tensors (torch_device.py): auto = CUDA when present, else
+                                         # CPU; policies that act stay on the CPU whatever this says
     num_demos: int = 50                  # demos generated when --demos is not given (MV-MWM: 50 per task)
     mae_preset: str = "cpu"              # sense preset for pretraining when --mae is not given
     mae_steps: int = 2_000               # pretraining steps then (the sense cpu preset's default)
@@ -65,6 +68,7 @@ class TrainConfig:
         require(self, ("train_ratio", "eval_every", "eval_episodes", "final_eval_episodes", "checkpoint_every",
                        "policy_sync_every", "graph_publish_every", "num_demos", "mae_steps", "bc_eval_every_updates"),
                 at_least=1)
+        check_device_spec(self.device)
         if self.threads < 0:
             raise ValueError(f"threads must be >= 0 (0 = every core), got {self.threads}")
         if self.log_every_s <= 0 or self.checkpoint_every_s <= 0:
