@@ -44,7 +44,8 @@ class AgentConfig(WorldModelConfig):
     return_norm_decay: float = 0.99  # DreamerV3's
     # Weight of -ln pi(a_e | s_t) on demo transitions (MV-MWM: 1, no schedule). Measured with actor_obs and
     # feat_standardize, 1,000 demo-only updates, 50 held-out seeds, two training seeds (docs/train.md): 10 gives
-    # 34% / 20% success against 10% / 8% at 1; the default stays MV-MWM's until a run with env steps measures it.
+    # 34% / 20% success against 10% / 8% at 1 (22% / 18% on a second encoder), and it holds at 18-20% to 2,000
+    # updates where 1 falls to 2% by 1,500; the default stays MV-MWM's until a run with env steps measures it.
     bc_scale: float = 1.0
     # The BC term's density: True = the truncated normal's own (MV-MWM's actor distribution, with -log Z); False =
     # the untruncated normal's, as the BC baseline. The expert's gripper is always at a bound (+-1) and its xyz
