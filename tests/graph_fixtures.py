@@ -82,3 +82,11 @@ def make_learner(ros, tmp_path, **overrides):
                 "train.pretrain_updates": 3, "train.train_ratio": 4, "train.checkpoint_every": 10,
                 "train.graph_publish_every": 2, "log_every_s": 2.0}
     return ros.add(LearnerNode(context=ros.context, parameter_overrides=params(**(defaults | overrides))))
+
+
+def labelled_demo_store(tmp_path_factory, num_demos: int = 3):
+    """``num_demos`` labelled expert demos of the test task at 64 px, made as start_graph.sh prepares them."""
+    from robohorizon_nodes.graph.demo_inputs import prepare_demo_store
+
+    run = tmp_path_factory.mktemp("demos_run")
+    return prepare_demo_store(TASK, None, run, RESOLUTION, num_demos=num_demos, printer=lambda _line: None)

@@ -22,6 +22,7 @@ import pytest
 
 from robohorizon_nodes.data.episode import EpisodeBuilder
 from robohorizon_nodes.graph import launcher
+from tests.graph_fixtures import labelled_demo_store
 from tests.ros_harness import ROOT, RosHarness, _shm_files, remove_stale_shm
 
 pytestmark = pytest.mark.e2e
@@ -77,11 +78,7 @@ def graph(tmp_path):
 
 @pytest.fixture(scope="module")
 def demos(tmp_path_factory):
-    """3 labelled expert demos of phone_on_base at 64 px, as start_graph.sh prepares them."""
-    from robohorizon_nodes.graph.demo_inputs import prepare_demo_store
-
-    run = tmp_path_factory.mktemp("demos_run")
-    return prepare_demo_store("phone_on_base", None, run, RES, num_demos=3, printer=lambda _line: None)
+    return labelled_demo_store(tmp_path_factory)
 
 
 def manifest_checksums(replay_root):

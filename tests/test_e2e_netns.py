@@ -22,11 +22,11 @@ import time
 import pytest
 
 from robohorizon_nodes.graph import launcher
+from tests.graph_fixtures import labelled_demo_store
 from tests.netns import NetnsPair, NetnsUnavailable
 from tests.ros_harness import ROOT, _shm_files, remove_stale_shm, unique_domain_id
 
 pytestmark = pytest.mark.e2e
-RES = 64
 EPISODE_LINE = re.compile(r"episode (\d+): (\d+) steps, .*policy version (\d+)")
 COMMON = ["--task", "phone_on_base", "--preset", "tiny", "--mae", "random:0", "--param", "sim:max_steps:=40",
           "--param", "learner:log_every_s:=2.0", "--param", "actor:weights_poll_s:=2.0"]
@@ -46,10 +46,7 @@ def pair():
 
 @pytest.fixture(scope="module")
 def demos(tmp_path_factory):
-    from robohorizon_nodes.graph.demo_inputs import prepare_demo_store
-
-    run = tmp_path_factory.mktemp("demos_run")
-    return prepare_demo_store("phone_on_base", None, run, RES, num_demos=3, printer=lambda _line: None)
+    return labelled_demo_store(tmp_path_factory)
 
 
 class Side:
