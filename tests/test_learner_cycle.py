@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 from tests.agent_batches import make_batch, tiny_config
 from robohorizon_nodes.config import load_section
@@ -140,7 +141,7 @@ def test_publishes_every_n_updates_with_checkpoint_and_version_log_first(tmp_pat
     assert emitted[0][1], "an empty bundle"
 
 
-def test_a_restarted_cycle_resumes_and_publishes_at_once_with_a_newer_version(tmp_path):
+def test_a_restarted_cycle_resumes_and_publishes_at_once_with_a_newer_version(tmp_path, monkeypatch):
     replay, clock, emitted = FakeReplay(), Clock(), []
     replay.online = 1000
     cycle = make_cycle(tmp_path, replay, clock, emitted)
@@ -148,8 +149,17 @@ def test_a_restarted_cycle_resumes_and_publishes_at_once_with_a_newer_version(tm
     cycle.close()
     first = cycle.learner.export_policy()
 
-    emitted2 = []
+    emitted2, reads = [], []
+    real_load = torch.load
+
+    def counting_load(f, *args, **kwargs):
+        reads.append(kwargs.get("map_location"))
+        return real_load(f, *args, **kwargs)
+
+    monkeypatch.setattr(torch, "load", counting_load)
     resumed = make_cycle(tmp_path, FakeReplay(), Clock(), emitted2)
+    assert reads == ["cpu"], "the checkpoint must be read once, onto the CPU (it may come from a GPU learner)"
+    monkeypatch.undo()
     assert resumed.calls == 4 and resumed.env_steps == 1000
     assert [v for v, _ in emitted2] == [3], "the resumed learner's weights must go out at once, as a new version"
     assert emitted2[0][1]["sha256"] == first["sha256"], "the resumed weights are not the saved ones"

@@ -233,8 +233,10 @@ class BCLearner:
         """Atomic: temp file + fsync + rename (data/atomic.py)."""
         atomic_torch_save(self.state(), path)
 
-    def restore(self, path: str | os.PathLike) -> None:
-        state = torch.load(path, map_location="cpu", weights_only=False)
+    def restore(self, source: str | os.PathLike | dict, where: str = "(state given)") -> None:
+        """From a checkpoint file, or its state already read (``where`` names its file in errors)."""
+        state, path = (source, where) if isinstance(source, dict) else \
+            (torch.load(source, map_location="cpu", weights_only=False), source)
         if tuple(state["feat_shape"]) != self.feat_shape:
             raise ValueError(f"{path}: feat_shape {state['feat_shape']} differs from {self.feat_shape}")
         self.actor.load_state_dict(state["actor"])
@@ -246,7 +248,7 @@ class BCLearner:
     def load(cls, path: str | os.PathLike, device: str = "cpu") -> "BCLearner":
         state = torch.load(path, map_location="cpu", weights_only=False)
         learner = cls(BCConfig.from_dict(state["config"]), tuple(state["feat_shape"]), state["seed"], device=device)
-        learner.restore(path)
+        learner.restore(state, str(path))
         return learner
 
 

@@ -272,8 +272,10 @@ class Learner:
         """Atomic: temp file + fsync + os.replace."""
         atomic_torch_save(self.state_dict(), Path(path))
 
-    def restore(self, path: str | Path) -> None:
-        state = torch.load(Path(path), map_location="cpu", weights_only=False)
+    def restore(self, source: str | Path | dict, where: str = "(state given)") -> None:
+        """From a checkpoint file or a state already read with :func:`read_checkpoint` (one read of ~50 MB);
+        ``where`` names a state's file in errors."""
+        state, path = (source, where) if isinstance(source, dict) else (read_checkpoint(source), source)
         if tuple(state["feat_shape"]) != self.feat_shape:
             raise ValueError(f"checkpoint {path} has feat_shape {state['feat_shape']}, learner {self.feat_shape}")
         self.world_model.load_state_dict(state["world_model"])
@@ -293,15 +295,24 @@ class Learner:
         self.updates, self.skipped_updates = int(state["updates"]), int(state["skipped_updates"])
 
     @classmethod
-    def load(cls, path: str | Path, device: str = "cpu") -> "Learner":
-        state = torch.load(Path(path), map_location="cpu", weights_only=False)
+    def load(cls, source: str | Path | dict, device: str = "cpu", where: str = "checkpoint") -> "Learner":
+        """A learner rebuilt from a checkpoint file, or from its state already read (``where`` names it in errors)."""
+        if isinstance(source, dict):
+            state = source
+        else:
+            state, where = read_checkpoint(source), str(source)
         mae = None
         if "online_mae" in state:      # agent.mae_online: rebuild the MAE the checkpoint trained (weights in restore)
             from robohorizon_nodes.sense.config import SenseConfig  # noqa: PLC0415
             from robohorizon_nodes.sense.kmv_mae import KMVMAE  # noqa: PLC0415
 
-            mae = KMVMAE(from_dict(SenseConfig, state["online_mae"]["sense_config"], where=str(path)))
-        learner = cls(from_dict(AgentConfig, state["config"], where=str(path)), tuple(state["feat_shape"]),
+            mae = KMVMAE(from_dict(SenseConfig, state["online_mae"]["sense_config"], where=where))
+        learner = cls(from_dict(AgentConfig, state["config"], where=where), tuple(state["feat_shape"]),
                       state["seed"], mae=mae, device=device)
-        learner.restore(path)
+        learner.restore(state, where)
         return learner
+
+
+def read_checkpoint(path: str | Path) -> dict:
+    """A learner checkpoint's state, tensors on the CPU whatever device wrote it."""
+    return torch.load(Path(path), map_location="cpu", weights_only=False)

@@ -27,9 +27,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
-import torch
-
-from robohorizon_nodes.act.learner import Learner
+from robohorizon_nodes.act.learner import Learner, read_checkpoint
 from robohorizon_nodes.data.atomic import atomic_torch_save
 from robohorizon_nodes.graph.durable_counter import DurableCounter
 from robohorizon_nodes.graph.policy_versions import VERSIONS_FILE, PolicyVersionLog
@@ -61,8 +59,9 @@ class LearnerCycle:
         self._held_back = False             # publishing withheld: the version log is ahead of this learner
         self.stats = {"wait_s": 0.0, "update_s": 0.0, "t": clock(), "updates": 0, "last_tick": None}
         if (self.run_dir / CHECKPOINT).is_file():
-            self.learner = Learner.load(self.run_dir / CHECKPOINT, device=train_cfg.device)
-            counters = torch.load(self.run_dir / CHECKPOINT, weights_only=False)["graph"]
+            state = read_checkpoint(self.run_dir / CHECKPOINT)   # one read feeds the learner and the counters
+            self.learner = Learner.load(state, device=train_cfg.device, where=str(self.run_dir / CHECKPOINT))
+            counters = state["graph"]
             self.env_steps = int(counters["env_steps"])
             self._last_checkpoint = self.calls
             self._info(f"resumed {self.run_dir / CHECKPOINT}: {self.calls} updates, env steps {self.env_steps}, "
