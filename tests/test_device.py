@@ -138,3 +138,59 @@ def test_train_refuses_a_misspelt_device(tmp_path, capsys):
     assert main(["train", "--task", "phone_on_base", "--in-process", "--preset", "tiny", "--device", "gpu",
                  "--out", str(tmp_path / "run")]) == 2
     assert "device must be" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("spec", DEVICES)
+def test_the_online_mae_trains_on_the_learners_device_and_exports_a_cpu_encoder(spec, tmp_path):
+    from tests.test_online_mae import frames_batch, online_config, tiny_mae
+
+    device = torch.device(spec)
+    cfg = online_config()
+    learner = Learner(cfg, FEAT_SHAPE, seed=0, mae=tiny_mae(), device=spec)
+    metrics = learner.update(frames_batch())
+    assert metrics["mae_updates"] == 1 and np.isfinite(metrics["mae_loss"])
+    model = learner.online_mae.model
+    assert [n for n, t in tensors_of(model, learner.world_model) if t.device != device] == []
+    for state in learner.online_mae.optimiser.state.values():
+        assert all(v.device == device for v in state.values() if torch.is_tensor(v) and v.dim() > 0)
+    bundle = learner.export_policy()
+    policy = Policy(cfg, FEAT_SHAPE, max_delta_m=0.02, seed=1, mae_cfg=model.cfg)
+    policy.load_weights(bundle)                    # the actors' CPU policy encodes with the exported encoder
+    front = np.full((1, 32, 32, 3), 120, np.uint8)
+    feat = policy.front_encoder(front)[0]
+    with torch.no_grad():
+        on_device = model.encode_front(torch.from_numpy(front)).cpu().numpy()[0]
+    np.testing.assert_allclose(feat, on_device, rtol=1e-4, atol=1e-5)   # the exported weights are the trained ones
+    assert np.all(np.isfinite(policy.act(feat, explore=False)))
+    learner.save(tmp_path / "learner.pt")
+    for other in DEVICES:
+        again = Learner.load(tmp_path / "learner.pt", device=other)
+        assert all(t.device == torch.device(other) for _, t in tensors_of(again.online_mae.model))
+        assert again.update(frames_batch(seed=1))["mae_updates"] == 2
+
+
+def test_sense_section_checks_the_device():
+    assert load_section("sense", preset="cpu", overrides={"device": "cpu"}).device == "cpu"
+    with pytest.raises(ValueError, match="device must be"):
+        load_section("sense", preset="cpu", overrides={"device": "cuda0"})
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA: the refusal is for machines without")
+def test_pretrain_refuses_a_missing_cuda_before_reading_the_demos(tmp_path, capsys):
+    from robohorizon_nodes.cli.main import main
+
+    empty = tmp_path / "demos"
+    (empty / "meta").mkdir(parents=True)
+    (empty / "meta" / "info.json").write_text("{}")   # looks like a store; reading it would fail differently
+    out = tmp_path / "mae"
+    assert main(["pretrain", "--task", "phone_on_base", "--demos", str(empty), "--device", "cuda",
+                 "--out", str(out)]) == 2
+    assert "no CUDA device" in capsys.readouterr().err and not (out / "checkpoint.pt").exists()
+
+
+def test_pretrain_refuses_a_misspelt_device(tmp_path, capsys):
+    from robohorizon_nodes.cli.main import main
+
+    assert main(["pretrain", "--task", "phone_on_base", "--demos", str(tmp_path), "--device", "gpu",
+                 "--out", str(tmp_path / "mae")]) == 2
+    assert "device must be" in capsys.readouterr().err

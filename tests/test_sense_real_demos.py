@@ -153,3 +153,29 @@ def test_ablation_presets_train_with_the_same_code(ablation, demo_store, tmp_pat
     report = PretrainReport(trainer)
     assert report.write_grid(tmp_path / ablation / "grid.png").is_file()
     assert np.isfinite(report.evaluate()["recon_mse"])
+
+
+DEVICES = ["cpu"] + [f"cuda:{i}" for i in range(torch.cuda.device_count())]
+
+
+@pytest.mark.parametrize("spec", DEVICES)
+def test_pretraining_runs_on_its_device_and_the_encoder_loads_on_the_cpu(spec, demo_store, tmp_path):
+    device = torch.device(spec)
+    trainer = build_pretrainer(_cfg(device=spec), [str(demo_store)], [SHORT], tmp_path / "run")
+    assert trainer.device == device
+    misplaced = [n for n, t in [*trainer.model.named_parameters(), *trainer.model.named_buffers()]
+                 if t.device != device]
+    assert misplaced == [], misplaced
+    result = trainer.train(6, progress=False, reporter=PretrainReport(trainer))   # evaluation + grid on the device
+    assert np.isfinite(result["recon_mse"]) and (tmp_path / "run" / "images" / "step_000003.png").is_file()
+    for state in trainer.optimiser.state.values():
+        assert all(v.device == device for v in state.values() if torch.is_tensor(v) and v.dim() > 0)
+    model = load_pretrained(tmp_path / "run")
+    assert all(p.device.type == "cpu" for p in model.parameters())
+    front = torch.from_numpy(np.load(demo_store / "episodes" / "episode_000000.npz")["images"][:3, 0])
+    with torch.no_grad():
+        trained = trainer.model.eval().encode_front(front).cpu()
+    torch.testing.assert_close(model.encode_front(front), trained, rtol=1e-4, atol=1e-5)
+    again = build_pretrainer(_cfg(device="cpu"), [str(demo_store)], [SHORT], tmp_path / "run")
+    assert again.restore() and again.step == 6          # a checkpoint from any device resumes on the CPU
+    assert np.isfinite(again.train_step()["loss"])

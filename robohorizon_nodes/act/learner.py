@@ -111,11 +111,7 @@ class Learner:
 
             if mae is None:
                 raise ValueError("agent.mae_online: the learner trains the KMV-MAE online and needs it (mae=...)")
-            if self.device.type != "cpu":   # the online MAE's masking and batches are built on the CPU
-                if device != "auto":
-                    raise ValueError(f"agent.mae_online trains the KMV-MAE on the CPU only; got device {device!r}")
-                self.device = torch.device("cpu")
-            self.online_mae = OnlineMAE(mae, cfg, self.seed + 2)
+            self.online_mae = OnlineMAE(mae, cfg, self.seed + 2, self.device)
             if self.online_mae.feat_shape != self.feat_shape:
                 raise ValueError(f"mae: encodes {self.online_mae.feat_shape} features, learner feat_shape "
                                  f"{self.feat_shape}")

@@ -7,6 +7,7 @@ Example:
     robohorizon pretrain --task phone_on_base --task put_item_in_drawer --demos data/demos \\
         --preset cpu --out runs/kmv_mae --steps 2000
     robohorizon pretrain ... --out runs/kmv_mae --steps 4000 --resume      # continue the same run
+    robohorizon pretrain ... --preset paper --device cuda --out runs/kmv_mae_paper   # on a GPU
     (a larger --steps on resume recomputes the warm-up + cosine learning-rate schedule for the new total)
 
 Writes RUN_DIR/checkpoint.pt (resumable), RUN_DIR/tb (TensorBoard), RUN_DIR/images/*.png (held-out
@@ -25,6 +26,7 @@ from pathlib import Path
 
 from robohorizon_nodes.cli.config_args import add_config_arguments, config_from_args
 from robohorizon_nodes.config import ConfigError
+from robohorizon_nodes.device_spec import DEVICE_HELP
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -41,6 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=None,
                         help="torch CPU threads (default: config `threads`, 0 = every core; "
                              "1 is faster when other jobs share the CPU)")
+    parser.add_argument("--device", default=None, metavar="D",
+                        help=f"where pretraining runs: {DEVICE_HELP}; the same as --set device=D (default auto). "
+                             "The trained encoder loads on the CPU either way")
     parser.add_argument("--eval-only", action="store_true",
                         help="do not train: load RUN_DIR/checkpoint.pt, write the PNG grid and eval.json, print them "
                              "(pass the same --task/--demos/--preset/--set as for training: same held-out split)")
@@ -54,6 +59,8 @@ def run(args: argparse.Namespace) -> int:
             overrides["steps"] = args.steps
         if args.threads is not None:
             overrides["threads"] = args.threads
+        if args.device is not None:
+            overrides["device"] = args.device
         cfg = config_from_args(args, "sense", overrides)
     except ConfigError as exc:
         print(f"robohorizon pretrain: {exc}", file=sys.stderr)
@@ -76,6 +83,13 @@ def run(args: argparse.Namespace) -> int:
     from robohorizon_nodes.sense.pretrain_data import build_pretrainer  # noqa: PLC0415
     from robohorizon_nodes.sense.report import PretrainReport  # noqa: PLC0415
 
+    from robohorizon_nodes.torch_device import resolve_device  # noqa: PLC0415
+
+    try:                     # before the demos are read: a CUDA that is not there fails in a second
+        device = resolve_device(cfg.device)
+    except ValueError as exc:
+        print(f"robohorizon pretrain: {exc}", file=sys.stderr)
+        return 2
     if cfg.threads > 0:
         torch.set_num_threads(cfg.threads)
     try:
@@ -92,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"robohorizon pretrain: {exc}", file=sys.stderr)
         return 2
     print(f"training on {len(trainer.train_data.episodes)} demos ({len(trainer.train_data.horizons)} key-horizons), "
-          f"holding out {len(trainer.held_data.episodes)}; rewards from {trainer.reward_source_used}",
+          f"holding out {len(trainer.held_data.episodes)}; rewards from {trainer.reward_source_used}; on {device}",
           file=sys.stderr)
     result = trainer.train(cfg.steps, progress=not args.no_progress, reporter=PretrainReport(trainer))
     print(json.dumps(result))

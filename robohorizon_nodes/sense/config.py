@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 from robohorizon_nodes.config import register_section
+from robohorizon_nodes.device_spec import check_device_spec
 
 MASKINGS = ("view_tube", "view_random", "single_view")
 SEGMENTS = ("key_horizon", "fixed_clip")
@@ -68,6 +69,9 @@ class SenseConfig:
     image_every: int = 250
     checkpoint_every: int = 250
     reward_source: str = "auto"  # auto: the store's reward labels (`robohorizon reward` first) | episode
+    # where pretraining runs (device_spec.py): auto = CUDA when torch sees one, else the CPU; the trained model is
+    # loaded on the CPU whatever this was (sense/pretrain.py)
+    device: str = "auto"
 
     # --- the representation (REPRESENTATIONS above; the results table's encoder column) ---
     representation: str = "kmv_mae"
@@ -114,5 +118,6 @@ class SenseConfig:
         if self.tcn_margin <= 0 or self.tcn_negative_gap < 1:
             raise ValueError(f"tcn_margin must be > 0 and tcn_negative_gap >= 1, got {self.tcn_margin}, "
                              f"{self.tcn_negative_gap}")
+        check_device_spec(self.device)
         if self.reward_source not in ("auto", "episode"):
             raise ValueError(f"reward_source must be auto or episode, got {self.reward_source!r}")

@@ -71,8 +71,8 @@ class KMVMAE(nn.Module):
 
     # ---- pixels <-> tensors ------------------------------------------------------------------------------------
     def normalise(self, images: torch.Tensor) -> torch.Tensor:
-        """(..., H, W, 3) uint8 -> (..., 3, H, W) float, ImageNet-normalised."""
-        x = images.to(torch.float32).div(255.0).movedim(-1, -3)
+        """(..., H, W, 3) uint8 on any device -> (..., 3, H, W) float on the model's, ImageNet-normalised."""
+        x = images.to(self.pixel_mean.device).to(torch.float32).div(255.0).movedim(-1, -3)
         return (x - self.pixel_mean) / self.pixel_std
 
     def denormalise(self, x: torch.Tensor) -> torch.Tensor:
@@ -126,8 +126,9 @@ class KMVMAE(nn.Module):
         b, t, v = images.shape[:3]
         x = self.normalise(images)  # (B, T, V, 3, H, W)
         tok = self._tokens(x)
-        if keep is None:
-            keep = self.masker(b, t, v, self.tokens, generator=generator).to(tok.device)
+        if keep is None:    # drawn on the CPU (its generator is), used where the tokens are
+            keep = self.masker(b, t, v, self.tokens, generator=generator)
+        keep = keep.to(tok.device)
         flat_keep = keep.reshape(b, -1)
         k = int(flat_keep[0].sum())
         if not bool((flat_keep.sum(1) == k).all()):
@@ -149,7 +150,7 @@ class KMVMAE(nn.Module):
         recon_loss = F.mse_loss(patches, target)
         reward_sym = self.reward_head(out[:, t * v * self.tokens:]).squeeze(-1)  # (B, T)
         if rewards is not None:
-            reward_loss = F.mse_loss(reward_sym, symlog(rewards.to(reward_sym.dtype)))
+            reward_loss = F.mse_loss(reward_sym, symlog(rewards.to(reward_sym.device, reward_sym.dtype)))
         else:
             reward_loss = torch.zeros((), device=out.device)
         loss = recon_loss + self.cfg.reward_loss_scale * reward_loss
@@ -179,5 +180,5 @@ FRONT_ENCODER_MODULES = ("stem", "enc_view", "enc_frame", "encoder")  # what enc
 
 def front_encoder_state(model: KMVMAE) -> dict[str, torch.Tensor]:
     """The weights ``encode_front`` depends on (copies): the policy bundle's ``mae.*`` under agent.mae_online."""
-    return {k: v.detach().clone() for k, v in model.state_dict().items()
+    return {k: v.detach().cpu().clone() for k, v in model.state_dict().items()
             if k.split(".", 1)[0] in FRONT_ENCODER_MODULES}

@@ -29,6 +29,7 @@ import torch
 from robohorizon_nodes.sense.key_horizon_batch import resample_horizon
 from robohorizon_nodes.sense.keyframes import KeyHorizon
 from robohorizon_nodes.sense.kmv_mae import KMVMAE, training_loss
+from robohorizon_nodes.torch_device import to_device
 
 
 def batch_clips(frames: np.ndarray, reward: np.ndarray, horizon_id: np.ndarray, is_first: np.ndarray, clips: int,
@@ -67,8 +68,10 @@ def batch_clips(frames: np.ndarray, reward: np.ndarray, horizon_id: np.ndarray, 
 class OnlineMAE:
     """Owns the KMV-MAE being trained online, its optimiser and its randomness (all in ``state_dict``)."""
 
-    def __init__(self, model: KMVMAE, cfg, seed: int):
-        self.model, self.cfg = model, cfg
+    def __init__(self, model: KMVMAE, cfg, seed: int, device: torch.device | str = "cpu"):
+        """model: moved to ``device`` (in place); clips are cut on the CPU and their masks drawn there, then moved."""
+        self.device = torch.device(device)
+        self.model, self.cfg = model.to(self.device), cfg
         self.optimiser = torch.optim.AdamW(model.parameters(), lr=cfg.mae_lr, eps=cfg.adam_eps,
                                            weight_decay=cfg.weight_decay)
         self.rng = np.random.default_rng(int(seed))
@@ -85,10 +88,10 @@ class OnlineMAE:
 
     @torch.no_grad()
     def encode_front(self, front: np.ndarray) -> torch.Tensor:
-        """(B, T, H, W, 3) uint8 -> (B, T, N, D) float32 features of the current encoder, without gradient."""
+        """(B, T, H, W, 3) uint8 -> (B, T, N, D) float32 features of the current encoder on its device, no gradient."""
         self.model.eval()
         b, t = front.shape[:2]
-        images = torch.from_numpy(np.ascontiguousarray(front)).flatten(0, 1)
+        images = to_device(front, self.device).flatten(0, 1)
         return self.model.encode_front(images).float().view(b, t, *self.feat_shape)
 
     def update(self, frames: np.ndarray, reward: np.ndarray, horizon_id: np.ndarray,
@@ -100,8 +103,8 @@ class OnlineMAE:
         for group in self.optimiser.param_groups:
             group["lr"] = lr
         self.model.train()
-        out, control = training_loss(self.model, torch.from_numpy(images), torch.from_numpy(rewards), self.rng,
-                                     self.mask_generator)
+        out, control = training_loss(self.model, to_device(images, self.device), to_device(rewards, self.device),
+                                     self.rng, self.mask_generator)
         self.optimiser.zero_grad(set_to_none=True)
         loss = out["loss"]
         ok = bool(torch.isfinite(loss))

@@ -6,6 +6,11 @@
 
 This module is the trainer alone: the optimiser step, the learning-rate schedule, checkpoints, TensorBoard scalars.
 
+Device: ``cfg.device`` (``robohorizon pretrain --device``; auto = CUDA when present). Masks are drawn on the CPU
+(their generator is) and moved to the batch; checkpoints are read onto the CPU and load on either kind of machine.
+``load_pretrained`` gives a CPU model: the frozen encoder caches features once and encodes an actor's single frames,
+where a GPU round trip buys nothing.
+
 Run directory:
     RUN_DIR/checkpoint.pt      model, optimiser, step, every RNG state, config (written atomically)
     RUN_DIR/config.json        the SenseConfig used
@@ -33,6 +38,7 @@ from robohorizon_nodes.sense.config import SenseConfig
 from robohorizon_nodes.sense.key_horizon_batch import KeyHorizonSampler
 from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
 from robohorizon_nodes.sense.kmv_mae import KMVMAE, training_loss
+from robohorizon_nodes.torch_device import resolve_device, to_device
 
 CHECKPOINT = "checkpoint.pt"
 
@@ -52,7 +58,8 @@ class KMVMAEPretrainer:
         self.reward_source_used = reward_source_used
         torch.manual_seed(cfg.seed)
         random.seed(cfg.seed)
-        self.model = KMVMAE(cfg)
+        self.device = resolve_device(cfg.device)
+        self.model = KMVMAE(cfg).to(self.device)   # built on the CPU first: the same initial weights on any device
         self.optimiser = torch.optim.AdamW(self.model.parameters(), lr=cfg.learning_rate,
                                            weight_decay=cfg.weight_decay, betas=(0.9, 0.95))
         self.rng = np.random.default_rng(cfg.seed)
@@ -105,7 +112,7 @@ class KMVMAEPretrainer:
         for group in self.optimiser.param_groups:
             group["lr"] = lr
         self.model.train()
-        images, rewards = torch.from_numpy(batch.images), torch.from_numpy(batch.rewards)
+        images, rewards = to_device(batch.images, self.device), to_device(batch.rewards, self.device)
         out, control = training_loss(self.model, images, rewards, self.rng, self.mask_generator)
         self.optimiser.zero_grad(set_to_none=True)
         out["loss"].backward()

@@ -69,7 +69,7 @@ class PretrainReport:
             recon.append(out["recon_loss"].item() * len(batch.images))
             per_view.append(((out["pred"] - out["target"]) ** 2).mean(dim=(1, 3, 4, 5)).sum(0)
                             * (len(batch.images) / len(images)))
-            preds.append(out["reward_pred"].numpy().ravel())
+            preds.append(out["reward_pred"].cpu().numpy().ravel())
             trues.append(batch.rewards.ravel())
             tasks += [self.held_data.episodes[i].task for i in batch.episodes for _ in range(batch.frames.shape[1])]
         preds, trues, tasks = np.concatenate(preds), np.concatenate(trues), np.array(tasks)
@@ -98,7 +98,7 @@ class PretrainReport:
             ep = self.held_data.episodes[i]  # every held-out task also trains (split_holdout works per task)
             x = self.model.normalise(torch.from_numpy(ep.images[f, :views]))  # (T, V, 3, H, W)
             errors.append(((x - mean[ep.task]) ** 2).mean(dim=(0, 2, 3, 4)))
-        per_view = torch.stack(errors).mean(0)
+        per_view = torch.stack(errors).mean(0).cpu()
         return {"recon_mse": round(float(per_view.mean()), 4),
                 "recon_mse_per_view": [round(float(v), 4) for v in per_view]}
 
@@ -116,12 +116,12 @@ class PretrainReport:
         out = self.model(torch.from_numpy(batch.images), generator=torch.Generator().manual_seed(12345))
         t = batch.images.shape[1] - 1
         target = batch.images[:, t]  # (S, V, H, W, 3)
-        recon = self.model.denormalise(out["pred"][:, t]).numpy()
+        recon = self.model.denormalise(out["pred"][:, t]).cpu().numpy()
         last = torch.from_numpy(batch.images[:, t:t + 1])
         last, _, keep_front = control_setting(last, None, self.model.views, self.model.tokens)
         front = self.model(last, keep=keep_front)
-        front_recon = self.model.denormalise(front["pred"][:, 0]).numpy()
-        keep = out["keep"][:, t].numpy()  # (S, V, N)
+        front_recon = self.model.denormalise(front["pred"][:, 0]).cpu().numpy()
+        keep = out["keep"][:, t].cpu().numpy()  # (S, V, N)
         side, res = self.model.side, self.cfg.resolution
         cell = res // side
         masked = (target // 4 + 40).astype(np.uint8)  # hidden tokens shown dimmed
