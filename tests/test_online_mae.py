@@ -234,3 +234,31 @@ def test_robohorizon_train_in_graph_mode_refuses_the_paper_preset_before_any_wor
     assert out.returncode == 2, out.stderr
     assert "agent.mae_online" in out.stderr and "--in-process" in out.stderr
     assert not (tmp_path / "run" / "demos").exists()                   # refused before generating demos
+
+
+def test_a_saved_online_run_evaluates_on_the_encoder_it_trained(tmp_path):
+    """robohorizon eval's path (results/run_eval.py): the checkpoint's policy carries the MAE the learner trained,
+    and the run's collector encodes with it, not with the frozen encoder the run started from."""
+    from robohorizon_nodes.recognize.contract import RewardProgram
+    from robohorizon_nodes.results.run_eval import load_policy
+    from robohorizon_nodes.sense.front_encoder import FrontEncoder
+    from robohorizon_nodes.train.run_collector import open_collector
+
+    pretrained = tiny_mae()
+    learner = Learner(online_config(), FEAT_SHAPE, seed=0, mae=copy.deepcopy(pretrained))
+    for seed in range(3):
+        learner.update(frames_batch(seed=seed))
+    learner.save(tmp_path / "learner.pt")
+    policy, updates = load_policy(tmp_path / "learner.pt", "dreamer", FEAT_SHAPE, 0.02)
+    assert updates == 3 and policy.front_encoder is not None
+    program = RewardProgram("def reward(obs):\n    return 0.0\n")
+    collector = open_collector("phone_on_base", load_section("sim", preset="cpu"), FrontEncoder(pretrained), policy,
+                               program, load_section("recognize"), max_steps=2)
+    try:
+        assert collector.env.scene.cfg.resolution == RES        # rendered at the encoder's resolution
+        front = frames_batch()["front"][0, :1]
+        trained = learner.online_mae.encode_front(front[None])[0].numpy()
+        np.testing.assert_allclose(collector.encoder(front), trained, rtol=1e-5, atol=1e-6)
+        assert np.abs(FrontEncoder(pretrained)(front) - trained).max() > 1e-4   # the frozen one differs
+    finally:
+        collector.env.close()

@@ -276,15 +276,13 @@ def run(args: argparse.Namespace) -> int:
 
 def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float, variant) -> int:
     from robohorizon_nodes.config import load_section  # noqa: PLC0415
-    from robohorizon_nodes.sim.env import RoboHorizonEnv  # noqa: PLC0415
     from robohorizon_nodes.train import demos as demo_io, session  # noqa: PLC0415
     from robohorizon_nodes.train.agent_kinds import agent_kind  # noqa: PLC0415
-    from robohorizon_nodes.train.collect import Collector  # noqa: PLC0415
     from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds  # noqa: PLC0415
     from robohorizon_nodes.sense.front_encoder import FrontEncoder  # noqa: PLC0415
     from robohorizon_nodes.train.loop import TrainLoop  # noqa: PLC0415
     from robohorizon_nodes.train.metrics import MetricsLog  # noqa: PLC0415
-    from robohorizon_nodes.train.rewards import with_program_rewards  # noqa: PLC0415
+    from robohorizon_nodes.train.run_collector import open_collector  # noqa: PLC0415
 
     encoder = FrontEncoder.from_spec(mae)
     demo_states = demo_io.load_demo_store(demos, args.task, with_images=False)
@@ -296,7 +294,6 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float
          f"encoder {mae} (features {encoder.feat_shape}, {encoder.resolution} px); {recognize_cfg.reward_variant} "
          f"reward program sha256 {program.sha256[:12]} ({out / 'reward_program.py'})")
     sim_cfg = load_section("sim", preset="cpu", overrides={"resolution": encoder.resolution})
-    env = RoboHorizonEnv(args.task, sim_cfg)
     agent_overrides = variant.section_overrides("agent")
     kind = agent_kind(args.agent)
     learner_cfg = kind.config(cfg, agent_overrides, variant.section_overrides("bc"))
@@ -305,11 +302,8 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float
     demo_io.fill_demo_pool(replay, demos, args.task, program, recognize_cfg, printer=_say)
     learner, policy = kind.build(cfg, learner_cfg, encoder.feat_shape, sim_cfg.max_delta_m,
                                  mae=getattr(encoder, "model", None))
-    # agent.mae_online: act on the encoder of the policy's current weights (the MAE the learner trains)
-    act_encoder = getattr(policy, "front_encoder", None) or encoder
-    collector = Collector(env, act_encoder, policy,
-                          reward_fn=lambda ep: with_program_rewards(ep, program, recognize_cfg),
-                          max_steps=cfg.max_episode_steps)
+    collector = open_collector(args.task, sim_cfg, encoder, policy, program, recognize_cfg, cfg.max_episode_steps)
+    env = collector.env
     metrics = MetricsLog(out)
     loop = TrainLoop(cfg, out, collector, learner, policy, replay, metrics, agent=args.agent, printer=_say,
                      batch_shape=kind.batch_shape(learner_cfg))

@@ -15,7 +15,6 @@ the run recorded (ValueError on overlap).
 
 from __future__ import annotations
 
-import dataclasses
 import datetime
 import hashlib
 import json
@@ -33,11 +32,9 @@ from robohorizon_nodes.results.results_table import mean_std, task_class
 from robohorizon_nodes.results.rollout_video import write_rollout_video
 from robohorizon_nodes.results.run_dirs import read_run
 from robohorizon_nodes.sense.front_encoder import FrontEncoder
-from robohorizon_nodes.sim.env import RoboHorizonEnv
 from robohorizon_nodes.train.agent_kinds import agent_kind
-from robohorizon_nodes.train.collect import Collector
 from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds, evaluate
-from robohorizon_nodes.train.rewards import with_program_rewards
+from robohorizon_nodes.train.run_collector import open_collector
 
 RESULT_FORMAT = "robohorizon-eval-run/1"
 EVAL_SANDBOX_WALL_S = 300.0
@@ -50,9 +47,7 @@ def load_policy(checkpoint: Path, agent: str, feat_shape: tuple[int, int], max_d
     if tuple(learner.feat_shape) != tuple(feat_shape):
         raise ValueError(f"{checkpoint}: trained on features {tuple(learner.feat_shape)}, the run's MAE gives "
                          f"{tuple(feat_shape)} (wrong --mae?)")
-    policy = kind.policy_class(learner.cfg, learner.feat_shape, max_delta_m)
-    policy.load_weights(learner.export_policy())
-    return policy, int(learner.updates) + int(getattr(learner, "skipped_updates", 0))
+    return kind.policy_of(learner, max_delta_m), int(learner.updates) + int(getattr(learner, "skipped_updates", 0))
 
 
 def evaluate_run(run_dir: str | Path, episodes: int = 50, seed_base: int = 10_000, video: int = 0,
@@ -69,13 +64,14 @@ def evaluate_run(run_dir: str | Path, episodes: int = 50, seed_base: int = 10_00
     seeds = eval_seeds(seed_base, episodes)
     check_disjoint(seeds, info.demo_seeds, info.training_seeds)
     encoder = FrontEncoder.from_spec(info.mae)
-    sim_cfg = dataclasses.replace(info.sim_cfg, resolution=encoder.resolution)
-    policy, updates = load_policy(info.checkpoint, info.agent, encoder.feat_shape, sim_cfg.max_delta_m)
+    policy, updates = load_policy(info.checkpoint, info.agent, encoder.feat_shape, info.sim_cfg.max_delta_m)
     program = RewardProgram(info.reward_program.read_text(), backend=info.reward_source["backend"])
     # The sandbox's 20 s wall-clock cap timed out labelling one episode at load average 25 (measured); the program
     # is already gated and its CPU cap stays, so only the wall clock is relaxed here.
     recognize_cfg = load_section("recognize", overrides={"timeout_s": EVAL_SANDBOX_WALL_S})
-    env = RoboHorizonEnv(info.task, sim_cfg)
+    collector = open_collector(info.task, info.sim_cfg, encoder, policy, program, recognize_cfg,
+                               info.train_cfg.max_episode_steps)
+    env = collector.env
     videos: list[str] = []
 
     def on_episode(i, episode):
@@ -92,8 +88,6 @@ def evaluate_run(run_dir: str | Path, episodes: int = 50, seed_base: int = 10_00
         f"training-episode seeds)")
     t0 = time.monotonic()
     try:
-        collector = Collector(env, encoder, policy, max_steps=info.train_cfg.max_episode_steps,
-                              reward_fn=lambda ep: with_program_rewards(ep, program, recognize_cfg))
         result = evaluate(collector, seeds, on_episode=on_episode)
     finally:
         env.close()

@@ -9,6 +9,7 @@ ask the entry instead of branching on the name.
     kind.batch_shape(learner_cfg)     # (sequences, steps) per batch, or None for the replay's own
     kind.replay_serving(learner_cfg)  # what its batches carry besides cached features
     kind.learner_class.load(path), kind.policy_class   # a saved run's agent
+    policy = kind.policy_of(learner, max_delta_m)      # its exported weights in a CPU policy, as actors get them
 
 An agent *variant* (a results-table row: robohorizon, mv_mwm, ...) is config over one of these kinds
 (train/variants.py); a new kind is one entry in ``AGENT_KINDS``.
@@ -23,7 +24,8 @@ from typing import Callable
 from robohorizon_nodes.act.bc_agent import BCLearner, BCPolicy
 from robohorizon_nodes.act.learner import Learner
 from robohorizon_nodes.act.policy import Policy
-from robohorizon_nodes.config import load_section
+from robohorizon_nodes.config import from_dict, load_section
+from robohorizon_nodes.sense.config import SenseConfig
 from robohorizon_nodes.train.config import TrainConfig
 
 
@@ -56,6 +58,16 @@ class AgentKind:
 
     def batch_shape(self, learner_cfg) -> tuple[int, int] | None:
         return self._batch_shape(learner_cfg)
+
+    def policy_of(self, learner, max_delta_m: float, seed: int = 0):
+        """A CPU policy holding ``learner``'s exported weights, as an actor gets them; under agent.mae_online with
+        the front encoder the bundle carries (the MAE the learner trained), which that policy then acts on."""
+        bundle = learner.export_policy()
+        extra = {"mae_cfg": from_dict(SenseConfig, bundle["mae_config"], where="policy bundle")} \
+            if "mae_config" in bundle else {}
+        policy = self.policy_class(learner.cfg, learner.feat_shape, max_delta_m, seed=seed, **extra)
+        policy.load_weights(bundle)
+        return policy
 
     def replay_serving(self, learner_cfg) -> dict[str, bool]:
         """{serve_frames, serve_proprio} for session.open_replay."""
