@@ -6,6 +6,8 @@ Map of the package:
     variants.py            agent variants (the results table's rows) as config, one YAML per agent
     rewards.py             the run's gated reward program and dense rewards of Episodes from it
     collect.py             Collector: env -> front image -> encoder -> Policy -> action, recorded as an Episode
+    run_collector.py       the Collector of a run (env at the encoder's resolution, the policy's own encoder under
+                           agent.mae_online, the run's rewards): one builder for training and for saved-run evaluation
     evaluate.py            success rate of the front-view policy over held-out seeds, eval mode
     reference_policies.py  the scripted expert and uniform random actions: what bounds an evaluation
     metrics.py             RUN_DIR/metrics.jsonl, TensorBoard scalars, the curve PNG
@@ -17,7 +19,7 @@ Map of the package:
                            graph's learner_node follows the same object
     loop.py                TrainLoop: demo-only pretraining, then env steps and learner updates alternating
 
-Imports run one way: collect <- evaluate <- loop (which also takes config and metrics). Reading a finished run
+Imports run one way: collect <- run_collector, evaluate <- loop (which also takes config and metrics). Reading a finished run
 back (evaluation of saved runs, the results table, plots, sweeps) is results/, which imports this package and
 never the other way round.
 """
