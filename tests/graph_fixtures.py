@@ -33,16 +33,17 @@ def expert_demo(seed: int = 0):
         return rollout_expert(scene, TASK, seed)
 
 
-def fill_demos(root, demos: int) -> None:
-    """Expert demos into the replay at ``root`` with the replay core, as a run fills its demo pool first."""
+def fill_demos(root, demos: int, serve_frames: bool = False, **overrides) -> None:
+    """Expert demos into the replay at ``root`` with the replay core, as a run fills its demo pool first (a replay
+    keeps the mode it was made in: ``serve_frames`` for a learner that trains the MAE online)."""
     from robohorizon_nodes.config import load_section
     from robohorizon_nodes.data.replay import Replay
     from robohorizon_nodes.sense.front_encoder import FrontEncoder
     from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
 
     encoder = FrontEncoder.from_spec(ENCODER)
-    replay = Replay(root, load_section("replay", preset="cpu", overrides=REPLAY_OVERRIDES), encoder,
-                    KeyHorizonSegmenter.from_config(encoder.sense_cfg), max_delta_m=0.02)
+    replay = Replay(root, load_section("replay", preset="cpu", overrides=REPLAY_OVERRIDES | overrides), encoder,
+                    KeyHorizonSegmenter.from_config(encoder.sense_cfg), max_delta_m=0.02, serve_frames=serve_frames)
     for seed in range(demos):
         replay.insert(expert_demo(seed), demo=True, key=f"demo-{seed}")
 
@@ -52,7 +53,8 @@ def make_replay(ros, tmp_path, demos: int = 1, **overrides):
     of its parameters (e.g. a small ``capacity_steps``)."""
     from robohorizon_nodes.nodes.replay_node import ReplayNode
 
-    fill_demos(tmp_path / "replay", demos)
+    fill_demos(tmp_path / "replay", demos, overrides.get("serve_frames", False),
+               **{k: v for k, v in overrides.items() if k == "stored_views"})
     return ros.add(ReplayNode(context=ros.context, parameter_overrides=params(
         root=str(tmp_path / "replay"), mae_run=ENCODER, stats_period_s=0.0, **(REPLAY_OVERRIDES | overrides))))
 

@@ -217,6 +217,32 @@ def test_sample_batch_response_round_trip_and_bad_sizes():
         response_to_batch(response)
 
 
+def test_a_frames_batch_with_proprioception_round_trips_without_features():
+    """agent.mae_online / agent.proprio in the graph: the replay's uint8 frames, the learner's front view and the
+    joint positions travel instead of cached features, byte for byte."""
+    from robohorizon_msgs.srv import SampleBatch
+    from robohorizon_nodes.ros.sample_batch import batch_to_response, response_to_batch
+
+    rng = np.random.default_rng(1)
+    b, t = 2, 3
+    batch = {"frames": rng.integers(0, 256, (b, t, 4, 16, 16, 3), dtype=np.uint8),
+             "front": rng.integers(0, 256, (b, t, 16, 16, 3), dtype=np.uint8),
+             "proprio": rng.normal(size=(b, t, 9)).astype(np.float32),
+             "action": rng.uniform(-1, 1, (b, t, 4)).astype(np.float32), "reward": rng.normal(size=(b, t)).astype(
+                 np.float32), "is_first": rng.random((b, t)) < 0.2, "is_demo": rng.random((b, t)) < 0.5,
+             "success": rng.random((b, t)) < 0.1, "horizon_id": rng.integers(0, 4, (b, t)).astype(np.int32),
+             "steps_to_horizon_end": rng.integers(1, 9, (b, t)).astype(np.int32)}
+    response = batch_to_response(batch, SampleBatch.Response(), replay_steps=7)
+    assert len(response.features) == 0 and response.num_tokens == 0
+    back, _ = response_to_batch(response)
+    assert set(back) == set(batch)
+    for key in batch:
+        assert back[key].dtype == batch[key].dtype and np.array_equal(back[key], batch[key]), key
+    response.front = bytes(response.front)[:-3]
+    with pytest.raises(ValueError, match="SampleBatch.front"):
+        response_to_batch(response)
+
+
 # ---- demos of a graph run -----------------------------------------------------------------------------------------
 def test_prepare_demo_store_labels_an_unlabelled_store_in_place_once(tmp_path):
     from robohorizon_nodes.data.episode_store import EpisodeStore

@@ -56,3 +56,37 @@ def test_two_actor_pairs_fill_one_replay_under_their_own_namespaces(ros, tmp_pat
             by_actor.setdefault(json.loads(entry["key"])[0], []).append(entry["seed"])
     assert set(by_actor) == {"pair0", "pair1"} and all(len(s) >= 3 for s in by_actor.values())
     assert min(by_actor["pair1"]) >= 2_000_000 > max(by_actor["pair0"])   # each pair stepped its own sim
+
+
+def test_the_graph_trains_the_mae_online_and_the_actor_encodes_with_what_it_publishes(ros, tmp_path):
+    """agent.mae_online in the graph: replay_node serves the stored views, learner_node steps the KMV-MAE with every
+    update, and the actor acts on the front encoder that came with the weights it loaded, not the pretrained one."""
+    import numpy as np
+
+    from robohorizon_nodes.act.policy import Policy
+    from robohorizon_nodes.data.episode import VIEW_NAMES
+    from robohorizon_nodes.graph.policy_bundle import policy_bundle
+    from robohorizon_nodes.sense.front_encoder import FrontEncoder
+    from tests.graph_fixtures import ENCODER
+
+    online = {"mae_online": True, "mae_batch_size": 2}
+    replay = make_replay(ros, tmp_path, demos=1, serve_frames=True, stored_views=list(VIEW_NAMES)).replay
+    learner = make_learner(ros, tmp_path, mae_run=ENCODER, **online)
+    _, _, actor = make_pair(ros, 0, tmp_path, **online)
+    ros.spin_until(lambda: actor.weights.version >= 3 and actor.counts["steps"] >= 40
+                   and learner.cycle.learner is not None and learner.cycle.learner.online_mae.updates >= 5,
+                   timeout_s=600, what="3 policy versions at the actor, 40 env steps, 5 online MAE updates")
+    for timer in learner.timers:        # hold the learner still: its newest version is the last
+        timer.cancel()
+    published = learner.latest
+    ros.spin_until(lambda: actor.weights.version == published.version, timeout_s=120,
+                   what=f"the actor on the learner's last version {published.version}")
+    assert replay.serve_frames and any(e["pool"] == "online" for e in replay.episodes)
+    front = np.asarray(replay.sample(1, 1, clean=True)["front"][0], np.uint8)     # (1, H, W, 3)
+    pretrained = FrontEncoder.from_spec(ENCODER)(front)
+    check = Policy(actor.agent_cfg, actor.policy.feat_shape, 0.02, mae_cfg=FrontEncoder.from_spec(ENCODER).sense_cfg)
+    check.load_weights(policy_bundle(published.version, bytes(published.blob), published.sha256))
+    trained = check.front_encoder(front)        # the encoder of the version the actor holds
+    assert actor.cycle.encoder is actor.policy.front_encoder
+    np.testing.assert_allclose(actor.cycle.encoder(front), trained, rtol=1e-4, atol=1e-5)
+    assert np.abs(trained - pretrained).max() > 1e-4, "the learner's MAE did not change"

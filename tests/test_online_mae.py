@@ -2,6 +2,7 @@
 encodes the front view with it without the world model's gradient, checkpoints it, and exports its encoder."""
 
 import copy
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -168,14 +169,26 @@ def test_batch_clips_stay_inside_one_key_horizon_of_one_episode():
     assert {tuple(c) for c in steps} >= {(0, 1, 3), (3, 4, 6)}        # the closing keyframe is included
 
 
-def test_the_graph_refuses_the_paper_preset_because_of_mae_online():
-    from robohorizon_nodes.graph.run_record import check_graph_agent, resolve_sections
+def test_the_graph_runs_the_paper_preset_with_frames_to_the_learner_and_its_mae(tmp_path):
+    """The paper preset trains the KMV-MAE online: in the graph the replay serves frames (and proprioception when the
+    agent reads it) and the learner gets the pretrained MAE to keep training; the cpu preset neither."""
+    from robohorizon_nodes.graph.graph_spec import GraphSettings, graph_programs
+    from robohorizon_nodes.graph.run_record import resolve_sections
 
-    with pytest.raises(ConfigError, match="agent.mae_online"):
-        resolve_sections("paper")
-    resolve_sections("cpu")                                             # cached features: runs
-    with pytest.raises(ConfigError, match="agent.proprio"):
-        check_graph_agent(tiny_config(proprio=True), "test")
+    root = Path(__file__).resolve().parents[1]
+
+    def argv(preset, **agent):
+        presets = {name: choice.preset for name, choice in resolve_sections(preset).items()}
+        settings = GraphSettings(task="phone_on_base", actors=1, run_dir=tmp_path / preset, presets=presets,
+                                 mae=tmp_path / "mae", resolution=64, only=("replay", "learner"),
+                                 section_overrides={"agent": agent} if agent else {})
+        return {p.name: p.argv for p in graph_programs(settings, root)}
+
+    paper = argv("paper")
+    assert "serve_frames:=true" in paper["replay"] and f"mae_run:={tmp_path / 'mae'}" in paper["learner"]
+    cpu = argv("cpu")
+    assert "serve_frames:=false" in cpu["replay"] and not any(a.startswith("mae_run:=") for a in cpu["learner"])
+    assert "serve_proprio:=true" in argv("cpu", proprio=True)["replay"]
 
 
 def test_the_one_process_loop_acts_with_the_encoder_the_learner_trains(tmp_path):
@@ -219,21 +232,6 @@ def test_the_one_process_loop_acts_with_the_encoder_the_learner_trains(tmp_path)
     finally:
         metrics.close()
         env.close()
-
-
-def test_robohorizon_train_in_graph_mode_refuses_the_paper_preset_before_any_work(tmp_path):
-    import os
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    repo = Path(__file__).resolve().parent.parent
-    out = subprocess.run([sys.executable, "-m", "robohorizon_nodes.cli.main", "train", "--task", "phone_on_base",
-                          "--preset", "paper", "--out", str(tmp_path / "run")], capture_output=True, text=True,
-                         timeout=120, cwd=repo, env=dict(os.environ, PYTHONPATH=str(repo)))
-    assert out.returncode == 2, out.stderr
-    assert "agent.mae_online" in out.stderr and "--in-process" in out.stderr
-    assert not (tmp_path / "run" / "demos").exists()                   # refused before generating demos
 
 
 def test_a_saved_online_run_evaluates_on_the_encoder_it_trained(tmp_path):

@@ -200,10 +200,6 @@ def run(args: argparse.Namespace) -> int:
     mode = "in-process" if args.in_process else "graph"
     if mode == "graph" and args.agent != "dreamer":
         return _fail(f"--agent {args.agent}: the graph trains the dreamer agent only; add --in-process")
-    if mode == "graph":     # before the inputs phase: ConfigError naming the agent option (exit 2 in cli.main)
-        from robohorizon_nodes.graph.run_record import check_graph_agent  # noqa: PLC0415
-
-        check_graph_agent(load_section("agent", preset=cfg.agent_preset), f"--preset {args.preset} (graph mode)")
     if args.actors < 1:
         return _fail(f"--actors {args.actors}: must be >= 1")
     out = Path(args.out or f"runs/{args.task}/train_{args.agent}")

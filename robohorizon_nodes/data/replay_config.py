@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from robohorizon_nodes.config import register_section
+from robohorizon_nodes.config import ConfigError, register_section
 from robohorizon_nodes.data.episode import VIEW_NAMES
 
 
@@ -99,3 +99,13 @@ class ReplayConfig:
                              f"got {self.insert_error_buffer}")
         if self.brightness_delta < 0 or not 0 <= self.contrast_range < 1:
             raise ValueError("brightness_delta must be >= 0 and contrast_range in [0, 1)")
+
+
+def check_frames_replay(cfg: ReplayConfig, mae, where: str = "") -> None:
+    """ConfigError unless the replay stores every view the online MAE trains on, in order (agent.mae_online: its
+    multi-view batch comes from the replay's frames). The one-process trainer's replay and replay_node both ask."""
+    views_needed = VIEW_NAMES if mae.views == len(VIEW_NAMES) else VIEW_NAMES[:1]
+    if tuple(cfg.stored_views[:len(views_needed)]) != views_needed:
+        place = f" {where}" if where else ""
+        raise ConfigError(f"replay.stored_views {list(cfg.stored_views)}{place}: agent.mae_online trains the KMV-MAE "
+                          f"on the replay's frames and needs {list(views_needed)}")

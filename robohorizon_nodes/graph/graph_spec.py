@@ -153,6 +153,8 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
 
     train = load_section("train", preset=settings.presets.get("train"), overrides=settings.section_overrides.get(
         "train", {}))
+    agent = load_section("agent", preset=settings.presets.get("agent"),
+                         overrides=settings.section_overrides.get("agent", {}))
     programs: list[ProgramSpec] = []
     if "replay" in settings.only:
         # the drivers' action limit: the replay refuses actions beyond it, and scales the rest by it
@@ -161,12 +163,16 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
                          "max_delta_m": sim.max_delta_m}
         if settings.mae:
             replay_params |= {"mae_run": settings.mae, "resolution": settings.resolution}
+        # what the learner's agent trains on besides cached features (train/agent_kinds.py: replay_serving)
+        replay_params |= {"serve_frames": agent.mae_online, "serve_proprio": agent.proprio}
         if settings.demos:    # the demo pool (a labelled store), filled once by replay_node at start
             replay_params |= {"demo_store": settings.demos, "task": settings.task}
         programs.append(program("replay", "replay", replay_params))
     if "learner" in settings.only:
-        programs.append(program("learner", "learner", {
-            **_section(settings, "agent"), **_train_section(settings), "run_dir": run / "learner"}))
+        learner_params = {**_section(settings, "agent"), **_train_section(settings), "run_dir": run / "learner"}
+        if agent.mae_online and settings.mae:     # the pretrained KMV-MAE the learner keeps training
+            learner_params["mae_run"] = settings.mae
+        programs.append(program("learner", "learner", learner_params))
     if "recorder" in settings.only:
         programs.append(program("recorder", "recorder", {
             "output": run / "recording" / "graph.mcap", "topics": recorded_topics(settings),

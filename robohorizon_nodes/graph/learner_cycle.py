@@ -3,6 +3,7 @@
 so ``learner_node`` is a timer, a sample client, a publisher and a service around it.
 
     cycle = LearnerCycle(agent_cfg, train_cfg, run_dir, sampler, emit, wait_poll_s=0.5, log_every_s=10, log=log)
+    # agent.mae_online: mae=the pretrained KMVMAE, trained from then on (the batches carry frames, not features)
     cycle.tick()          # from a timer: take a reply, keep one request in flight, update when the schedule allows
     cycle.close()         # the last checkpoint
 
@@ -39,9 +40,13 @@ CHECKPOINT = "learner.pt"
 class LearnerCycle:
     def __init__(self, agent_cfg, train_cfg, run_dir: str | Path, sampler, emit: Callable[[dict, int], None], *,
                  wait_poll_s: float = 0.5, log_every_s: float = 10.0, log=None,
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic, mae=None):
         if wait_poll_s <= 0 or log_every_s <= 0:
             raise ValueError(f"wait_poll_s and log_every_s must be > 0, got {wait_poll_s}, {log_every_s}")
+        if bool(agent_cfg.mae_online) != (mae is not None):
+            raise ValueError("mae: the pretrained KMVMAE is needed exactly when agent.mae_online is set (the learner "
+                             "keeps training it on the replay's frames)")
+        self.mae = mae
         self.agent_cfg, self.train_cfg, self.sampler, self.emit = agent_cfg, train_cfg, sampler, emit
         self.wait_poll_s, self.log_every_s, self.clock = float(wait_poll_s), float(log_every_s), clock
         self.log = log
@@ -101,8 +106,9 @@ class LearnerCycle:
 
     def update(self, batch: dict) -> None:
         t0 = self.clock()
-        if self.learner is None:
-            self.learner = Learner(self.agent_cfg, batch["feat"].shape[2:], self.train_cfg.seed,
+        if self.learner is None:    # features from the replay's cache, or (agent.mae_online) the MAE's own tokens
+            feat_shape = batch["feat"].shape[2:] if self.mae is None else (self.mae.tokens, self.mae.cfg.width)
+            self.learner = Learner(self.agent_cfg, feat_shape, self.train_cfg.seed, mae=self.mae,
                                    device=self.train_cfg.device)
         try:
             self.learner.update(batch)

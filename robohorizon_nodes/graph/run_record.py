@@ -48,8 +48,6 @@ def resolve_sections(preset: str, train_overrides: dict[str, Any] | None = None,
     for name in section_names():
         if name not in choices:
             choices[name] = SectionChoice(preset if preset in presets_of(name) else None, variant.get(name, {}))
-    check_graph_agent(load_section("agent", preset=choices["agent"].preset,
-                                   overrides=_undotted(choices["agent"].overrides)), f"--preset {preset}")
     return choices
 
 
@@ -62,35 +60,6 @@ def _dotted(values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
         else:
             out[f"{prefix}{key}"] = value
     return out
-
-
-def _undotted(values: dict[str, Any]) -> dict[str, Any]:
-    """``{"a.b": 1}`` -> ``{"a": {"b": 1}}`` (load_section's nesting)."""
-    out: dict[str, Any] = {}
-    for key, value in values.items():
-        *parents, leaf = key.split(".")
-        node = out
-        for part in parents:
-            node = node.setdefault(part, {})
-        node[leaf] = value
-    return out
-
-
-# Agent options the graph does not carry yet: replay_node's SampleBatch has cached features and no frames or
-# proprioception, and PolicyWeights no encoder (the one-process trainer has both: --in-process).
-GRAPH_UNSUPPORTED_AGENT_OPTIONS = {
-    "mae_online": "the graph trains on cached frozen features only (replay_node sends features, not frames, and "
-                  "PolicyWeights carries no KMV-MAE encoder)",
-    "proprio": "replay_node's SampleBatch carries no proprioception",
-}
-
-
-def check_graph_agent(agent_cfg, where: str) -> None:
-    """ConfigError naming the first agent option set that the graph cannot run (never silently ignored)."""
-    for name, why in GRAPH_UNSUPPORTED_AGENT_OPTIONS.items():
-        if getattr(agent_cfg, name):
-            raise ConfigError(f"{where}: agent.{name} is true, but {why}; train with --in-process, or set "
-                              f"agent {name} false")
 
 
 def resolved_config(choices: dict[str, SectionChoice]) -> dict[str, Any]:

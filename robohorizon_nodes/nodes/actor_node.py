@@ -85,7 +85,12 @@ class ActorNode(Node):
             raise ConfigError(f"actor_node: mae_run {p['mae_run']} encodes {encoder.resolution} px, the driver "
                               f"sends sim.resolution {self.sim_cfg.resolution}")
         feat_shape = encoder(np.zeros((1, encoder.resolution, encoder.resolution, 3), np.uint8)).shape
-        self.policy = Policy(self.agent_cfg, feat_shape[1:], self.sim_cfg.max_delta_m, seed=p["policy_seed"])
+        online = bool(self.agent_cfg.mae_online)   # the learner trains the MAE: act on the encoder it publishes
+        self.policy = Policy(self.agent_cfg, feat_shape[1:], self.sim_cfg.max_delta_m, seed=p["policy_seed"],
+                             mae_cfg=encoder.sense_cfg if online else None)
+        if online:      # until the first weights arrive, the pretrained encoder the learner starts from
+            self.policy.nets["mae"].load_state_dict(encoder.model.state_dict())
+            encoder = self.policy.front_encoder
         self.weights = WeightsFollower(self, self.agent_cfg, self.policy, p["weights_poll_s"], p["service_deadline_s"])
         home = Path(p["run_dir"]) / actor_id
         self.episode_ids = DurableCounter(home / "episode_id.json")

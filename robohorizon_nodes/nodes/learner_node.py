@@ -20,7 +20,9 @@ The cycle itself (requests, schedule, publish, checkpoint, resume) is graph/lear
 Parameters: ``run_dir``, ``sample_deadline_s`` (per request; retried with backoff), ``wait_poll_s``,
 ``log_every_s``; the ``agent`` section (``preset``, every AgentConfig field) and the ``train`` section with the
 prefix ``train.`` (``train.preset``, ``train.train_ratio``, ...; its ``agent_preset`` is not used here).
-The Learner is built at the first batch (its feature shape is the replay's) or from the checkpoint.
+The Learner is built at the first batch (its feature shape is the replay's) or from the checkpoint. With
+``agent.mae_online`` the replay serves frames (its ``serve_frames``), ``mae_run`` names the pretrained KMV-MAE the
+learner keeps training, and the published weights carry its front encoder (the actors encode with it).
 """
 
 from __future__ import annotations
@@ -33,35 +35,41 @@ from rclpy.node import Node
 from robohorizon_msgs.msg import PolicyWeights
 from robohorizon_msgs.srv import GetWeights, SampleBatch
 from robohorizon_nodes import graph_names
+from robohorizon_nodes.config import ConfigError
 from robohorizon_nodes.graph.learner_cycle import LearnerCycle
 from robohorizon_nodes.graph.policy_bundle import bundle_fields
-from robohorizon_nodes.graph.run_record import check_graph_agent
 from robohorizon_nodes.ros import qos
 from robohorizon_nodes.ros.convert import fill_message
 from robohorizon_nodes.ros.node_main import run_node
 from robohorizon_nodes.ros.params import declare_node_parameters, declare_section
 from robohorizon_nodes.ros.sample_batch import response_to_batch
 from robohorizon_nodes.ros.service_call import DeadlineCall
+from robohorizon_nodes.sense.front_encoder import FrontEncoder
 
-PARAMETERS = {"run_dir": "runs/learner", "sample_deadline_s": 30.0, "wait_poll_s": 0.5, "log_every_s": 10.0}
+PARAMETERS = {"run_dir": "runs/learner", "sample_deadline_s": 30.0, "wait_poll_s": 0.5, "log_every_s": 10.0,
+              "mae_run": ""}
 
 
 class LearnerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("learner_node", namespace=kwargs.pop("namespace", graph_names.DEFAULT_NAMESPACE), **kwargs)
         self.agent_cfg = declare_section(self, "agent")
-        check_graph_agent(self.agent_cfg, "learner_node")
         self.train_cfg = declare_section(self, "train", prefix="train.")
         self.p = declare_node_parameters(self, PARAMETERS)
         if self.train_cfg.threads > 0:
             torch.set_num_threads(self.train_cfg.threads)
+        mae = None
+        if self.agent_cfg.mae_online:   # the MAE the learner keeps training; a checkpoint's own MAE wins on resume
+            if not self.p["mae_run"]:
+                raise ConfigError("learner_node: agent.mae_online needs parameter mae_run (the pretrained KMV-MAE)")
+            mae = FrontEncoder.from_spec(self.p["mae_run"]).model
         self.latest: PolicyWeights | None = None
         self.sample = _SamplePort(self, self.p["sample_deadline_s"])
         self.policy_pub = self.create_publisher(PolicyWeights, graph_names.POLICY, qos.LATCHED)
         self.create_service(GetWeights, graph_names.GET_WEIGHTS_SERVICE, self.on_get_weights)
         self.cycle = LearnerCycle(self.agent_cfg, self.train_cfg, self.p["run_dir"], self.sample, self.emit,
                                   wait_poll_s=self.p["wait_poll_s"], log_every_s=self.p["log_every_s"],
-                                  log=self.get_logger())
+                                  log=self.get_logger(), mae=mae)
         self.create_timer(0.005, self.cycle.tick)
         self.get_logger().info(f"learner_node ready: run_dir={self.cycle.run_dir} batch {self.agent_cfg.batch_size} "
                                f"x {self.agent_cfg.seq_len}, pretrain {self.schedule.pretrain_updates}, "

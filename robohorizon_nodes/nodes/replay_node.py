@@ -17,7 +17,9 @@ blocks) or the replay cannot serve the batch. ``demo_only`` batches (the learner
 before any online step) neither need nor move the limiter: the ratio is between online inserts and the samples
 that train on them, and counting 200 pretraining updates would hand the actors thousands of steps of lead.
 With ``rate_limit_inserts`` a refused insert's message starts with "rate limited": the actor keeps the chunk and
-waits (ros/chunk_sender.py). ``features`` = (B, L, N, D) float16 little-endian bytes.
+waits (ros/chunk_sender.py). ``features`` = (B, L, N, D) float16 little-endian bytes (ros/sample_batch.py); with
+``serve_frames`` (agent.mae_online: the learner trains the KMV-MAE and encodes with it) ``frames`` + ``front`` as uint8
+bytes instead, with ``serve_proprio`` (agent.proprio) ``proprio`` too. A replay directory keeps the mode it was made in.
 
 ``~/stats`` (std_srvs/Trigger): counters as JSON (also logged every ``stats_period_s``).
 
@@ -44,12 +46,12 @@ reward labels is refused (ConfigError: the node does not start). Without demos t
 Parameters: the ``replay`` config section (``preset`` and every ReplayConfig field, ros/params.py), and ``root`` (the
 replay directory, required), ``demo_store`` / ``task`` (above; "" = no demos), ``mae_run`` (a KMV-MAE pretraining run dir whose ``encode_front`` gives the features;
 ``random:<seed>`` = a random cpu-preset MAE, TEST ONLY), ``max_delta_m`` (the sim's action limit, for policy-unit
-actions), ``seed``, ``stats_period_s``, ``torch_threads`` (the encoder's; default 1).
+actions), ``seed``, ``stats_period_s``, ``torch_threads`` (the encoder's; default 1), ``serve_frames`` /
+``serve_proprio`` (above; the launcher sets them from the agent section).
 """
 
 from __future__ import annotations
 
-import array
 import json
 import sys
 import threading
@@ -65,13 +67,14 @@ from std_srvs.srv import Trigger
 from robohorizon_msgs.srv import InsertChunk, SampleBatch
 from robohorizon_nodes import graph_names
 from robohorizon_nodes.config import ConfigError
-from robohorizon_nodes.data.codec import float_sequence
 from robohorizon_nodes.data.episode_store import EpisodeStoreError
 from robohorizon_nodes.data.rate_limiter import SampleToInsertRatio
 from robohorizon_nodes.data.replay import Replay
+from robohorizon_nodes.data.replay_config import check_frames_replay
 from robohorizon_nodes.data.replay_chunks import ChunkedInserts
 from robohorizon_nodes.data.replay_storage import ReplayStorageError
 from robohorizon_nodes.ros.convert import chunk_to_episode
+from robohorizon_nodes.ros.sample_batch import batch_to_response
 from robohorizon_nodes.ros.node_main import run_node
 from robohorizon_nodes.ros.params import declare_node_parameters, declare_section
 from robohorizon_nodes.sense.front_encoder import FrontEncoder
@@ -92,7 +95,8 @@ class ReplayNode(Node):
         super().__init__("replay_node", namespace=kwargs.pop("namespace", graph_names.DEFAULT_NAMESPACE), **kwargs)
         self.cfg = declare_section(self, "replay")
         p = declare_node_parameters(self, {"root": "", "demo_store": "", "task": "", "mae_run": "", "max_delta_m": SimConfig.max_delta_m,
-                                           "seed": 0, "stats_period_s": 30.0, "torch_threads": 1})
+                                           "seed": 0, "stats_period_s": 30.0, "torch_threads": 1,
+                                           "serve_frames": False, "serve_proprio": False})
         if not p["root"]:
             raise ConfigError("replay_node: parameter root (the replay directory) is required")
         torch.set_num_threads(int(p["torch_threads"]))  # FINDINGS.md: 1-thread torch next to sims/learner shares best
@@ -100,8 +104,11 @@ class ReplayNode(Node):
         if self.encoder.resolution != self.cfg.resolution:
             raise ConfigError(f"replay_node: mae_run {p['mae_run']} encodes {self.encoder.resolution} px, "
                               f"replay resolution is {self.cfg.resolution}")
+        if p["serve_frames"]:
+            check_frames_replay(self.cfg, self.encoder.model)   # ConfigError: the MAE needs views the replay drops
         self.replay = Replay(p["root"], self.cfg, self.encoder, KeyHorizonSegmenter.from_config(self.encoder.sense_cfg),
-                             float(p["max_delta_m"]), seed=int(p["seed"]))
+                             float(p["max_delta_m"]), seed=int(p["seed"]), serve_frames=bool(p["serve_frames"]),
+                             serve_proprio=bool(p["serve_proprio"]))
         if p["demo_store"]:
             self.fill_demos(p["demo_store"], p["task"])
         self.chunks = ChunkedInserts(self.replay, known_tasks=task_names(), log=self.get_logger().warning)
@@ -203,7 +210,6 @@ class ReplayNode(Node):
         b, t_len = int(req.batch_size or self.cfg.batch_size), int(req.sequence_length or self.cfg.seq_len)
         res.replay_steps = self.replay.num_steps()
         res.online_steps_inserted = self.replay.online_steps_inserted
-        shape = self.replay.feat_shape or (0, 0)
         reason = self.replay.sample_size_refusal(b, t_len)  # "never" before the limiter's "wait"
         if reason is None:
             with self.limiter_lock:  # demo-only batches (pretraining on the fixed demo pool) are outside the ratio
@@ -223,17 +229,8 @@ class ReplayNode(Node):
             if not req.demo_only:
                 self.limiter.record_sample(b)
         self.counts["samples"] += 1
-        res.ok, res.message = True, f"{b} x {t_len} from {len(self.replay)} episodes"
-        res.batch_size, res.sequence_length = b, t_len
-        res.num_tokens, res.feature_dim, res.feature_dtype = shape[0], shape[1], "float16"
-        res.features = batch["feat"].astype("<f2").tobytes()  # bytes, never a list (FINDINGS.md)
-        res.action_dim = batch["action"].shape[-1]
-        res.actions = float_sequence(batch["action"], "f", "actions")
-        res.rewards = float_sequence(batch["reward"], "f", "rewards")
-        for name in ("is_first", "is_demo", "success"):
-            setattr(res, name, batch[name].ravel().tolist())
-        for name in ("horizon_id", "steps_to_horizon_end"):
-            setattr(res, name, array.array("i", batch[name].astype("<i4").tobytes()))
+        batch_to_response(batch, res, res.replay_steps, res.online_steps_inserted)
+        res.message = f"{b} x {t_len} from {len(self.replay)} episodes"
         return res
 
     def on_stats(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:

@@ -14,6 +14,7 @@ import os
 from pathlib import Path
 
 from robohorizon_nodes.config import load_section
+from robohorizon_nodes.data.replay_config import check_frames_replay
 from robohorizon_nodes.train.config import TrainConfig
 
 def open_replay(root: str | os.PathLike, cfg: TrainConfig, encoder, max_delta_m: float,
@@ -22,18 +23,14 @@ def open_replay(root: str | os.PathLike, cfg: TrainConfig, encoder, max_delta_m:
     serve_proprio: see ``AgentKind.replay_serving`` (train/agent_kinds.py). With serve_frames the replay must store
     every view the MAE trains on (its multi-view batch comes from the replay): ValueError naming
     ``replay.stored_views`` if not."""
-    from robohorizon_nodes.data.episode import VIEW_NAMES  # noqa: PLC0415
     from robohorizon_nodes.data.replay import Replay  # noqa: PLC0415
     from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter  # noqa: PLC0415
 
     replay_cfg = load_section("replay", preset=cfg.replay_preset,
                               overrides={**(replay_overrides or {}), "resolution": encoder.resolution})
     if serve_frames:
-        views_needed = VIEW_NAMES if encoder.model.views == len(VIEW_NAMES) else VIEW_NAMES[:1]
-        if tuple(replay_cfg.stored_views[:len(views_needed)]) != views_needed:
-            raise ValueError(f"replay.stored_views {list(replay_cfg.stored_views)} (preset {cfg.replay_preset!r}): "
-                             f"agent.mae_online trains the KMV-MAE on the replay's frames and needs "
-                             f"{list(views_needed)}")
+        check_frames_replay(replay_cfg, encoder.model, f"(preset {cfg.replay_preset!r})")
     segmenter = KeyHorizonSegmenter.from_config(load_section("sense"))
     return Replay(Path(root), replay_cfg, encoder, segmenter, max_delta_m, seed=cfg.seed, serve_frames=serve_frames,
                   serve_proprio=serve_proprio)
+
