@@ -260,3 +260,15 @@ def test_a_saved_online_run_evaluates_on_the_encoder_it_trained(tmp_path):
         assert np.abs(FrontEncoder(pretrained)(front) - trained).max() > 1e-4   # the frozen one differs
     finally:
         collector.env.close()
+
+
+def test_graph_mode_refuses_a_frames_batch_the_replay_could_never_send_before_any_work(tmp_path, capsys):
+    """The paper preset in the graph: 48 x 50 steps of four views and the front at 96 px is ~330 MB a batch, over
+    replay.max_message_bytes; said at once, before demos are made, with the ways out."""
+    from robohorizon_nodes.cli.main import main
+
+    out = tmp_path / "run"
+    assert main(["train", "--task", "phone_on_base", "--preset", "paper", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "agent.mae_online in the graph" in err and "max_message_bytes" in err and "--in-process" in err, err
+    assert not (out / "demos").exists()

@@ -75,3 +75,24 @@ def test_serve_proprio_gives_each_steps_joint_positions_and_finger_gap(tmp_path)
 def test_proprio_vector_refuses_another_joint_count():
     with pytest.raises(ValueError, match="joint_pos"):
         proprio_vector(np.zeros((3, 7)), np.zeros(3))
+
+
+def test_a_frames_batch_is_sized_by_its_frames_so_an_oversized_one_is_refused_up_front(tmp_path):
+    """replay_node refuses a batch it could never send before sampling it; with frames that is every stored view
+    and the front view of every step (plus the proprioception), not the cached features' bytes."""
+    from robohorizon_msgs.srv import SampleBatch
+    from robohorizon_nodes.ros.sample_batch import batch_to_response
+
+    replay = open_views_replay(tmp_path, serve_frames=True, serve_proprio=True)
+    for tag in range(2):
+        replay.insert(episode_with_views(8, tag, seed=tag), demo=tag == 0)
+    batch = replay.sample(batch_size=3, seq_len=5)
+    response = batch_to_response(batch, SampleBatch.Response(), replay_steps=0)
+    sent = sum(len(bytes(getattr(response, f))) for f in ("frames", "front", "features"))
+    sent += 4 * (len(response.proprio) + len(response.actions) + len(response.rewards)) \
+        + 3 * 15 + 4 * (len(response.horizon_id) + len(response.steps_to_horizon_end))
+    assert replay.batch_bytes(3, 5) == sent
+    frame_bytes = 5 * RES * RES * 3          # four stored views and the front view of one step
+    replay.cfg.max_message_bytes = 10 * frame_bytes
+    assert "exceeds max_message_bytes" in replay.sample_size_refusal(2, 5)
+    assert replay.sample_size_refusal(1, 5) is None

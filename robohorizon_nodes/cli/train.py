@@ -200,6 +200,10 @@ def run(args: argparse.Namespace) -> int:
     mode = "in-process" if args.in_process else "graph"
     if mode == "graph" and args.agent != "dreamer":
         return _fail(f"--agent {args.agent}: the graph trains the dreamer agent only; add --in-process")
+    if mode == "graph":
+        too_big = _graph_batch_too_big(variant, cfg)
+        if too_big:
+            return _fail(too_big)
     if args.actors < 1:
         return _fail(f"--actors {args.actors}: must be >= 1")
     out = Path(args.out or f"runs/{args.task}/train_{args.agent}")
@@ -268,6 +272,25 @@ def run(args: argparse.Namespace) -> int:
         return _train(args, cfg, out, Path(mae), Path(demos), program, t_start, variant)
     except ValueError as exc:
         return _fail(str(exc))
+
+
+def _graph_batch_too_big(variant, cfg) -> str | None:
+    """Why the graph's replay could never send this agent's batches (agent.mae_online ships frames: the paper
+    preset's 48 x 50 four-view 96 px batch is ~330 MB against replay.max_message_bytes 64 MB), or None."""
+    from robohorizon_nodes.data.replay_config import sample_batch_bytes  # noqa: PLC0415
+
+    agent = variant.section("agent", preset=cfg.agent_preset)
+    if not agent.mae_online:
+        return None
+    replay = variant.section("replay", preset=cfg.replay_preset)
+    size = sample_batch_bytes(replay, agent.batch_size, agent.seq_len, None, serve_frames=True,
+                              serve_proprio=agent.proprio)
+    if size <= replay.max_message_bytes:
+        return None
+    return (f"agent.mae_online in the graph: a batch of {agent.batch_size} x {agent.seq_len} steps with "
+            f"{len(replay.stored_views)} stored views at {replay.resolution} px is {size / 2**20:.0f} MB, over "
+            f"replay.max_message_bytes {replay.max_message_bytes / 2**20:.0f} MB: train it --in-process, or give "
+            f"smaller agent.batch_size / seq_len (or a larger replay.max_message_bytes) with --agent-set / the variant")
 
 
 def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float, variant) -> int:

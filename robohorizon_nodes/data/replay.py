@@ -49,7 +49,7 @@ import numpy as np
 from robohorizon_nodes.data.action_space import ACTION_DIM, sim_range_violation, to_policy
 from robohorizon_nodes.data.augment import shifted_jittered_copies
 from robohorizon_nodes.data.episode import JOINT_DIM, PROPRIO_DIM, Episode, proprio_vector
-from robohorizon_nodes.data.replay_config import ReplayConfig
+from robohorizon_nodes.data.replay_config import ReplayConfig, sample_batch_bytes
 from robohorizon_nodes.data.replay_storage import ReplayStorage
 
 Encoder = Callable[[np.ndarray], np.ndarray]  # (n, H, W, 3) uint8 -> (n, N, D) float32
@@ -286,9 +286,10 @@ class Replay:
     # ---- sample --------------------------------------------------------------------------------------------
     def batch_bytes(self, batch_size: int, seq_len: int) -> int:
         """Bytes of a batch of ``batch_size`` x ``seq_len`` as replay_node sends it: float16 features (none while
-        the replay is empty), four float32 actions, a float32 reward, three bools and two int32 labels a step."""
-        n_tokens, dim = self.feat_shape or (0, 0)
-        return int(batch_size) * int(seq_len) * (n_tokens * dim * 2 + ACTION_DIM * 4 + 4 + 3 + 2 * 4)
+        the replay is empty) or, serving frames, every stored view and the front view as uint8; the proprioception
+        when served; four float32 actions, a float32 reward, three bools and two int32 labels a step."""
+        return sample_batch_bytes(self.cfg, batch_size, seq_len, self.feat_shape, self.serve_frames,
+                                  self.serve_proprio)
 
     def sample_size_refusal(self, batch_size: int, seq_len: int) -> str | None:
         """Why a batch of this size can never be served (None if it can): fewer than one sequence or step, more

@@ -5,7 +5,8 @@ from __future__ import annotations
 import dataclasses
 
 from robohorizon_nodes.config import ConfigError, register_section
-from robohorizon_nodes.data.episode import VIEW_NAMES
+from robohorizon_nodes.data.action_space import ACTION_DIM
+from robohorizon_nodes.data.episode import PROPRIO_DIM, VIEW_NAMES
 
 
 @register_section("replay")
@@ -109,3 +110,17 @@ def check_frames_replay(cfg: ReplayConfig, mae, where: str = "") -> None:
         place = f" {where}" if where else ""
         raise ConfigError(f"replay.stored_views {list(cfg.stored_views)}{place}: agent.mae_online trains the KMV-MAE "
                           f"on the replay's frames and needs {list(views_needed)}")
+
+
+def sample_batch_bytes(cfg: ReplayConfig, batch_size: int, seq_len: int, feat_shape: tuple[int, int] | None,
+                       serve_frames: bool = False, serve_proprio: bool = False) -> int:
+    """Bytes of a batch as replay_node sends it (ros/sample_batch.py): per step float16 features (none before the
+    replay knows their shape) or, serving frames, every stored view and the front view as uint8; the
+    proprioception when served; four float32 actions, a float32 reward, three bools and two int32 labels."""
+    if serve_frames:
+        observation = (len(cfg.stored_views) + 1) * cfg.resolution * cfg.resolution * 3
+    else:
+        n_tokens, dim = feat_shape or (0, 0)
+        observation = n_tokens * dim * 2
+    proprio = PROPRIO_DIM * 4 if serve_proprio else 0
+    return int(batch_size) * int(seq_len) * (observation + proprio + ACTION_DIM * 4 + 4 + 3 + 2 * 4)
