@@ -294,51 +294,22 @@ def _graph_batch_too_big(variant, cfg) -> str | None:
 
 
 def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float, variant) -> int:
-    from robohorizon_nodes.config import load_section  # noqa: PLC0415
-    from robohorizon_nodes.train import demos as demo_io, session  # noqa: PLC0415
-    from robohorizon_nodes.train.agent_kinds import agent_kind  # noqa: PLC0415
-    from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds  # noqa: PLC0415
-    from robohorizon_nodes.sense.front_encoder import FrontEncoder  # noqa: PLC0415
-    from robohorizon_nodes.train.loop import TrainLoop  # noqa: PLC0415
-    from robohorizon_nodes.train.metrics import MetricsLog  # noqa: PLC0415
-    from robohorizon_nodes.train.run_collector import open_collector  # noqa: PLC0415
+    from robohorizon_nodes.train.run_builder import build_run  # noqa: PLC0415
 
-    encoder = FrontEncoder.from_spec(mae)
-    demo_states = demo_io.load_demo_store(demos, args.task, with_images=False)
-    # online episode i starts from train_seed_base + i, and a run of cfg.steps env steps starts at most steps + 1
-    check_disjoint(eval_seeds(cfg.eval_seed_base, cfg.final_eval_episodes), [d.seed for d in demo_states],
-                   range(cfg.train_seed_base, cfg.train_seed_base + cfg.steps + 2))
-    recognize_cfg = variant.section("recognize")
-    _say(f"[inputs] agent config {variant.name} ({variant.description}); {len(demo_states)} demos from {demos}; "
-         f"encoder {mae} (features {encoder.feat_shape}, {encoder.resolution} px); {recognize_cfg.reward_variant} "
-         f"reward program sha256 {program.sha256[:12]} ({out / 'reward_program.py'})")
-    sim_cfg = load_section("sim", preset="cpu", overrides={"resolution": encoder.resolution})
-    agent_overrides = variant.section_overrides("agent")
-    kind = agent_kind(args.agent)
-    learner_cfg = kind.config(cfg, agent_overrides, variant.section_overrides("bc"))
-    replay = session.open_replay(out / "replay", cfg, encoder, sim_cfg.max_delta_m, variant.section_overrides("replay"),
-                                 **kind.replay_serving(learner_cfg))
-    demo_io.fill_demo_pool(replay, demos, args.task, program, recognize_cfg, printer=_say)
-    learner, policy = kind.build(cfg, learner_cfg, encoder.feat_shape, sim_cfg.max_delta_m,
-                                 mae=getattr(encoder, "model", None))
-    collector = open_collector(args.task, sim_cfg, encoder, policy, program, recognize_cfg, cfg.max_episode_steps)
-    env = collector.env
-    metrics = MetricsLog(out)
-    loop = TrainLoop(cfg, out, collector, learner, policy, replay, metrics, agent=args.agent, printer=_say,
-                     batch_shape=kind.batch_shape(learner_cfg))
-    if args.resume and loop.restore():
-        s = loop.state
-        _say(f"[resume] {out}: {s.env_steps} env steps, {s.updates} updates, {s.episodes} episodes")
-    plan = (f"{cfg.pretrain_updates} demo-only updates, then {cfg.steps} env steps with 1 update / "
-            f"{cfg.train_ratio} env steps" if kind.online else
-            f"{cfg.bc_updates} BC updates on the demo pool, no online steps")
-    _say(f"[start] {args.agent} on {args.task}: {plan}; setup {time.monotonic() - t_start:.0f} s")
+    parts = build_run(args.task, args.agent, variant, cfg, out, mae, demos, program, _say)
+    loop, kind = parts.loop, parts.kind
     try:
+        if args.resume and loop.restore():
+            s = loop.state
+            _say(f"[resume] {out}: {s.env_steps} env steps, {s.updates} updates, {s.episodes} episodes")
+        plan = (f"{cfg.pretrain_updates} demo-only updates, then {cfg.steps} env steps with 1 update / "
+                f"{cfg.train_ratio} env steps" if kind.online else
+                f"{cfg.bc_updates} BC updates on the demo pool, no online steps")
+        _say(f"[start] {args.agent} on {args.task}: {plan}; setup {time.monotonic() - t_start:.0f} s")
         with _StopFlag() as stop:
             outcome = loop.run(stop)
     finally:
-        metrics.close()
-        env.close()
+        parts.close()
     if outcome == "stopped":
         print(f"robohorizon train: stopped at {loop.state.env_steps} env steps, {loop.state.updates} updates; "
               f"continue with --resume --out {out}", file=sys.stderr)

@@ -18,8 +18,10 @@ Map of the package:
     update_schedule.py     when a learner may update (demo-only first, then one per train_ratio env steps); the
                            graph's learner_node follows the same object
     loop.py                TrainLoop: demo-only pretraining, then env steps and learner updates alternating
+    run_builder.py         one run's parts (encoder, seeds checked, learner + policy, replay with demos, Collector,
+                           metrics, TrainLoop) from its task, agent kind, variant and run directory
 
-Imports run one way: collect <- run_collector, evaluate <- loop (which also takes config and metrics). Reading a finished run
+Imports run one way: collect <- run_collector, evaluate <- loop <- run_builder (which also takes config and metrics). Reading a finished run
 back (evaluation of saved runs, the results table, plots, sweeps) is results/, which imports this package and
 never the other way round.
 """
