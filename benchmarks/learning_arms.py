@@ -1,0 +1,75 @@
+"""Draw the learning arms of a results JSON (benchmarks/results/learning/*.json): each arm's success rate per
+training seed with its 95% Wilson interval, one row per arm, so the one-knob comparisons read at a glance.
+
+    python benchmarks/learning_arms.py benchmarks/results/learning/phone_on_base_demo_only.json \\
+        --match "fresh KMV-MAE" --out docs/images/learning_arms_fresh_encoder.png
+
+``--match`` keeps the arms whose name contains the text (all by default). Prints one line per arm and seed, and
+ends with one JSON line {arm: {updates: {seed: success_rate}}}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("results", type=Path, help="a learning results JSON with an 'arms' list")
+    ap.add_argument("--match", default="", help="keep arms whose name contains this text")
+    ap.add_argument("--out", type=Path, required=True, help="the PNG to write")
+    args = ap.parse_args()
+    try:
+        arms = json.loads(args.results.read_text())["arms"]
+    except (OSError, ValueError, KeyError) as exc:
+        print(f"learning_arms: {args.results}: {exc}", file=sys.stderr)
+        return 2
+    rows: dict[str, list[dict]] = {}
+    for arm in arms:
+        if args.match in arm["arm"] and arm.get("success_ci95"):
+            label = arm["arm"].replace(", fresh KMV-MAE (same settings)", "")
+            label = label.replace("+ feat_standardize + actor_obs", "joint").split(" (--agent bc")[0]
+            label = label.replace("2,000 demo-only updates then 8,000 env steps", "then env steps")
+            if len(label) > 70:
+                label = label[:67] + "..."
+            steps = arm.get("env_steps", 0)
+            label += f" | {arm['updates']} upd" + (f", {steps} env" if steps else "")
+            rows.setdefault(label, []).append(arm)
+    if not rows:
+        print(f"learning_arms: no arm matches {args.match!r}", file=sys.stderr)
+        return 2
+    import matplotlib  # noqa: PLC0415
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    fig, ax = plt.subplots(figsize=(12, 0.45 * len(rows) + 1.5))
+    summary: dict[str, dict] = {}
+    for y, (label, runs) in enumerate(rows.items()):
+        for arm in runs:
+            seed = arm.get("training_seed")
+            low, high = arm["success_ci95"]
+            rate = arm["success_rate"]
+            offset = -0.12 if seed == 0 else 0.12
+            ax.errorbar(100 * rate, y + offset, xerr=[[100 * (rate - low)], [100 * (high - rate)]], fmt="o",
+                        color="C0" if seed == 0 else "C1", capsize=3, label=f"training seed {seed}" if y == 0 else None)
+            print(f"{label} seed {seed}: {100 * rate:.0f}% ({100 * low:.0f}-{100 * high:.0f})")
+            summary.setdefault(label, {})[str(seed)] = rate
+    ax.set_yticks(range(len(rows)), list(rows), fontsize=7)
+    ax.invert_yaxis()
+    ax.set_xlabel("success on 50 held-out seeds, % (95% Wilson interval)")
+    ax.set_xlim(0, 100)
+    ax.grid(axis="x", alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out, dpi=110)
+    print(json.dumps(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
