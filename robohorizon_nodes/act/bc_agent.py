@@ -39,7 +39,7 @@ from torch import nn
 
 from robohorizon_nodes.data.action_space import ACTION_DIM, as_replayed, to_sim
 from robohorizon_nodes.config import register_section
-from robohorizon_nodes.data.atomic import atomic_torch_save
+from robohorizon_nodes.data.atomic import atomic_torch_save, read_torch_checkpoint
 from robohorizon_nodes.plan.running_norm import RunningNorm
 from robohorizon_nodes.torch_device import resolve_device, to_device
 
@@ -236,7 +236,7 @@ class BCLearner:
     def restore(self, source: str | os.PathLike | dict, where: str = "(state given)") -> None:
         """From a checkpoint file, or its state already read (``where`` names its file in errors)."""
         state, path = (source, where) if isinstance(source, dict) else \
-            (torch.load(source, map_location="cpu", weights_only=False), source)
+            (read_torch_checkpoint(source), source)
         if tuple(state["feat_shape"]) != self.feat_shape:
             raise ValueError(f"{path}: feat_shape {state['feat_shape']} differs from {self.feat_shape}")
         self.actor.load_state_dict(state["actor"])
@@ -246,7 +246,7 @@ class BCLearner:
 
     @classmethod
     def load(cls, path: str | os.PathLike, device: str = "cpu") -> "BCLearner":
-        state = torch.load(path, map_location="cpu", weights_only=False)
+        state = read_torch_checkpoint(path)
         learner = cls(BCConfig.from_dict(state["config"]), tuple(state["feat_shape"]), state["seed"], device=device)
         learner.restore(state, str(path))
         return learner

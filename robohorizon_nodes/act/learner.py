@@ -31,7 +31,7 @@ from robohorizon_nodes.act.behavior import Behavior, bc_loss
 from robohorizon_nodes.act.config import AgentConfig
 from robohorizon_nodes.config import from_dict
 from robohorizon_nodes.data.action_space import ACTION_DIM
-from robohorizon_nodes.data.atomic import atomic_torch_save
+from robohorizon_nodes.data.atomic import atomic_torch_save, read_torch_checkpoint
 from robohorizon_nodes.data.episode import PROPRIO_DIM
 from robohorizon_nodes.plan.world_model import WorldModel
 from robohorizon_nodes.torch_device import resolve_device, to_device
@@ -309,6 +309,4 @@ class Learner:
         return learner
 
 
-def read_checkpoint(path: str | Path) -> dict:
-    """A learner checkpoint's state, tensors on the CPU whatever device wrote it."""
-    return torch.load(Path(path), map_location="cpu", weights_only=False)
+read_checkpoint = read_torch_checkpoint   # a learner checkpoint's state (graph/learner_cycle.py reads it once)

@@ -42,6 +42,14 @@ def atomic_torch_save(obj, path: str | os.PathLike) -> None:
     atomic_write(path, lambda f: torch.save(obj, f))
 
 
+def read_torch_checkpoint(path: str | os.PathLike) -> dict:
+    """What :func:`atomic_torch_save` wrote, tensors on the CPU whatever device wrote them (so either kind of
+    machine loads the other's)."""
+    import torch  # torch only for the callers that read torch objects
+
+    return torch.load(Path(path), map_location="cpu", weights_only=False)
+
+
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     """Replace ``path`` with ``text`` (UTF-8), durably (:func:`atomic_write`)."""
     atomic_write(path, lambda f: f.write(text.encode("utf-8")))
