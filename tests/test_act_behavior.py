@@ -103,6 +103,40 @@ def test_with_actor_obs_imagined_steps_feed_the_actor_the_decoders_tokens_and_th
         torch.testing.assert_close(seen[k][:, -PREV_ACTION_DIMS:], taken[k - 1][:, :PREV_ACTION_DIMS])
 
 
+def test_without_actor_state_the_actor_reads_the_observation_input_alone():
+    """agent.actor_state=false: the actor's input is start_obs at s_0 and [decoder(state), xyz of the action] after
+    it, without the state's features; the learner's BC term reads the same layout, and the config refuses it
+    without actor_obs (the actor would read nothing)."""
+    cfg = tiny_config(feat_standardize=True, actor_obs=True, actor_state=False)
+    torch.manual_seed(0)
+    wm = WorldModel(cfg, FEAT_SHAPE, 4)
+    obs_dim = FEAT_SHAPE[0] * FEAT_SHAPE[1] + PREV_ACTION_DIMS
+    assert actor_input_dim(wm.rssm.feature_dim, FEAT_SHAPE, True, False) == obs_dim
+    behavior = Behavior(cfg, wm.rssm.feature_dim, 4, obs_dim)
+    seen, taken = [], []
+    forward, img_step = behavior.actor.forward, wm.rssm.img_step
+
+    def spy_actor(x):
+        seen.append(x.detach().clone())
+        return forward(x)
+
+    def spy_step(state, action, generator):
+        taken.append(action.detach().clone())
+        return img_step(state, action, generator)
+    behavior.actor.forward, wm.rssm.img_step = spy_actor, spy_step
+    start = wm.rssm.initial(2)
+    start["deter"] = torch.randn(2, cfg.deter)
+    start_obs = torch.randn(2, obs_dim)
+    with torch.no_grad():
+        features, _ = behavior.imagine(wm, start, 3, torch.Generator().manual_seed(0), start_obs)
+    torch.testing.assert_close(seen[0], start_obs)
+    for k in (1, 2):
+        torch.testing.assert_close(seen[k][:, :-PREV_ACTION_DIMS], wm.decoder(features[k]).float())
+        torch.testing.assert_close(seen[k][:, -PREV_ACTION_DIMS:], taken[k - 1][:, :PREV_ACTION_DIMS])
+    with pytest.raises(ValueError, match="actor_obs"):
+        tiny_config(actor_state=False)
+
+
 def test_bc_target_for_state_t_is_the_next_action_and_skips_episode_starts():
     """DreamerV2 layout: action[:, t] led to step t, so the expert action for s_t is action[:, t+1]."""
     cfg = tiny_config()

@@ -140,13 +140,14 @@ def test_exported_policy_loads_checks_its_sha256_and_acts_in_range():
         policy.load_weights(bad)
 
 
-@pytest.mark.parametrize("feat_standardize,actor_obs", [(False, False), (True, False), (False, True), (True, True)])
-def test_policy_eval_matches_the_learners_actor_mode_on_the_same_states(feat_standardize, actor_obs):
+@pytest.mark.parametrize("feat_standardize,actor_obs,actor_state", [
+    (False, False, True), (True, False, True), (False, True, True), (True, True, True), (True, True, False)])
+def test_policy_eval_matches_the_learners_actor_mode_on_the_same_states(feat_standardize, actor_obs, actor_state):
     """The policy's recurrent step is the learner's posterior step (same weights, latent mode, action mode), fed
     the previous action as the replay serves it to the learner (sim units and back: the gripper at exactly +-1);
     with agent.feat_standardize the encoder's running moments travel in the bundle, with agent.actor_obs the actor
-    reads the standardised tokens and the previous xyz beside the state."""
-    cfg = tiny_config(feat_standardize=feat_standardize, actor_obs=actor_obs)
+    reads the standardised tokens and the previous xyz beside the state (in their place with actor_state false)."""
+    cfg = tiny_config(feat_standardize=feat_standardize, actor_obs=actor_obs, actor_state=actor_state)
     learner = Learner(cfg, FEAT_SHAPE, seed=0)
     learner.update(make_batch())
     policy = Policy(cfg, FEAT_SHAPE, max_delta_m=1.0)
@@ -159,7 +160,7 @@ def test_policy_eval_matches_the_learners_actor_mode_on_the_same_states(feat_sta
             f_t = torch.as_tensor(f)[None]
             state, _ = wm.rssm.obs_step(state, prev, wm.encoder(f_t), sample=False)
             obs = observed(wm.encoder, f_t, prev) if actor_obs else None
-            mode = actor(actor_input(wm.rssm.features(state), obs)).mode()
+            mode = actor(actor_input(wm.rssm.features(state), obs, actor_state)).mode()
             got = policy.act(f, explore=False)
             np.testing.assert_allclose(got[:3], mode[0, :3].numpy(), rtol=1e-5, atol=1e-6)
             assert got[3] == float(mode[0, 3] > 0)

@@ -5,7 +5,8 @@ agent.feat_standardize) and the previous action's xyz, the inputs on which behav
 an actor refitted by BC on the RSSM state reached 6-12% where the same fit on these inputs reached 22-38%). A
 posterior step has the observed tokens; an imagined step has the decoder's reconstruction of them (the decoder's
 target is the tokens as the encoder reads them, so both are in one unit) and the action just sampled. The critic
-keeps reading the state alone.
+keeps reading the state alone. With agent.actor_state false as well the actor reads the observation input alone,
+as the BC baseline does, and the state reaches it only through the critic's values in imagination.
 """
 
 from __future__ import annotations
@@ -19,8 +20,9 @@ from robohorizon_nodes.plan.world_model import WorldModel
 PREV_ACTION_DIMS = 3   # xyz: the expert's gripper is a switch the state already tracks (BC: prev_action_gripper)
 
 
-def actor_input_dim(feature_dim: int, feat_shape: tuple[int, int], actor_obs: bool) -> int:
-    return feature_dim + (int(feat_shape[0]) * int(feat_shape[1]) + PREV_ACTION_DIMS if actor_obs else 0)
+def actor_input_dim(feature_dim: int, feat_shape: tuple[int, int], actor_obs: bool, actor_state: bool = True) -> int:
+    obs_dim = int(feat_shape[0]) * int(feat_shape[1]) + PREV_ACTION_DIMS if actor_obs else 0
+    return (feature_dim if actor_state else 0) + obs_dim
 
 
 def observed(encoder: nn.Module, feat: torch.Tensor, prev_action: torch.Tensor) -> torch.Tensor:
@@ -34,5 +36,7 @@ def imagined(world_model: WorldModel, features: torch.Tensor, action: torch.Tens
     return torch.cat([world_model.decoder(features).float(), action[..., :PREV_ACTION_DIMS]], -1)
 
 
-def actor_input(features: torch.Tensor, obs: torch.Tensor | None) -> torch.Tensor:
-    return features if obs is None else torch.cat([features, obs.to(features.dtype)], -1)
+def actor_input(features: torch.Tensor, obs: torch.Tensor | None, actor_state: bool = True) -> torch.Tensor:
+    if obs is None:
+        return features
+    return torch.cat([features, obs.to(features.dtype)], -1) if actor_state else obs.to(features.dtype)

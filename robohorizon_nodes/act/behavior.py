@@ -128,7 +128,7 @@ class Behavior(nn.Module):
         entropies = []
         for _ in range(steps):
             # gradient reaches the actor through the action only
-            dist = self.actor(actor_input(features[-1], obs).detach())
+            dist = self.actor(actor_input(features[-1], obs, self.cfg.actor_state).detach())
             entropies.append(dist.entropy())
             action = dist.rsample(generator)
             state = world_model.rssm.img_step(state, action, generator)

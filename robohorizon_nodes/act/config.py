@@ -57,6 +57,12 @@ class AgentConfig(WorldModelConfig):
     # the previous action's xyz beside the state (act/actor_input.py; in imagination the decoder's tokens, which
     # are in the same units). Default False: MV-MWM's actor reads the state alone.
     actor_obs: bool = False
+    # False (with actor_obs): the actor reads the observation input alone (tokens + previous xyz, as the BC
+    # baseline), not the state. Why it is here: with the imagination term weighted ~1/1000 the joint actor on
+    # state + tokens + previous xyz sits 6-16 points under BC alone at 1,500 demo-only updates, and refits on the
+    # state alone reach 6-12% against 22-38% on the tokens (docs/train.md). Default True: MV-MWM's actor reads
+    # the state.
+    actor_state: bool = True
 
     # --- optimisation (MV-MWM: Adam eps 1e-5, clip 100, weight decay 1e-6) ---
     # The learner builds all three optimisers, so the world model's learning rate stays beside the others.
@@ -99,5 +105,7 @@ class AgentConfig(WorldModelConfig):
         require(self, ("gamma", "lam", "reward_norm_momentum"), within=(0, 1))
         if not 0.0 < self.actor_min_std < self.actor_max_std:
             raise ValueError(f"need 0 < actor_min_std < actor_max_std, got {self.actor_min_std}, {self.actor_max_std}")
+        if not self.actor_state and not self.actor_obs:
+            raise ValueError("actor_state=false needs actor_obs=true: the actor would read nothing")
         require(self, ("entropy_scale", "bc_scale", "weight_decay"), at_least=0)
         require(self, ("wm_lr", "actor_lr", "critic_lr", "adam_eps", "grad_clip", "mae_lr"), above=0)
