@@ -272,3 +272,31 @@ def test_graph_mode_refuses_a_frames_batch_the_replay_could_never_send_before_an
     err = capsys.readouterr().err
     assert "agent.mae_online in the graph" in err and "max_message_bytes" in err and "--in-process" in err, err
     assert not (out / "demos").exists()
+
+
+def test_the_graph_learner_reads_the_pretrained_mae_only_for_a_fresh_run(tmp_path):
+    """LearnerCycle(load_mae=...): a fresh run reads the pretrained KMV-MAE once, at construction, and trains it;
+    a run resumed from its learner.pt keeps the MAE its checkpoint holds and never reads the pretrained one."""
+    from robohorizon_nodes.graph.learner_cycle import LearnerCycle
+    from tests.test_learner_cycle import FakeReplay, configs
+
+    _, train_cfg = configs(pretrain_updates=1)
+    agent = online_config()
+    loads = []
+
+    def load_mae():
+        loads.append(1)
+        return tiny_mae()
+
+    cycle = LearnerCycle(agent, train_cfg, tmp_path, FakeReplay(), lambda b, v: None, load_mae=load_mae)
+    assert loads == [1]
+    cycle.update(frames_batch())
+    trained = [p.detach().clone() for p in cycle.learner.online_mae.model.parameters()]
+    cycle.close()
+    resumed = LearnerCycle(agent, train_cfg, tmp_path, FakeReplay(), lambda b, v: None, load_mae=load_mae)
+    assert loads == [1], "a resumed learner read the pretrained MAE again"
+    assert resumed.learner is not None and resumed.calls == 1
+    for a, b in zip(trained, resumed.learner.online_mae.model.parameters()):
+        torch.testing.assert_close(a, b.detach())
+    with pytest.raises(ValueError, match="load_mae"):
+        LearnerCycle(agent, train_cfg, tmp_path / "other", FakeReplay(), lambda b, v: None)

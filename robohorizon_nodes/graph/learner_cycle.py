@@ -3,7 +3,9 @@
 so ``learner_node`` is a timer, a sample client, a publisher and a service around it.
 
     cycle = LearnerCycle(agent_cfg, train_cfg, run_dir, sampler, emit, wait_poll_s=0.5, log_every_s=10, log=log)
-    # agent.mae_online: mae=the pretrained KMVMAE, trained from then on (the batches carry frames, not features)
+    # agent.mae_online: load_mae=a function returning the pretrained KMVMAE, trained from then on (the batches
+    # carry frames, not features); called once, at construction, and only without a checkpoint: a resumed learner
+    # has its own MAE in learner.pt
     cycle.tick()          # from a timer: take a reply, keep one request in flight, update when the schedule allows
     cycle.close()         # the last checkpoint
 
@@ -40,13 +42,13 @@ CHECKPOINT = "learner.pt"
 class LearnerCycle:
     def __init__(self, agent_cfg, train_cfg, run_dir: str | Path, sampler, emit: Callable[[dict, int], None], *,
                  wait_poll_s: float = 0.5, log_every_s: float = 10.0, log=None,
-                 clock: Callable[[], float] = time.monotonic, mae=None):
+                 clock: Callable[[], float] = time.monotonic, load_mae: Callable[[], object] | None = None):
         if wait_poll_s <= 0 or log_every_s <= 0:
             raise ValueError(f"wait_poll_s and log_every_s must be > 0, got {wait_poll_s}, {log_every_s}")
-        if bool(agent_cfg.mae_online) != (mae is not None):
-            raise ValueError("mae: the pretrained KMVMAE is needed exactly when agent.mae_online is set (the learner "
-                             "keeps training it on the replay's frames)")
-        self.mae = mae
+        if bool(agent_cfg.mae_online) != (load_mae is not None):
+            raise ValueError("load_mae: the pretrained KMVMAE is needed exactly when agent.mae_online is set (the "
+                             "learner keeps training it on the replay's frames)")
+        self.mae = None
         self.agent_cfg, self.train_cfg, self.sampler, self.emit = agent_cfg, train_cfg, sampler, emit
         self.wait_poll_s, self.log_every_s, self.clock = float(wait_poll_s), float(log_every_s), clock
         self.log = log
@@ -71,6 +73,8 @@ class LearnerCycle:
             self._last_checkpoint = self.calls
             self._info(f"resumed {self.run_dir / CHECKPOINT}: {self.calls} updates, env steps {self.env_steps}, "
                        f"last version {self.versions.value}")
+        if self.learner is None and load_mae is not None:   # a fresh learner: read now, so a bad path fails here
+            self.mae = load_mae()
         newest = self.version_log.newest()
         if newest is not None:   # the replay's count only grows: it was at least this when that version went out
             self.env_steps = max(self.env_steps, int(newest["env_steps"]))
@@ -110,6 +114,7 @@ class LearnerCycle:
             feat_shape = batch["feat"].shape[2:] if self.mae is None else (self.mae.tokens, self.mae.cfg.width)
             self.learner = Learner(self.agent_cfg, feat_shape, self.train_cfg.seed, mae=self.mae,
                                    device=self.train_cfg.device)
+            self.mae = None   # the learner owns it from here
         try:
             self.learner.update(batch)
         except ValueError as exc:  # a batch with NaN/inf: the learner changed nothing

@@ -58,18 +58,21 @@ class LearnerNode(Node):
         self.p = declare_node_parameters(self, PARAMETERS)
         if self.train_cfg.threads > 0:
             torch.set_num_threads(self.train_cfg.threads)
-        mae = None
-        if self.agent_cfg.mae_online:   # the MAE the learner keeps training; a checkpoint's own MAE wins on resume
+        load_mae = None
+        if self.agent_cfg.mae_online:   # the MAE the learner keeps training, read only when no checkpoint has one
             if not self.p["mae_run"]:
                 raise ConfigError("learner_node: agent.mae_online needs parameter mae_run (the pretrained KMV-MAE)")
-            mae = FrontEncoder.from_spec(self.p["mae_run"]).model
+            mae_run = self.p["mae_run"]
+
+            def load_mae():
+                return FrontEncoder.from_spec(mae_run).model
         self.latest: PolicyWeights | None = None
         self.sample = _SamplePort(self, self.p["sample_deadline_s"])
         self.policy_pub = self.create_publisher(PolicyWeights, graph_names.POLICY, qos.LATCHED)
         self.create_service(GetWeights, graph_names.GET_WEIGHTS_SERVICE, self.on_get_weights)
         self.cycle = LearnerCycle(self.agent_cfg, self.train_cfg, self.p["run_dir"], self.sample, self.emit,
                                   wait_poll_s=self.p["wait_poll_s"], log_every_s=self.p["log_every_s"],
-                                  log=self.get_logger(), mae=mae)
+                                  log=self.get_logger(), load_mae=load_mae)
         self.create_timer(0.005, self.cycle.tick)
         self.get_logger().info(f"learner_node ready: run_dir={self.cycle.run_dir} batch {self.agent_cfg.batch_size} "
                                f"x {self.agent_cfg.seq_len}, pretrain {self.schedule.pretrain_updates}, "
