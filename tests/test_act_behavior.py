@@ -69,15 +69,15 @@ def test_behavior_imagines_each_start_only_within_its_key_horizon():
     torch.testing.assert_close(changed[:, 1:], base[:, 1:])
 
 
-def test_with_actor_obs_imagined_steps_feed_the_actor_the_decoders_tokens_and_the_sampled_action():
-    """agent.actor_obs: the actor reads [state, start_obs] at s_0 and [state, decoder(state), xyz of the action
-    that led there] at every imagined step after it."""
-    cfg = tiny_config(feat_standardize=True, actor_obs=True)
+def _spied_imagination(cfg, actor_state: bool):
+    """Three imagined steps from a random start with the actor's inputs and the sampled actions recorded:
+    (world model, features, start_obs, inputs the actor saw, actions it took)."""
     torch.manual_seed(0)
     wm = WorldModel(cfg, FEAT_SHAPE, 4)
     obs_dim = FEAT_SHAPE[0] * FEAT_SHAPE[1] + PREV_ACTION_DIMS
-    assert actor_input_dim(wm.rssm.feature_dim, FEAT_SHAPE, True) == wm.rssm.feature_dim + obs_dim
-    behavior = Behavior(cfg, wm.rssm.feature_dim, 4, wm.rssm.feature_dim + obs_dim)
+    width = actor_input_dim(wm.rssm.feature_dim, FEAT_SHAPE, True, actor_state)
+    assert width == (wm.rssm.feature_dim if actor_state else 0) + obs_dim
+    behavior = Behavior(cfg, wm.rssm.feature_dim, 4, width)
     seen, taken = [], []
     forward, img_step = behavior.actor.forward, wm.rssm.img_step
 
@@ -95,6 +95,13 @@ def test_with_actor_obs_imagined_steps_feed_the_actor_the_decoders_tokens_and_th
     with torch.no_grad():
         features, _ = behavior.imagine(wm, start, 3, torch.Generator().manual_seed(0), start_obs)
     assert len(seen) == 3 and len(taken) == 3
+    return wm, features, start_obs, seen, taken
+
+
+def test_with_actor_obs_imagined_steps_feed_the_actor_the_decoders_tokens_and_the_sampled_action():
+    """agent.actor_obs: the actor reads [state, start_obs] at s_0 and [state, decoder(state), xyz of the action
+    that led there] at every imagined step after it."""
+    wm, features, start_obs, seen, taken = _spied_imagination(tiny_config(feat_standardize=True, actor_obs=True), True)
     torch.testing.assert_close(seen[0], torch.cat([features[0], start_obs], -1))
     width = features.shape[-1]
     for k in (1, 2):
@@ -105,30 +112,9 @@ def test_with_actor_obs_imagined_steps_feed_the_actor_the_decoders_tokens_and_th
 
 def test_without_actor_state_the_actor_reads_the_observation_input_alone():
     """agent.actor_state=false: the actor's input is start_obs at s_0 and [decoder(state), xyz of the action] after
-    it, without the state's features; the learner's BC term reads the same layout, and the config refuses it
-    without actor_obs (the actor would read nothing)."""
+    it, without the state's features; the config refuses it without actor_obs (the actor would read nothing)."""
     cfg = tiny_config(feat_standardize=True, actor_obs=True, actor_state=False)
-    torch.manual_seed(0)
-    wm = WorldModel(cfg, FEAT_SHAPE, 4)
-    obs_dim = FEAT_SHAPE[0] * FEAT_SHAPE[1] + PREV_ACTION_DIMS
-    assert actor_input_dim(wm.rssm.feature_dim, FEAT_SHAPE, True, False) == obs_dim
-    behavior = Behavior(cfg, wm.rssm.feature_dim, 4, obs_dim)
-    seen, taken = [], []
-    forward, img_step = behavior.actor.forward, wm.rssm.img_step
-
-    def spy_actor(x):
-        seen.append(x.detach().clone())
-        return forward(x)
-
-    def spy_step(state, action, generator):
-        taken.append(action.detach().clone())
-        return img_step(state, action, generator)
-    behavior.actor.forward, wm.rssm.img_step = spy_actor, spy_step
-    start = wm.rssm.initial(2)
-    start["deter"] = torch.randn(2, cfg.deter)
-    start_obs = torch.randn(2, obs_dim)
-    with torch.no_grad():
-        features, _ = behavior.imagine(wm, start, 3, torch.Generator().manual_seed(0), start_obs)
+    wm, features, start_obs, seen, taken = _spied_imagination(cfg, False)
     torch.testing.assert_close(seen[0], start_obs)
     for k in (1, 2):
         torch.testing.assert_close(seen[k][:, :-PREV_ACTION_DIMS], wm.decoder(features[k]).float())
