@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -30,7 +31,7 @@ def main() -> int:
     rows: dict[str, list[dict]] = {}
     for arm in arms:
         if args.match in arm["arm"] and arm.get("success_ci95"):
-            label = arm["arm"].replace(", fresh KMV-MAE (same settings)", "")
+            label = re.sub(r", \w+ KMV-MAE \(same settings\)", "", arm["arm"])
             label = label.replace("+ feat_standardize + actor_obs", "joint").split(" (--agent bc")[0]
             label = label.replace("2,000 demo-only updates then 8,000 env steps", "then env steps")
             if len(label) > 70:

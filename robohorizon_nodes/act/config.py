@@ -60,8 +60,10 @@ class AgentConfig(WorldModelConfig):
     # False (with actor_obs): the actor reads the observation input alone (tokens + previous xyz, as the BC
     # baseline), not the state. Why it is here: with the imagination term weighted ~1/1000 the joint actor on
     # state + tokens + previous xyz sits 6-16 points under BC alone at 1,500 demo-only updates, and refits on the
-    # state alone reach 6-12% against 22-38% on the tokens (docs/train.md). Default True: MV-MWM's actor reads
-    # the state.
+    # state alone reach 6-12% against 22-38% on the tokens (docs/train.md). Measured (bc_scale 1000, 50 held-out
+    # seeds, two training seeds): without the state 2% / 0% at 1,000 demo-only updates and 4% / 2% at 1,500, against
+    # 14% / 40% with it at 1,000 -- the actor under-fits the observation alone at its learning rate (BC NLL -1.7
+    # against -3.0). Default True: MV-MWM's actor reads the state.
     actor_state: bool = True
 
     # --- optimisation (MV-MWM: Adam eps 1e-5, clip 100, weight decay 1e-6) ---

@@ -60,6 +60,7 @@ class TrainConfig:
     bc_preset: str = "cpu"               # preset of the `bc` section for --agent bc
     # BC updates of the baseline. Measured on phone_on_base (docs/train.md, 50 held-out seeds, two training seeds
     # each): 700 -> 18% / 34%, 2,500 -> 52% / 34%, 5,000 -> 42% / 46%; 2,500 gets the same success for half the CPU.
+    # At 2,500 on two more 750-step encoders of the same settings: 28% / 48% and 44% / 48% (6 runs: mean 42%).
     bc_updates: int = 2_500
     bc_eval_every_updates: int = 1_000   # our choice: periodic evaluation of the BC baseline, in updates
 
