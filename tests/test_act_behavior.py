@@ -112,15 +112,14 @@ def test_with_actor_obs_imagined_steps_feed_the_actor_the_decoders_tokens_and_th
 
 def test_without_actor_state_the_actor_reads_the_observation_input_alone():
     """agent.actor_state=false: the actor's input is start_obs at s_0 and [decoder(state), xyz of the action] after
-    it, without the state's features; the config refuses it without actor_obs (the actor would read nothing)."""
+    it, without the state's features; set alone it implies the observation input (the actor would read nothing)."""
     cfg = tiny_config(feat_standardize=True, actor_obs=True, actor_state=False)
     wm, features, start_obs, seen, taken = _spied_imagination(cfg, False)
     torch.testing.assert_close(seen[0], start_obs)
     for k in (1, 2):
         torch.testing.assert_close(seen[k][:, :-PREV_ACTION_DIMS], wm.decoder(features[k]).float())
         torch.testing.assert_close(seen[k][:, -PREV_ACTION_DIMS:], taken[k - 1][:, :PREV_ACTION_DIMS])
-    with pytest.raises(ValueError, match="actor_obs"):
-        tiny_config(actor_state=False)
+    assert tiny_config(actor_state=False).actor_reads_obs and not tiny_config().actor_reads_obs
 
 
 def test_bc_target_for_state_t_is_the_next_action_and_skips_episode_starts():

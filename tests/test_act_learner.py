@@ -141,7 +141,8 @@ def test_exported_policy_loads_checks_its_sha256_and_acts_in_range():
 
 
 @pytest.mark.parametrize("feat_standardize,actor_obs,actor_state", [
-    (False, False, True), (True, False, True), (False, True, True), (True, True, True), (True, True, False)])
+    (False, False, True), (True, False, True), (False, True, True), (True, True, True), (True, True, False),
+    (True, False, False)])
 def test_policy_eval_matches_the_learners_actor_mode_on_the_same_states(feat_standardize, actor_obs, actor_state):
     """The policy's recurrent step is the learner's posterior step (same weights, latent mode, action mode), fed
     the previous action as the replay serves it to the learner (sim units and back: the gripper at exactly +-1);
@@ -159,7 +160,7 @@ def test_policy_eval_matches_the_learners_actor_mode_on_the_same_states(feat_sta
         for f in feats:
             f_t = torch.as_tensor(f)[None]
             state, _ = wm.rssm.obs_step(state, prev, wm.encoder(f_t), sample=False)
-            obs = observed(wm.encoder, f_t, prev) if actor_obs else None
+            obs = observed(wm.encoder, f_t, prev) if cfg.actor_reads_obs else None
             mode = actor(actor_input(wm.rssm.features(state), obs, actor_state)).mode()
             got = policy.act(f, explore=False)
             np.testing.assert_allclose(got[:3], mode[0, :3].numpy(), rtol=1e-5, atol=1e-6)

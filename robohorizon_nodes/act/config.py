@@ -57,8 +57,8 @@ class AgentConfig(WorldModelConfig):
     # the previous action's xyz beside the state (act/actor_input.py; in imagination the decoder's tokens, which
     # are in the same units). Default False: MV-MWM's actor reads the state alone.
     actor_obs: bool = False
-    # False (with actor_obs): the actor reads the observation input alone (tokens + previous xyz, as the BC
-    # baseline), not the state. Why it is here: with the imagination term weighted ~1/1000 the joint actor on
+    # False: the actor reads the observation input alone (tokens + previous xyz, as the BC baseline; so it implies
+    # actor_obs's input), not the state. Why it is here: with the imagination term weighted ~1/1000 the joint actor on
     # state + tokens + previous xyz sits 6-16 points under BC alone at 1,500 demo-only updates, and refits on the
     # state alone reach 6-12% against 22-38% on the tokens (docs/train.md). Measured (bc_scale 1000, 50 held-out
     # seeds, two training seeds): without the state 2% / 0% at 1,000 demo-only updates and 4% / 2% at 1,500, against
@@ -96,6 +96,11 @@ class AgentConfig(WorldModelConfig):
     # load, docs/plan.md). Opt-in; a compile failure raises, it never falls back to eager.
     compile: bool = False
 
+    @property
+    def actor_reads_obs(self) -> bool:
+        """Whether the actor's input holds the observation (act/actor_input.py): actor_obs, or no state to read."""
+        return self.actor_obs or not self.actor_state
+
     def validate(self) -> None:
         super().validate()
         require(self, ("imag_start_stride", "horizon_cap", "slow_target_every", "batch_size", "seq_len",
@@ -107,7 +112,5 @@ class AgentConfig(WorldModelConfig):
         require(self, ("gamma", "lam", "reward_norm_momentum"), within=(0, 1))
         if not 0.0 < self.actor_min_std < self.actor_max_std:
             raise ValueError(f"need 0 < actor_min_std < actor_max_std, got {self.actor_min_std}, {self.actor_max_std}")
-        if not self.actor_state and not self.actor_obs:
-            raise ValueError("actor_state=false needs actor_obs=true: the actor would read nothing")
         require(self, ("entropy_scale", "bc_scale", "weight_decay"), at_least=0)
         require(self, ("wm_lr", "actor_lr", "critic_lr", "adam_eps", "grad_clip", "mae_lr"), above=0)

@@ -121,7 +121,7 @@ class Learner:
         self.world_model = WorldModel(cfg, self.feat_shape, ACTION_DIM).to(self.device)
         feature_dim = self.world_model.rssm.feature_dim
         self.behavior = Behavior(cfg, feature_dim, ACTION_DIM,
-                                 actor_input_dim(feature_dim, self.feat_shape, cfg.actor_obs, cfg.actor_state)).to(self.device)
+                                 actor_input_dim(feature_dim, self.feat_shape, cfg.actor_reads_obs, cfg.actor_state)).to(self.device)
         self.wm_opt = _adam(self.world_model.parameters(), cfg.wm_lr, cfg)
         self.actor_opt = _adam(self.behavior.actor.parameters(), cfg.actor_lr, cfg)
         self.critic_opt = _adam(self.behavior.critic.parameters(), cfg.critic_lr, cfg)
@@ -200,7 +200,7 @@ class Learner:
             norm_state = self.behavior.norm_state()
             with frozen(self.world_model), self._autocast():
                 obs = None   # (T, B, O): the observation input of each posterior step, with agent.actor_obs
-                if cfg.actor_obs:
+                if cfg.actor_reads_obs:
                     with torch.no_grad():
                         obs = observed(self.world_model.encoder, feat, action).transpose(0, 1)
                 start_obs = None if obs is None else obs[::stride].flatten(0, 1)

@@ -38,7 +38,7 @@ class Policy:
         self.max_delta_m = float(max_delta_m)
         encoder = make_encoder(cfg, *self.feat_shape)
         rssm = RSSM(cfg, embed_dim(cfg, encoder), ACTION_DIM)
-        actor = Actor(cfg, actor_input_dim(rssm.feature_dim, self.feat_shape, cfg.actor_obs, cfg.actor_state), ACTION_DIM)
+        actor = Actor(cfg, actor_input_dim(rssm.feature_dim, self.feat_shape, cfg.actor_reads_obs, cfg.actor_state), ACTION_DIM)
         self.nets = nn.ModuleDict({"encoder": encoder, "rssm": rssm, "actor": actor})
         self.front_encoder = None
         if cfg.mae_online:
@@ -108,7 +108,7 @@ class Policy:
         # Evaluation takes the posterior's mode where DreamerV2 samples it; sampling measured no better (docs/train.md:
         # 0% and 4% grasps against 0% and 2% on 50 held-out seeds).
         self.state, _ = self.nets["rssm"].obs_step(self.state, self.prev_action, embed, self.generator, sample=explore)
-        obs = observed(self.nets["encoder"], feat_t, self.prev_action) if self.cfg.actor_obs else None
+        obs = observed(self.nets["encoder"], feat_t, self.prev_action) if self.cfg.actor_reads_obs else None
         dist = self.nets["actor"](actor_input(RSSM.features(self.state), obs, self.cfg.actor_state))
         action = dist.rsample(self.generator) if explore else dist.mode()
         # The next posterior step gets the action as the replay serves it to the learner, not the actor's raw
