@@ -62,8 +62,8 @@ class AgentConfig(WorldModelConfig):
     # state + tokens + previous xyz sits 6-16 points under BC alone at 1,500 demo-only updates, and refits on the
     # state alone reach 6-12% against 22-38% on the tokens (docs/train.md). Measured (bc_scale 1000, 50 held-out
     # seeds, two training seeds): without the state 2% / 0% at 1,000 demo-only updates and 4% / 2% at 1,500, against
-    # 14% / 40% with it at 1,000 -- the actor under-fits the observation alone at its learning rate (BC NLL -1.7
-    # against -3.0). Default True: MV-MWM's actor reads the state.
+    # 14% / 40% with it at 1,000 (BC NLL -1.7 against -3.0); with actor_lr 1e-3 it fits to -2.9 and still gets 2%
+    # (one seed). Default True: MV-MWM's actor reads the state.
     actor_state: bool = True
 
     # --- optimisation (MV-MWM: Adam eps 1e-5, clip 100, weight decay 1e-6) ---
