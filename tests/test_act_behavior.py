@@ -75,7 +75,7 @@ def _spied_imagination(cfg, actor_state: bool):
     torch.manual_seed(0)
     wm = WorldModel(cfg, FEAT_SHAPE, 4)
     obs_dim = FEAT_SHAPE[0] * FEAT_SHAPE[1] + PREV_ACTION_DIMS
-    width = actor_input_dim(wm.rssm.feature_dim, FEAT_SHAPE, True, actor_state)
+    width = actor_input_dim(wm.rssm.feature_dim, FEAT_SHAPE, cfg)
     assert width == (wm.rssm.feature_dim if actor_state else 0) + obs_dim
     behavior = Behavior(cfg, wm.rssm.feature_dim, 4, width)
     seen, taken = [], []

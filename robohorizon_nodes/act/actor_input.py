@@ -20,9 +20,10 @@ from robohorizon_nodes.plan.world_model import WorldModel
 PREV_ACTION_DIMS = 3   # xyz: the expert's gripper is a switch the state already tracks (BC: prev_action_gripper)
 
 
-def actor_input_dim(feature_dim: int, feat_shape: tuple[int, int], actor_obs: bool, actor_state: bool = True) -> int:
-    obs_dim = int(feat_shape[0]) * int(feat_shape[1]) + PREV_ACTION_DIMS if actor_obs else 0
-    return (feature_dim if actor_state else 0) + obs_dim
+def actor_input_dim(feature_dim: int, feat_shape: tuple[int, int], cfg) -> int:
+    """The actor's input width for the agent config ``cfg`` (its actor_state and actor_reads_obs)."""
+    obs_dim = int(feat_shape[0]) * int(feat_shape[1]) + PREV_ACTION_DIMS if cfg.actor_reads_obs else 0
+    return (feature_dim if cfg.actor_state else 0) + obs_dim
 
 
 def observed(encoder: nn.Module, feat: torch.Tensor, prev_action: torch.Tensor) -> torch.Tensor:

@@ -121,7 +121,7 @@ class Learner:
         self.world_model = WorldModel(cfg, self.feat_shape, ACTION_DIM).to(self.device)
         feature_dim = self.world_model.rssm.feature_dim
         self.behavior = Behavior(cfg, feature_dim, ACTION_DIM,
-                                 actor_input_dim(feature_dim, self.feat_shape, cfg.actor_reads_obs, cfg.actor_state)).to(self.device)
+                                 actor_input_dim(feature_dim, self.feat_shape, cfg)).to(self.device)
         self.wm_opt = _adam(self.world_model.parameters(), cfg.wm_lr, cfg)
         self.actor_opt = _adam(self.behavior.actor.parameters(), cfg.actor_lr, cfg)
         self.critic_opt = _adam(self.behavior.critic.parameters(), cfg.critic_lr, cfg)
@@ -208,8 +208,8 @@ class Learner:
                 actor_loss, critic_loss, ac_metrics = behavior_losses(self.world_model, start, starts_left,
                                                                       self.generator, start_obs)
                 features = self.world_model.rssm.features({k: v.detach() for k, v in post.items()})
-                demo_loss, demo_count = bc_loss(self.behavior.actor, actor_input(features, obs, cfg.actor_state), action, is_demo,
-                                                is_first, normalised=cfg.bc_truncated_nll)
+                demo_loss, demo_count = bc_loss(self.behavior.actor, actor_input(features, obs, cfg.actor_state),
+                                                action, is_demo, is_first, normalised=cfg.bc_truncated_nll)
             total_actor = actor_loss + cfg.bc_scale * demo_loss
             if not (torch.isfinite(total_actor) and torch.isfinite(critic_loss)):
                 self.behavior.restore_norm_state(norm_state)

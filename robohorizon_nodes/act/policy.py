@@ -38,7 +38,7 @@ class Policy:
         self.max_delta_m = float(max_delta_m)
         encoder = make_encoder(cfg, *self.feat_shape)
         rssm = RSSM(cfg, embed_dim(cfg, encoder), ACTION_DIM)
-        actor = Actor(cfg, actor_input_dim(rssm.feature_dim, self.feat_shape, cfg.actor_reads_obs, cfg.actor_state), ACTION_DIM)
+        actor = Actor(cfg, actor_input_dim(rssm.feature_dim, self.feat_shape, cfg), ACTION_DIM)
         self.nets = nn.ModuleDict({"encoder": encoder, "rssm": rssm, "actor": actor})
         self.front_encoder = None
         if cfg.mae_online:
