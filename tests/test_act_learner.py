@@ -200,3 +200,27 @@ def test_slow_critic_target_is_copied_every_n_updates():
     assert not same()
     learner.update(make_batch(seed=1))
     assert same()
+
+
+def test_actor_cycle_updates_anneals_the_actors_learning_rate_then_returns_to_actor_lr(tmp_path):
+    """The first actor_cycle_updates follow the one-cycle shape (act/lr_schedule.py) peaking at actor_cycle_lr; the
+    optimiser steps at that rate, a resumed learner goes on from its update count, and past the cycle actor_lr
+    holds again; the world model's and critic's rates never move."""
+    from robohorizon_nodes.act.lr_schedule import one_cycle  # noqa: PLC0415 (only this test reads the shape)
+
+    cfg = tiny_config(actor_cycle_updates=10, actor_cycle_lr=2e-3, actor_lr=1e-4)
+    learner = Learner(cfg, FEAT_SHAPE, seed=0)
+    seen = []
+    for i in range(4):
+        seen.append(learner.update(make_batch(seed=i))["actor_lr"])
+        assert learner.actor_opt.param_groups[0]["lr"] == pytest.approx(seen[-1])
+    learner.save(tmp_path / "ckpt.pt")
+    resumed = Learner.load(tmp_path / "ckpt.pt")
+    seen += [resumed.update(make_batch(seed=i))["actor_lr"] for i in range(4, 12)]
+    expected = [one_cycle(2e-3, 10, update=u) for u in range(10)] + [1e-4, 1e-4]
+    assert seen == pytest.approx(expected)
+    assert max(seen) == pytest.approx(2e-3) and seen[9] < 2e-3 / 20
+    assert resumed.wm_opt.param_groups[0]["lr"] == cfg.wm_lr
+    assert resumed.critic_opt.param_groups[0]["lr"] == cfg.critic_lr
+    constant = Learner(tiny_config(actor_lr=3e-4), FEAT_SHAPE, seed=0)
+    assert [constant.update(make_batch(seed=i))["actor_lr"] for i in range(3)] == [3e-4] * 3

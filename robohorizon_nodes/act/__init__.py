@@ -8,6 +8,7 @@ Map of the package:
     learner.py           Learner: one update = a world-model step, then actor and critic steps on imagination;
                          exports the policy's weights, checkpoints
     policy.py            Policy: front-view features -> action in sim units, recurrent state kept between calls
+    lr_schedule.py       the one-cycle learning-rate shape (the BC baseline's; the actor's with actor_cycle_updates)
     bc_agent.py          the BC-alone baseline (BCLearner, BCPolicy) on the same frozen features
     control_step.py      one control step (front image -> features -> action, proprioception when the policy reads
                          it), shared by the one-process Collector and actor_node

@@ -30,15 +30,15 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import io
-import math
 import os
 
 import numpy as np
 import torch
 from torch import nn
 
-from robohorizon_nodes.data.action_space import ACTION_DIM, as_replayed, to_sim
+from robohorizon_nodes.act.lr_schedule import one_cycle
 from robohorizon_nodes.config import register_section
+from robohorizon_nodes.data.action_space import ACTION_DIM, as_replayed, to_sim
 from robohorizon_nodes.data.atomic import atomic_torch_save, read_torch_checkpoint
 from robohorizon_nodes.plan.running_norm import RunningNorm
 from robohorizon_nodes.torch_device import resolve_device, to_device
@@ -95,18 +95,11 @@ class BCConfig:
 
 
 def one_cycle_lr(cfg: BCConfig, update: int) -> float:
-    """The learning rate of update ``update`` (0-based): constant without a schedule, else a cosine rise from
-    learning_rate / 25 to learning_rate over the warm-up and a cosine fall to learning_rate / 1e4 after it
-    (torch's OneCycleLR shape, as a pure function of the update count so a resumed run needs no scheduler
-    state)."""
+    """The learning rate of update ``update`` (0-based): constant without a schedule, else act/lr_schedule.py's
+    one-cycle over schedule_updates peaking at learning_rate."""
     if cfg.schedule_updates <= 0:
         return cfg.learning_rate
-    peak, start, end = cfg.learning_rate, cfg.learning_rate / 25.0, cfg.learning_rate / 1e4
-    up = max(1, int(cfg.warmup_fraction * cfg.schedule_updates))
-    if update < up:
-        return start + (peak - start) * (1 - math.cos(math.pi * update / up)) / 2
-    frac = min(1.0, (update - up) / max(1, cfg.schedule_updates - up))
-    return end + (peak - end) * (1 + math.cos(math.pi * frac)) / 2
+    return one_cycle(cfg.learning_rate, cfg.schedule_updates, cfg.warmup_fraction, update)
 
 
 class BCActor(nn.Module):

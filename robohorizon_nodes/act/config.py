@@ -70,6 +70,13 @@ class AgentConfig(WorldModelConfig):
     # The learner builds all three optimisers, so the world model's learning rate stays beside the others.
     wm_lr: float = 3e-4
     actor_lr: float = 1e-4  # MV-MWM; 1e-3 measured no better on demos alone (docs/train.md: 0% both, 500 updates)
+    # 0: the actor's learning rate is actor_lr throughout (MV-MWM). N > 0: over its first N updates it follows the
+    # BC baseline's one-cycle shape (act/lr_schedule.py: a rise to actor_cycle_lr over 30%, a cosine fall to
+    # actor_cycle_lr / 1e4 at N), then actor_lr again. Why it is here: on demos alone the BC baseline, which
+    # anneals so, fits the expert to an NLL of -4.3 at 2,500 updates and succeeds on 44-48%, while the joint actor
+    # at constant 1e-4 stands at -3.0 after 1,000 and at constant 1e-3 fits no better at the end (docs/train.md).
+    actor_cycle_updates: int = 0
+    actor_cycle_lr: float = 1e-3  # the cycle's peak (the BC baseline's learning_rate)
     critic_lr: float = 1e-4
     adam_eps: float = 1e-5
     grad_clip: float = 100.0
@@ -113,4 +120,6 @@ class AgentConfig(WorldModelConfig):
         if not 0.0 < self.actor_min_std < self.actor_max_std:
             raise ValueError(f"need 0 < actor_min_std < actor_max_std, got {self.actor_min_std}, {self.actor_max_std}")
         require(self, ("entropy_scale", "bc_scale", "weight_decay"), at_least=0)
-        require(self, ("wm_lr", "actor_lr", "critic_lr", "adam_eps", "grad_clip", "mae_lr"), above=0)
+        require(self, ("wm_lr", "actor_lr", "actor_cycle_lr", "critic_lr", "adam_eps", "grad_clip", "mae_lr"),
+                above=0)
+        require(self, ("actor_cycle_updates",), at_least=0)

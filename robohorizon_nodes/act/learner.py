@@ -29,6 +29,7 @@ import torch
 from robohorizon_nodes.act.actor_input import actor_input, actor_input_dim, observed
 from robohorizon_nodes.act.behavior import Behavior, bc_loss
 from robohorizon_nodes.act.config import AgentConfig
+from robohorizon_nodes.act.lr_schedule import one_cycle
 from robohorizon_nodes.config import from_dict
 from robohorizon_nodes.data.action_space import ACTION_DIM
 from robohorizon_nodes.data.atomic import atomic_torch_save, read_torch_checkpoint
@@ -167,6 +168,13 @@ class Learner:
         return self._clip_and_step(self.actor_opt, actor_params) and self._clip_and_step(self.critic_opt,
                                                                                          critic_params)
 
+    def actor_lr(self) -> float:
+        """The actor's learning rate for the next update: agent.actor_cycle_updates' one-cycle, then actor_lr."""
+        cfg = self.cfg
+        if self.updates < cfg.actor_cycle_updates:
+            return one_cycle(cfg.actor_cycle_lr, cfg.actor_cycle_updates, update=self.updates)
+        return cfg.actor_lr
+
     def update(self, batch: dict[str, np.ndarray]) -> dict[str, float]:
         """One world-model + actor + critic update from a replay batch (CONTRACT.md keys) -> metrics
         (with agent.mae_online first one MAE step, its metrics prefixed ``mae_``)."""
@@ -211,6 +219,9 @@ class Learner:
                 demo_loss, demo_count = bc_loss(self.behavior.actor, actor_input(features, obs, cfg.actor_state),
                                                 action, is_demo, is_first, normalised=cfg.bc_truncated_nll)
             total_actor = actor_loss + cfg.bc_scale * demo_loss
+            actor_lr = self.actor_lr()
+            for group in self.actor_opt.param_groups:
+                group["lr"] = actor_lr
             if not (torch.isfinite(total_actor) and torch.isfinite(critic_loss)):
                 self.behavior.restore_norm_state(norm_state)
                 skipped = True
@@ -218,7 +229,7 @@ class Learner:
                 ok = self._actor_critic_step(total_actor, critic_loss)
                 skipped = not ok
             metrics.update(ac_metrics, actor_loss=actor_loss, critic_loss=critic_loss, bc_loss=demo_loss,
-                           bc_transitions=demo_count)
+                           bc_transitions=demo_count, actor_lr=actor_lr)
         if skipped:
             self.skipped_updates += 1
         else:
