@@ -122,6 +122,25 @@ def test_the_exported_policy_encodes_with_the_updated_mae():
     assert action.shape == (4,) and np.isfinite(action).all()
 
 
+def test_the_policy_holds_the_mae_front_encoder_alone_and_refuses_to_reconstruct():
+    """The policy encodes and never reconstructs: none of the decoder's parameters or buffers are built, the
+    encoder's are all there, and the model's forward (the reconstruction) says why it cannot run."""
+    from robohorizon_nodes.sense.kmv_mae import DECODER_MODULES, FRONT_ENCODER_MODULES  # noqa: PLC0415
+
+    pretrained = tiny_mae()
+    learner = Learner(online_config(), FEAT_SHAPE, seed=0, mae=copy.deepcopy(pretrained))
+    policy = Policy(learner.cfg, FEAT_SHAPE, max_delta_m=0.02, mae_cfg=pretrained.cfg)
+    policy.load_weights(learner.export_policy())
+    mae = policy.nets["mae"]
+    held = {k.split(".", 1)[0] for k in mae.state_dict()}
+    assert held == set(FRONT_ENCODER_MODULES)
+    assert not any(hasattr(mae, name) for name in DECODER_MODULES)
+    front_params = sum(p.numel() for n, p in pretrained.named_parameters() if n.split(".")[0] in held)
+    assert sum(p.numel() for p in mae.parameters()) == front_params < sum(p.numel() for p in pretrained.parameters())
+    with pytest.raises(RuntimeError, match="front encoder only"):
+        mae(frames_batch(seed=0)["frames"][:1, :3])
+
+
 def test_with_mae_online_off_the_mae_is_never_trained_and_not_exported():
     from robohorizon_nodes.train.agent_kinds import agent_kind
 

@@ -47,7 +47,7 @@ class Policy:
 
             if mae_cfg is None:
                 raise ValueError("mae_cfg: agent.mae_online needs the KMV-MAE's SenseConfig (the policy encodes)")
-            self.nets["mae"] = KMVMAE(mae_cfg)
+            self.nets["mae"] = KMVMAE(mae_cfg).drop_decoder()   # the bundle carries the front encoder alone
             self.front_encoder = FrontEncoder(self.nets["mae"], spec="policy bundle (online MAE)")
             if self.front_encoder.feat_shape != self.feat_shape:
                 raise ValueError(f"mae_cfg: encodes {self.front_encoder.feat_shape}, policy feat_shape "
@@ -66,18 +66,12 @@ class Policy:
         if tuple(bundle.get("feat_shape", self.feat_shape)) != self.feat_shape:
             raise ValueError(f"bundle feat_shape {bundle['feat_shape']} != policy feat_shape {self.feat_shape}")
         state = torch.load(io.BytesIO(weights), map_location="cpu", weights_only=True)
-        if self.cfg.mae_online:
-            from robohorizon_nodes.sense.kmv_mae import FRONT_ENCODER_MODULES  # noqa: PLC0415
-
-            # the bundle carries the MAE's front encoder only; every other key must match exactly
-            expected = {k for k in self.nets.state_dict()
-                        if not k.startswith("mae.") or k.split(".", 2)[1] in FRONT_ENCODER_MODULES}
-            if set(state) != expected:
-                raise ValueError(f"policy weights: keys differ from an online-MAE policy's: missing "
-                                 f"{sorted(expected - set(state))[:4]}, unexpected {sorted(set(state) - expected)[:4]}")
-            self.nets.load_state_dict(state, strict=False)
-        else:
-            self.nets.load_state_dict(state)
+        expected = set(self.nets.state_dict())
+        if set(state) != expected:
+            raise ValueError(f"policy weights: keys differ from this policy's (agent.mae_online "
+                             f"{self.cfg.mae_online}): missing {sorted(expected - set(state))[:4]}, unexpected "
+                             f"{sorted(set(state) - expected)[:4]}")
+        self.nets.load_state_dict(state)
         self.version = int(bundle["version"])
 
     def reset(self) -> None:

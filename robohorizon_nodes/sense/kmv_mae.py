@@ -65,6 +65,7 @@ class KMVMAE(nn.Module):
         self.pixel_head = nn.Linear(dd, PATCH * PATCH * 3)
         self.reward_head = nn.Linear(dd, 1)
 
+        self.encoder_only = False
         init_weights(self)
         for p in (self.enc_view, self.enc_frame, self.mask_token, self.reward_token, self.dec_view, self.dec_frame):
             nn.init.normal_(p, std=0.02)
@@ -112,6 +113,16 @@ class KMVMAE(nn.Module):
             tok = self._tokens(x)[:, 0, 0]
             return self.encoder(tok)
 
+    def drop_decoder(self) -> "KMVMAE":
+        """Keep only what ``encode_front`` reads (FRONT_ENCODER_MODULES) and return self: a policy encodes and never
+        reconstructs, so it need not hold the decoder (at the paper preset 5.0 M of the 12.1 M parameters).
+        ``forward`` then raises; ``state_dict()`` holds the front encoder's keys alone, as the policy bundle's
+        ``mae.*`` do."""
+        for name in DECODER_MODULES:
+            delattr(self, name)
+        self.encoder_only = True
+        return self
+
     # ---- full pass ---------------------------------------------------------------------------------------------
     def forward(self, images: torch.Tensor, rewards: torch.Tensor | None = None, keep: torch.Tensor | None = None,
                 generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
@@ -122,6 +133,9 @@ class KMVMAE(nn.Module):
         output for the K visible tokens (in the control setting of ``masking.control_setting`` this equals
         ``encode_front`` of each frame).
         """
+        if self.encoder_only:
+            raise RuntimeError("this KMV-MAE holds its front encoder only (drop_decoder): it encodes, it cannot "
+                               "reconstruct")
         images = self._check(images)
         b, t, v = images.shape[:3]
         x = self.normalise(images)  # (B, T, V, 3, H, W)
@@ -176,6 +190,8 @@ def training_loss(model: KMVMAE, images: torch.Tensor, rewards: torch.Tensor, rn
 
 
 FRONT_ENCODER_MODULES = ("stem", "enc_view", "enc_frame", "encoder")  # what encode_front reads (enc_pos is fixed)
+DECODER_MODULES = ("enc_to_dec", "mask_token", "reward_token", "dec_pos", "dec_view", "dec_frame", "decoder",
+                   "pixel_head", "reward_head")  # what only the reconstruction (forward) reads
 
 
 def front_encoder_state(model: KMVMAE) -> dict[str, torch.Tensor]:
