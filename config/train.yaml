@@ -9,7 +9,7 @@ presets:
     eval_episodes: 5
     checkpoint_every: 100
   # MV-MWM's schedule (the dataclass defaults), named so a run states it, with the paper presets of the agent
-  # (MV-MWM's sizes, the MAE trained online: --in-process only, the graph refuses agent.mae_online), the replay
+  # (MV-MWM's sizes, the MAE trained online; the graph's learner asks for its frame batches in parts), the replay
   # (96 px, every view stored: the online MAE's multi-view batches) and the KMV-MAE pretrained when --mae is absent.
   paper:
     agent_preset: paper

@@ -71,7 +71,11 @@ def test_the_graph_trains_the_mae_online_and_the_actor_encodes_with_what_it_publ
 
     online = {"mae_online": True, "mae_batch_size": 2}
     replay = make_replay(ros, tmp_path, demos=1, serve_frames=True, stored_views=list(VIEW_NAMES)).replay
-    learner = make_learner(ros, tmp_path, mae_run=ENCODER, **online)
+    # every batch asked in two parts, as a frame batch over the replay's message cap is (graph/split_sampler.py)
+    learner = make_learner(ros, tmp_path, mae_run=ENCODER, sample_parts=2, **online)
+    rows = []
+    update = learner.cycle.update
+    learner.cycle.update = lambda batch: (rows.append(batch["front"].shape[0]), update(batch))[1]
     _, _, actor = make_pair(ros, 0, tmp_path, **online)
     ros.spin_until(lambda: actor.weights.version >= 3 and actor.counts["steps"] >= 40
                    and learner.cycle.learner is not None and learner.cycle.learner.online_mae.updates >= 5,
@@ -82,6 +86,7 @@ def test_the_graph_trains_the_mae_online_and_the_actor_encodes_with_what_it_publ
     ros.spin_until(lambda: actor.weights.version == published.version, timeout_s=120,
                    what=f"the actor on the learner's last version {published.version}")
     assert replay.serve_frames and any(e["pool"] == "online" for e in replay.episodes)
+    assert rows and set(rows) == {learner.agent_cfg.batch_size}       # the two halves came back as one batch
     front = np.asarray(replay.sample(1, 1, clean=True)["front"][0], np.uint8)     # (1, H, W, 3)
     pretrained = FrontEncoder.from_spec(ENCODER)(front)
     check = Policy(actor.agent_cfg, actor.policy.feat_shape, 0.02, mae_cfg=FrontEncoder.from_spec(ENCODER).sense_cfg)

@@ -32,8 +32,8 @@ Phases:
      gated reward program (the offline plan compiler -- or the agent config's reward_variant: its stepwise part,
      the hand-written or the sparse program -- gated on the demos; kept in DIR/reward_program.py); the demos, labelled by it, into the replay's demo pool
      (DIR/replay: features of the front view and its augmented copies cached once per frame; with agent.mae_online,
-     the paper preset's, the replay serves the stored frames instead and the learner keeps training the KMV-MAE --
-     in-process only, the graph refuses it).
+     the paper preset's, the replay serves the stored frames instead and the learner keeps training the KMV-MAE; in
+     the graph the learner asks for each frame batch in parts under replay.max_message_bytes).
   1. demo-only pretraining: `pretrain_updates` agent updates on demo batches (MV-MWM: 1,000; cpu preset: fewer).
   2. RL: env steps with exploration, one agent update per `train_ratio` env steps (MV-MWM: 16); online episodes
      go into the replay's online pool; an evaluation every `eval_every` env steps (`eval_episodes` episodes).
@@ -275,22 +275,20 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _graph_batch_too_big(variant, cfg) -> str | None:
-    """Why the graph's replay could never send this agent's batches (agent.mae_online ships frames: the paper
-    preset's 48 x 50 four-view 96 px batch is ~330 MB against replay.max_message_bytes 64 MB), or None."""
-    from robohorizon_nodes.data.replay_config import sample_batch_bytes  # noqa: PLC0415
+    """Why the graph's replay could never send this agent's batches, or None. agent.mae_online ships frames (the
+    paper preset's 48 x 50 four-view 96 px batch is ~330 MB): the learner asks for it in parts under
+    replay.max_message_bytes (graph/split_sampler.py), so only a single sequence over the cap cannot be sent."""
+    from robohorizon_nodes.data.replay_config import sample_parts  # noqa: PLC0415
 
     agent = variant.section("agent", preset=cfg.agent_preset)
     if not agent.mae_online:
         return None
     replay = variant.section("replay", preset=cfg.replay_preset)
-    size = sample_batch_bytes(replay, agent.batch_size, agent.seq_len, None, serve_frames=True,
-                              serve_proprio=agent.proprio)
-    if size <= replay.max_message_bytes:
-        return None
-    return (f"agent.mae_online in the graph: a batch of {agent.batch_size} x {agent.seq_len} steps with "
-            f"{len(replay.stored_views)} stored views at {replay.resolution} px is {size / 2**20:.0f} MB, over "
-            f"replay.max_message_bytes {replay.max_message_bytes / 2**20:.0f} MB: train it --in-process, or give "
-            f"smaller agent.batch_size / seq_len (or a larger replay.max_message_bytes) with --agent-set / the variant")
+    try:
+        sample_parts(replay, agent.batch_size, agent.seq_len, None, serve_frames=True, serve_proprio=agent.proprio)
+    except ValueError as exc:
+        return f"agent.mae_online in the graph: {exc}; or train it --in-process"
+    return None
 
 
 def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float, variant) -> int:

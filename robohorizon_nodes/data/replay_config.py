@@ -102,6 +102,23 @@ class ReplayConfig:
             raise ValueError("brightness_delta must be >= 0 and contrast_range in [0, 1)")
 
 
+def sample_parts(cfg: ReplayConfig, batch_size: int, seq_len: int, feat_shape: tuple[int, int] | None,
+                 serve_frames: bool = False, serve_proprio: bool = False) -> int:
+    """In how many requests a learner must ask for one batch of ``batch_size`` sequences so that no reply is over
+    ``max_message_bytes``: the smallest divisor k of batch_size whose batch_size / k sequences fit (a divisor, so the
+    parts are equal and the replay's per-request demo share, round(n * demo_fraction), adds up as for one request
+    whenever n * demo_fraction is whole). ValueError when not even one sequence fits."""
+    one = sample_batch_bytes(cfg, 1, seq_len, feat_shape, serve_frames, serve_proprio)
+    if one > cfg.max_message_bytes:
+        raise ValueError(f"one sequence of {seq_len} steps is {one / 2**20:.1f} MB, over replay.max_message_bytes "
+                         f"{cfg.max_message_bytes / 2**20:.0f} MB: give a shorter agent.seq_len (or a larger "
+                         f"replay.max_message_bytes)")
+    for parts in range(1, int(batch_size) + 1):
+        if batch_size % parts == 0 and one * (batch_size // parts) <= cfg.max_message_bytes:
+            return parts
+    raise AssertionError("unreachable: batch_size parts of one sequence each fit")
+
+
 def check_frames_replay(cfg: ReplayConfig, mae, where: str = "") -> None:
     """ConfigError unless the replay stores every view the online MAE trains on, in order (agent.mae_online: its
     multi-view batch comes from the replay's frames). The one-process trainer's replay and replay_node both ask."""

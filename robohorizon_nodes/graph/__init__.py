@@ -10,6 +10,7 @@ Map of the package:
     policy_bundle.py      policy weights as message fields, and the actor's check before it loads them
     policy_versions.py    which learner state (updates, env steps) each published policy version is
     learner_cycle.py      the graph learner's cycle: prefetch, the update schedule, publish, checkpoint, resume
+    split_sampler.py      one learner batch asked of the replay in equal parts (frame batches over the message cap)
     eval_rounds.py        periodic evaluation in graph mode: which seed on which weights, one record per round
     progress.py           training progress of a running graph, read from its nodes' log files
     readiness.py          which supervised nodes serve, not only run

@@ -139,6 +139,19 @@ def _train_section(settings: GraphSettings) -> dict[str, object]:
     return {f"train.{k}": v for k, v in _section(settings, "train").items()}
 
 
+def _frame_batch_parts(settings: GraphSettings, agent) -> int:
+    """In how many requests the learner asks for one frames batch (data/replay_config.py ``sample_parts``), from
+    the replay section as replay_node will resolve it (its resolution is the encoder's when a KMV-MAE is given)."""
+    from robohorizon_nodes.config import load_section  # noqa: PLC0415
+    from robohorizon_nodes.data.replay_config import sample_parts  # noqa: PLC0415
+
+    overrides = dict(settings.section_overrides.get("replay", {}))
+    if settings.mae:
+        overrides["resolution"] = settings.resolution
+    replay = load_section("replay", preset=settings.presets.get("replay"), overrides=overrides)
+    return sample_parts(replay, agent.batch_size, agent.seq_len, None, serve_frames=True, serve_proprio=agent.proprio)
+
+
 def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
     """Every process of the graph as a ProgramSpec, in start order."""
     run = settings.run_dir.absolute()
@@ -172,6 +185,8 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
         learner_params = {**_section(settings, "agent"), **_train_section(settings), "run_dir": run / "learner"}
         if agent.mae_online and settings.mae:     # the pretrained KMV-MAE the learner keeps training
             learner_params["mae_run"] = settings.mae
+        if agent.mae_online:   # frame batches, asked in as many parts as the replay's message cap needs
+            learner_params["sample_parts"] = _frame_batch_parts(settings, agent)
         programs.append(program("learner", "learner", learner_params))
     if "recorder" in settings.only:
         programs.append(program("recorder", "recorder", {

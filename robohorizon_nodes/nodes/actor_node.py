@@ -56,6 +56,7 @@ from robohorizon_nodes.ros.params import declare_node_parameters, declare_sectio
 from robohorizon_nodes.ros.service_call import DeadlineCall
 from robohorizon_nodes.ros.weights_follower import WeightsFollower
 from robohorizon_nodes.sense.front_encoder import FrontEncoder
+from robohorizon_nodes.sense.kmv_mae import front_encoder_state
 from robohorizon_nodes.sim.tasks import make_task
 
 PARAMETERS = {"actor_id": "", "mode": "train", "task": "phone_on_base", "mae_run": "", "run_dir": "runs/actors",
@@ -89,7 +90,7 @@ class ActorNode(Node):
         self.policy = Policy(self.agent_cfg, feat_shape[1:], self.sim_cfg.max_delta_m, seed=p["policy_seed"],
                              mae_cfg=encoder.sense_cfg if online else None)
         if online:      # until the first weights arrive, the pretrained encoder the learner starts from
-            self.policy.nets["mae"].load_state_dict(encoder.model.state_dict())
+            self.policy.nets["mae"].load_state_dict(front_encoder_state(encoder.model))
             encoder = self.policy.front_encoder
         self.weights = WeightsFollower(self, self.agent_cfg, self.policy, p["weights_poll_s"], p["service_deadline_s"])
         home = Path(p["run_dir"]) / actor_id

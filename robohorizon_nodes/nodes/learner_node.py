@@ -17,9 +17,11 @@ until its update count is back at the newest version's.
 
 The cycle itself (requests, schedule, publish, checkpoint, resume) is graph/learner_cycle.py.
 
-Parameters: ``run_dir``, ``sample_deadline_s`` (per request; retried with backoff), ``wait_poll_s``,
-``log_every_s``; the ``agent`` section (``preset``, every AgentConfig field) and the ``train`` section with the
-prefix ``train.`` (``train.preset``, ``train.train_ratio``, ...; its ``agent_preset`` is not used here).
+Parameters: ``run_dir``, ``sample_deadline_s`` (per request; retried with backoff), ``sample_parts`` (one batch
+asked in that many equal requests, graph/split_sampler.py: frame batches over the replay's message cap),
+``wait_poll_s``, ``log_every_s``; the ``agent`` section (``preset``, every AgentConfig field) and the ``train``
+section with the prefix ``train.`` (``train.preset``, ``train.train_ratio``, ...; its ``agent_preset`` is not used
+here).
 The Learner is built at the first batch (its feature shape is the replay's) or from the checkpoint. With
 ``agent.mae_online`` the replay serves frames (its ``serve_frames``), ``mae_run`` names the pretrained KMV-MAE the
 learner keeps training, and the published weights carry its front encoder (the actors encode with it).
@@ -38,6 +40,7 @@ from robohorizon_nodes import graph_names
 from robohorizon_nodes.config import ConfigError
 from robohorizon_nodes.graph.learner_cycle import LearnerCycle
 from robohorizon_nodes.graph.policy_bundle import bundle_fields
+from robohorizon_nodes.graph.split_sampler import SplitSampler
 from robohorizon_nodes.ros import qos
 from robohorizon_nodes.ros.convert import fill_message
 from robohorizon_nodes.ros.node_main import run_node
@@ -47,7 +50,7 @@ from robohorizon_nodes.ros.service_call import DeadlineCall
 from robohorizon_nodes.sense.front_encoder import FrontEncoder
 
 PARAMETERS = {"run_dir": "runs/learner", "sample_deadline_s": 30.0, "wait_poll_s": 0.5, "log_every_s": 10.0,
-              "mae_run": ""}
+              "mae_run": "", "sample_parts": 1}
 
 
 class LearnerNode(Node):
@@ -68,9 +71,10 @@ class LearnerNode(Node):
                 return FrontEncoder.from_spec(mae_run).model
         self.latest: PolicyWeights | None = None
         self.sample = _SamplePort(self, self.p["sample_deadline_s"])
+        sampler = SplitSampler(self.sample, self.p["sample_parts"])
         self.policy_pub = self.create_publisher(PolicyWeights, graph_names.POLICY, qos.LATCHED)
         self.create_service(GetWeights, graph_names.GET_WEIGHTS_SERVICE, self.on_get_weights)
-        self.cycle = LearnerCycle(self.agent_cfg, self.train_cfg, self.p["run_dir"], self.sample, self.emit,
+        self.cycle = LearnerCycle(self.agent_cfg, self.train_cfg, self.p["run_dir"], sampler, self.emit,
                                   wait_poll_s=self.p["wait_poll_s"], log_every_s=self.p["log_every_s"],
                                   log=self.get_logger(), load_mae=load_mae)
         self.create_timer(0.005, self.cycle.tick)
