@@ -2,23 +2,33 @@
 # The main job on the default task (sets up first if needed):
 #   1. Recognize: plan + staged dense reward program for the task, gated on expert demos
 #   2. Sense: KMV-MAE pretraining (cpu preset) on the task's four-view expert demos, with reconstructions
-#   3. Plan + Act: `robohorizon train` -- the supervised actor/learner graph (replay_node, learner_node, ACTORS x
-#      sim_node + reward_node + actor_node, recorder) learning the RSSM world model + actor-critic + BC on the
-#      frozen KMV-MAE features; IN_PROCESS=1 runs the one-process loop instead (it also writes eval.json: success
-#      over 50 held-out seeds, and curve.png)
+#   3. Plan + Act: `robohorizon train` -- by default the one-process loop, 1,000 demo-only updates of the RSSM world
+#      model + actor-critic + BC on the frozen KMV-MAE features with the settings measured best on this 2-core
+#      machine (AGENT_SETS below; docs/train.md "the actor's learning-rate schedule": 42% / 36% of 50 held-out
+#      seeds on phone_on_base, two training seeds); IN_PROCESS=0 runs the supervised actor/learner graph instead
+#      (replay_node, learner_node, ACTORS x sim_node + reward_node + actor_node, recorder) for TRAIN_STEPS env steps
 # Everything lands in runs/<task>/ (demos as an episode store + MCAP, reward program + gate report + plot,
 # KMV-MAE checkpoints, TensorBoard scalars, reconstruction PNGs, the training run in runs/<task>/train).
 #   bash launch_scripts/run.sh                       # default: phone_on_base
-#   TASK=put_item_in_drawer DEMOS=20 STEPS=1500 TRAIN_STEPS=5000 ACTORS=2 bash launch_scripts/run.sh
+#   TASK=put_item_in_drawer DEMOS=20 STEPS=1500 IN_PROCESS=0 TRAIN_STEPS=5000 ACTORS=2 bash launch_scripts/run.sh
 #   4. evaluation on EVAL_EPISODES (50) held-out seeds -> runs/<task>/results (JSON, TABLE.md, curves.png, videos)
 # Ctrl-C during training stops the graph and leaves a run that the same command resumes.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 TASK="${TASK:-phone_on_base}"
-DEMOS="${DEMOS:-20}"
-STEPS="${STEPS:-1000}"
-TRAIN_STEPS="${TRAIN_STEPS:-20000}"
+DEMOS="${DEMOS:-50}"
+STEPS="${STEPS:-750}"
+IN_PROCESS="${IN_PROCESS:-1}"
+# The one-process default trains on the demos alone (env steps added after them measured no gain so far,
+# docs/train.md); the graph's run ends at TRAIN_STEPS env steps, so it gets some.
+if [ "$IN_PROCESS" = "1" ]; then TRAIN_STEPS="${TRAIN_STEPS:-0}"; else TRAIN_STEPS="${TRAIN_STEPS:-20000}"; fi
+PRETRAIN_UPDATES="${PRETRAIN_UPDATES:-1000}"
 ACTORS="${ACTORS:-1}"
+# What the agent's defaults (MV-MWM's) change to for this budget, each measured one at a time in docs/train.md: the
+# BC term as the BC baseline's (untruncated density, weight 1000 against the imagination term), the actor on the
+# standardised tokens and the previous xyz instead of the RSSM state, its learning rate annealed by the BC
+# baseline's one-cycle over the demo-only updates. AGENT_SETS="" gives the defaults back.
+AGENT_SETS="${AGENT_SETS-agent.bc_truncated_nll=false agent.feat_standardize=true agent.actor_obs=true agent.bc_scale=1000 agent.actor_state=false agent.actor_cycle_updates=$PRETRAIN_UPDATES}"
 PRESET="${PRESET:-cpu}"
 OUT="${OUT:-$ROOT/runs/$TASK}"
 bash "$ROOT/launch_scripts/setup.sh"
@@ -40,7 +50,9 @@ robohorizon reward --task "$TASK" --demos "$OUT/demos" --check --out "$OUT/rewar
 echo "== sense: KMV-MAE pretraining ($PRESET preset, $STEPS steps) -> $OUT/kmv_mae"
 robohorizon pretrain --task "$TASK" --demos "$OUT/demos" --preset "$PRESET" --out "$OUT/kmv_mae" --steps "$STEPS" --resume
 TRAIN_ARGS=(--task "$TASK" --preset "$PRESET" --mae "$OUT/kmv_mae" --demos "$OUT/demos" --out "$OUT/train"
-            --steps "$TRAIN_STEPS" --resume)   # --resume: continue a stopped run, or start fresh when there is none
+            --steps "$TRAIN_STEPS" --set "pretrain_updates=$PRETRAIN_UPDATES" --resume)   # --resume: continue a
+            # stopped run, or start fresh when there is none
+for kv in $AGENT_SETS; do TRAIN_ARGS+=(--agent-set "$kv"); done
 if [ "${IN_PROCESS:-0}" = "1" ]; then TRAIN_ARGS+=(--in-process); else TRAIN_ARGS+=(--actors "$ACTORS"); fi
 echo "== plan + act: robohorizon train ${TRAIN_ARGS[*]}"
 robohorizon train "${TRAIN_ARGS[@]}"
