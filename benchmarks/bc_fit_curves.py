@@ -1,5 +1,5 @@
 """Draw how well runs fit the expert over their updates: the BC term's NLL (``bc_loss`` in each run's metrics.jsonl,
-a window mean) against the update count, with each run's 50-episode evaluations marked by their success rate.
+a window mean) against the update count, with each run's 50-episode evaluations marked (their success rates in the legend).
 
     python benchmarks/bc_fit_curves.py runs/pob/bca_s0 runs/pob/bcx_s0 runs/pob/cyc_s0 \\
         --label "BC alone" --label "joint, actor_lr 1e-4" --label "joint, one-cycle" \\
@@ -82,17 +82,17 @@ def main() -> int:
     summary = {}
     for i, (label, (fit, evals)) in enumerate(curves.items()):
         color = f"C{i % 10}"
-        ax.plot([u for u, _ in fit], [v for _, v in fit], color=color, label=label, lw=1.4)
+        rates = ", ".join(f"{100 * r:.0f}% at {u}" for u, r in sorted(evals.items()))
+        ax.plot([u for u, _ in fit], [v for _, v in fit], color=color, lw=1.4,
+                label=f"{label}: {rates}" if rates else label)   # the success rates in the legend: dots overlap
         at = {}
         for update in CHECKPOINTS:
             before = [v for u, v in fit if u <= update]
             if before and fit[-1][0] >= update:
                 at[update] = round(before[-1], 2)
-        for update, rate in sorted(evals.items()):
+        for update in evals:
             nll = [v for u, v in fit if u <= update]
             if nll:
-                ax.annotate(f"{100 * rate:.0f}%", (update, nll[-1]), color=color, fontsize=9,   # runs alternate
-                            xytext=(4, 6 if i % 2 else -14), textcoords="offset points")   # above / below
                 ax.plot([update], [nll[-1]], "o", color=color)
         summary[label] = {"nll": at, "success": {u: r for u, r in sorted(evals.items())}}
         print(f"{label}: NLL " + ", ".join(f"{u}: {v}" for u, v in at.items()) +

@@ -34,6 +34,7 @@ def main() -> int:
             label = re.sub(r", \w+ KMV-MAE \(same settings\)", "", arm["arm"])
             label = label.replace("+ feat_standardize + actor_obs", "joint").split(" (--agent bc")[0]
             label = label.replace("2,000 demo-only updates then 8,000 env steps", "then env steps")
+            label = re.sub(r"actor_cycle_updates=(\d+) \(actor_cycle_lr ([\de.-]+)\)", r"one-cycle \2 over \1", label)
             if len(label) > 70:
                 label = label[:67] + "..."
             steps = arm.get("env_steps", 0)
@@ -67,7 +68,7 @@ def main() -> int:
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out, dpi=110)
+    fig.savefig(args.out, dpi=110, bbox_inches="tight")   # the longest arm names reach past the figure's edge
     print(json.dumps(summary))
     return 0
 
