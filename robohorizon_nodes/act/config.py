@@ -63,7 +63,8 @@ class AgentConfig(WorldModelConfig):
     # state alone reach 6-12% against 22-38% on the tokens (docs/train.md). Measured (bc_scale 1000, 50 held-out
     # seeds, two training seeds): without the state 2% / 0% at 1,000 demo-only updates and 4% / 2% at 1,500, against
     # 14% / 40% with it at 1,000 (BC NLL -1.7 against -3.0); with actor_lr 1e-3 it fits to -2.9 and still gets 2%
-    # (one seed). Default True: MV-MWM's actor reads the state.
+    # (one seed); on actor_cycle_updates' one-cycle it gets 42% / 36% (with the state 24% / 40%). Default True:
+    # MV-MWM's actor reads the state.
     actor_state: bool = True
 
     # --- optimisation (MV-MWM: Adam eps 1e-5, clip 100, weight decay 1e-6) ---
@@ -72,9 +73,11 @@ class AgentConfig(WorldModelConfig):
     actor_lr: float = 1e-4  # MV-MWM; 1e-3 measured no better on demos alone (docs/train.md: 0% both, 500 updates)
     # 0: the actor's learning rate is actor_lr throughout (MV-MWM). N > 0: over its first N updates it follows the
     # BC baseline's one-cycle shape (act/lr_schedule.py: a rise to actor_cycle_lr over 30%, a cosine fall to
-    # actor_cycle_lr / 1e4 at N), then actor_lr again. Why it is here: on demos alone the BC baseline, which
-    # anneals so, fits the expert to an NLL of -4.3 at 2,500 updates and succeeds on 44-48%, while the joint actor
-    # at constant 1e-4 stands at -3.0 after 1,000 and at constant 1e-3 fits no better at the end (docs/train.md).
+    # actor_cycle_lr / 1e4 at N), then actor_lr again. Measured (docs/train.md "the actor's learning-rate
+    # schedule": phone_on_base, bc_scale 1000, 1,000 demo-only updates, 50 held-out seeds, two training seeds): on
+    # the observation input alone (actor_state false) 42% / 36% against 2% / 0% at constant 1e-4 (and 2% at
+    # constant 1e-3, one seed), BC alone's level; with the state 24% / 40% against 14% / 40%. Default 0 (MV-MWM's
+    # constant rate); launch_scripts/run.sh sets it to its demo-only updates.
     actor_cycle_updates: int = 0
     actor_cycle_lr: float = 1e-3  # the cycle's peak (the BC baseline's learning_rate)
     critic_lr: float = 1e-4
