@@ -113,10 +113,9 @@ def sample_parts(cfg: ReplayConfig, batch_size: int, seq_len: int, feat_shape: t
         raise ValueError(f"one sequence of {seq_len} steps is {one / 2**20:.1f} MB, over replay.max_message_bytes "
                          f"{cfg.max_message_bytes / 2**20:.0f} MB: give a shorter agent.seq_len (or a larger "
                          f"replay.max_message_bytes)")
-    for parts in range(1, int(batch_size) + 1):
-        if batch_size % parts == 0 and one * (batch_size // parts) <= cfg.max_message_bytes:
-            return parts
-    raise AssertionError("unreachable: batch_size parts of one sequence each fit")
+    # parts = batch_size (one sequence each) always fits here, so the search ends
+    return next(parts for parts in range(1, int(batch_size) + 1)
+                if batch_size % parts == 0 and one * (batch_size // parts) <= cfg.max_message_bytes)
 
 
 def check_frames_replay(cfg: ReplayConfig, mae, where: str = "") -> None:

@@ -65,7 +65,6 @@ class KMVMAE(nn.Module):
         self.pixel_head = nn.Linear(dd, PATCH * PATCH * 3)
         self.reward_head = nn.Linear(dd, 1)
 
-        self.encoder_only = False
         init_weights(self)
         for p in (self.enc_view, self.enc_frame, self.mask_token, self.reward_token, self.dec_view, self.dec_frame):
             nn.init.normal_(p, std=0.02)
@@ -120,8 +119,12 @@ class KMVMAE(nn.Module):
         ``mae.*`` do."""
         for name in DECODER_MODULES:
             delattr(self, name)
-        self.encoder_only = True
         return self
+
+    @property
+    def encoder_only(self) -> bool:
+        """Whether drop_decoder took the reconstruction's parts away."""
+        return not hasattr(self, "decoder")
 
     # ---- full pass ---------------------------------------------------------------------------------------------
     def forward(self, images: torch.Tensor, rewards: torch.Tensor | None = None, keep: torch.Tensor | None = None,
