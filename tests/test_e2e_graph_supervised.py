@@ -205,6 +205,7 @@ def test_supervised_graph_status_restart_after_kill9_and_no_acked_chunk_lost(gra
 
 # ---- the whole graph: 2 actor pairs, learner, replay, recorder --------------------------------------------------
 EPISODE_LINE = re.compile(r"episode (\d+): (\d+) steps, .*policy version (\d+)")
+READY_LINE = "actor_node actor1 ready:"
 LEARNER_LINE = re.compile(r"updates (\d+) \(.*env steps (\d+), version (\d+)")
 
 
@@ -323,8 +324,11 @@ def test_full_graph_a_kill9d_actor_restarts_on_the_latest_weights_and_its_episod
     assert latest >= 1
     os.kill(old, signal.SIGKILL)
     graph.wait_restarted("actor_1", old, timeout_s=90)
-    wait_for(lambda: EPISODE_LINE.search(graph.log("actor_1")[log_offset:]), 120, "an episode after the restart")
-    episode_id, steps, version = map(int, EPISODE_LINE.search(graph.log("actor_1")[log_offset:]).groups())
+    # Lines the killed process printed just before the kill can reach the log after log_offset was read
+    # (supervisord copies its output over), so the new process's episodes are those after its own ready line.
+    since_ready = lambda: graph.log("actor_1")[log_offset:].partition(READY_LINE)[2]  # noqa: E731
+    wait_for(lambda: EPISODE_LINE.search(since_ready()), 120, "an episode after the restart")
+    episode_id, steps, version = map(int, EPISODE_LINE.search(since_ready()).groups())
     assert version >= latest and steps >= 1                 # its first episode already ran on the latest weights
     keys = lambda: {tuple(json.loads(e["key"])) for e in json.loads(  # noqa: E731
         (graph.run_dir / "replay" / "manifest.json").read_text())["entries"] if e["pool"] == "online"}
