@@ -9,7 +9,7 @@ import torch
 
 import robohorizon_nodes.data.replay_config  # noqa: F401  (registers the "replay" section)
 from robohorizon_nodes.config import load_section
-from robohorizon_nodes.data.augment import shifted_jittered_copies
+from robohorizon_nodes.data.augment import apply_shift_jitter, draw_shift_jitter, shifted_jittered_copies
 from robohorizon_nodes.data.episode import EpisodeBuilder
 from robohorizon_nodes.data.replay import Replay, horizon_labels
 from robohorizon_nodes.data.replay_storage import MANIFEST, committed_seeds
@@ -180,6 +180,28 @@ def test_features_the_actor_already_has_are_not_encoded_again(tmp_path):
     with pytest.raises(ValueError, match="front_feat"):
         replay.insert(ep, demo=False, key="k3", front_feat=np.zeros((9, 4, 7), np.float32))
     assert len(replay) == 1
+
+
+def test_a_shift_moves_the_crop_window_and_identity_parameters_leave_the_frame_as_it_is():
+    frames = np.random.default_rng(1).integers(0, 256, (3, RES, RES, 3)).astype(np.uint8)
+    shift = np.array([[0, 0], [2, -3], [-4, 4]])
+    out = apply_shift_jitter(frames, shift, np.ones(3), np.zeros(3))
+    np.testing.assert_array_equal(out[0], frames[0])                       # the identity: copied as it is
+    np.testing.assert_array_equal(out[1, :-2, 3:], frames[1, 2:, :-3])     # the window 2 down, 3 left
+    np.testing.assert_array_equal(out[1, -2:], np.repeat(out[1, -3:-2], 2, axis=0))   # replicate padding
+    np.testing.assert_array_equal(out[2, 4:, :-4], frames[2, :-4, 4:])
+    brighter = apply_shift_jitter(frames[:1] // 2, np.zeros((1, 2), int), np.ones(1), np.full(1, 10.0))
+    np.testing.assert_array_equal(brighter, frames[:1] // 2 + 10)
+
+
+def test_copies_are_their_drawn_parameters_applied_one_copy_at_a_time():
+    frames = np.random.default_rng(2).integers(0, 256, (5, RES, RES, 3)).astype(np.uint8)
+    copies = shifted_jittered_copies(frames, 3, 4, 0.1, 0.1, np.random.default_rng(7))
+    params = draw_shift_jitter(3, 5, 4, 0.1, 0.1, np.random.default_rng(7))
+    assert np.abs(params.shift).max() <= 4 and np.abs(params.contrast - 1).max() <= 0.1
+    for c in range(3):
+        np.testing.assert_array_equal(copies[c], apply_shift_jitter(frames, params.shift[c], params.contrast[c],
+                                                                    params.brightness[c]))
 
 
 def test_augmented_copies_differ_from_the_clean_frame_and_are_reproducible(tmp_path):
