@@ -28,18 +28,23 @@ def main() -> int:
     except (OSError, ValueError, KeyError) as exc:
         print(f"learning_arms: {args.results}: {exc}", file=sys.stderr)
         return 2
-    rows: dict[str, list[dict]] = {}
+    rows: dict[tuple, list[dict]] = {}     # one row per arm: its full name, updates and env steps
+    groups: dict[tuple, str] = {}          # the row's shortened label
     for arm in arms:
         if args.match in arm["arm"] and arm.get("success_ci95"):
             label = re.sub(r", \w+ KMV-MAE \(same settings\)", "", arm["arm"])
             label = label.replace("+ feat_standardize + actor_obs", "joint").split(" (--agent bc")[0]
-            label = label.replace("2,000 demo-only updates then 8,000 env steps", "then env steps")
+            label = re.sub(r"[\d,]+ demo-only updates then [\d,]+ env steps", "then env steps", label)
+            label = label.replace(" with actor_lr ", ", actor_lr ").replace(" after the cycle", " after")
             label = re.sub(r"actor_cycle_updates=(\d+) \(actor_cycle_lr ([\de.-]+)\)", r"one-cycle \2 over \1", label)
-            if len(label) > 70:
-                label = label[:67] + "..."
+            label = label.replace("+ bc_scale=1000 + actor_state=false + one-cycle", "+ no state + one-cycle")
+            if len(label) > 84:
+                label = label[:81] + "..."
             steps = arm.get("env_steps", 0)
             label += f" | {arm['updates']} upd" + (f", {steps} env" if steps else "")
-            rows.setdefault(label, []).append(arm)
+            key = (arm["arm"], arm["updates"], steps)
+            groups.setdefault(key, label)
+            rows.setdefault(key, []).append(arm)
     if not rows:
         print(f"learning_arms: no arm matches {args.match!r}", file=sys.stderr)
         return 2
@@ -50,7 +55,10 @@ def main() -> int:
 
     fig, ax = plt.subplots(figsize=(12, 0.45 * len(rows) + 1.5))
     summary: dict[str, dict] = {}
-    for y, (label, runs) in enumerate(rows.items()):
+    labels = [groups[key] for key in rows]
+    labels = [f"{text} ({labels[:i].count(text) + 1})" if labels.count(text) > 1 else text   # shortened alike
+              for i, text in enumerate(labels)]
+    for y, (label, runs) in enumerate(zip(labels, rows.values())):
         for arm in runs:
             seed = arm.get("training_seed")
             low, high = arm["success_ci95"]
@@ -60,7 +68,7 @@ def main() -> int:
                         color="C0" if seed == 0 else "C1", capsize=3, label=f"training seed {seed}" if y == 0 else None)
             print(f"{label} seed {seed}: {100 * rate:.0f}% ({100 * low:.0f}-{100 * high:.0f})")
             summary.setdefault(label, {})[str(seed)] = rate
-    ax.set_yticks(range(len(rows)), list(rows), fontsize=7)
+    ax.set_yticks(range(len(rows)), labels, fontsize=7)
     ax.invert_yaxis()
     ax.set_xlabel("success on 50 held-out seeds, % (95% Wilson interval)")
     ax.set_xlim(0, 100)
