@@ -218,21 +218,15 @@ def test_sample_batch_response_round_trip_and_bad_sizes():
 
 
 def test_a_frames_batch_with_proprioception_round_trips_without_features():
-    """agent.mae_online / agent.proprio in the graph: the replay's uint8 frames, the front view's augmentation and
-    the joint positions travel instead of cached features; the learner's front view comes back byte for byte
-    though only its parameters travelled."""
+    """agent.mae_online / agent.proprio in the graph: the replay's uint8 frames, the learner's front view and the
+    joint positions travel instead of cached features, byte for byte."""
     from robohorizon_msgs.srv import SampleBatch
-    from robohorizon_nodes.data.augment import ShiftJitter, augmented_front, draw_shift_jitter
     from robohorizon_nodes.ros.sample_batch import batch_to_response, response_to_batch
 
     rng = np.random.default_rng(1)
     b, t = 2, 3
-    frames = rng.integers(0, 256, (b, t, 4, 16, 16, 3), dtype=np.uint8)
-    drawn = draw_shift_jitter(b, t, 4, 0.1, 0.1, rng)
-    params = ShiftJitter(drawn.shift.astype(np.int8), drawn.contrast, drawn.brightness)
-    params.shift[0], params.contrast[0], params.brightness[0] = 0, 1.0, 0.0          # row 0 clean
-    batch = {"frames": frames, "front": augmented_front(frames, 0, params), "front_shift": params.shift,
-             "front_contrast": params.contrast, "front_brightness": params.brightness,
+    batch = {"frames": rng.integers(0, 256, (b, t, 4, 16, 16, 3), dtype=np.uint8),
+             "front": rng.integers(0, 256, (b, t, 16, 16, 3), dtype=np.uint8),
              "proprio": rng.normal(size=(b, t, 9)).astype(np.float32),
              "action": rng.uniform(-1, 1, (b, t, 4)).astype(np.float32), "reward": rng.normal(size=(b, t)).astype(
                  np.float32), "is_first": rng.random((b, t)) < 0.2, "is_demo": rng.random((b, t)) < 0.5,
@@ -244,10 +238,8 @@ def test_a_frames_batch_with_proprioception_round_trips_without_features():
     assert set(back) == set(batch)
     for key in batch:
         assert back[key].dtype == batch[key].dtype and np.array_equal(back[key], batch[key]), key
-    assert np.array_equal(back["front"][0], frames[0, :, 0]) and not np.array_equal(back["front"][1], frames[1, :, 0])
-    assert len(response.frames) == frames.size          # the front view travels once, inside frames
-    response.front_contrast = response.front_contrast[:-1]
-    with pytest.raises(ValueError, match="SampleBatch.front_contrast"):
+    response.front = bytes(response.front)[:-3]
+    with pytest.raises(ValueError, match="SampleBatch.front"):
         response_to_batch(response)
 
 

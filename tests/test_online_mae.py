@@ -205,8 +205,8 @@ def test_the_graph_runs_the_paper_preset_with_frames_to_the_learner_and_its_mae(
 
     paper = argv("paper")
     assert "serve_frames:=true" in paper["replay"] and f"mae_run:={tmp_path / 'mae'}" in paper["learner"]
-    # 48 x 50 steps of four 64 px images (the encoder's resolution, not the preset's 96) are 118 MB: 2 parts of 24
-    assert "sample_parts:=2" in paper["learner"]
+    # 48 x 50 steps of five 64 px images (the encoder's resolution, not the preset's 96) are 147 MB: 3 parts of 16
+    assert "sample_parts:=3" in paper["learner"]
     cpu = argv("cpu")
     assert "serve_frames:=false" in cpu["replay"] and not any(a.startswith("mae_run:=") for a in cpu["learner"])
     assert "serve_proprio:=true" in argv("cpu", proprio=True)["replay"]
@@ -284,9 +284,9 @@ def test_a_saved_online_run_evaluates_on_the_encoder_it_trained(tmp_path):
 
 
 def test_graph_mode_refuses_a_frames_batch_the_replay_could_never_send_before_any_work(tmp_path, capsys):
-    """The paper preset in the graph asks for its ~265 MB frame batches in parts (graph/split_sampler.py); a single
-    sequence over replay.max_message_bytes (700 steps of four views at 96 px, 77 MB) could never be sent: said at
-    once, before demos are made, with the ways out."""
+    """The paper preset in the graph asks for its ~330 MB frame batches in parts (graph/split_sampler.py); a single
+    sequence over replay.max_message_bytes (700 steps of four views and the front at 96 px, 97 MB) could never be
+    sent: said at once, before demos are made, with the ways out."""
     from robohorizon_nodes.cli.main import main
 
     out = tmp_path / "run"   # no demos there: a check that let the batch through ends on them, not in training

@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 import torch
 
-from robohorizon_nodes.data.augment import ShiftJitter, augmented_front
 from robohorizon_nodes.data.episode import EpisodeBuilder, proprio_vector
 from robohorizon_nodes.data.replay import Replay
 from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
@@ -47,15 +46,9 @@ def test_serve_frames_gives_uint8_front_and_views_instead_of_features_and_caches
         np.testing.assert_array_equal(batch["frames"][:, :, v, 0, 0, 0].astype(int) - 50 * v,
                                       batch["frames"][:, :, 0, 0, 0, 0])
     np.testing.assert_array_equal(batch["front"], batch["frames"][:, :, 0])
-    assert not batch["front_shift"].any() and (batch["front_contrast"] == 1).all() and not batch["front_brightness"].any()
     augmented = replay.sample(batch_size=40)                         # 2 of 3 rows augmented afresh (cpu: 4 of 5)
     changed = (augmented["front"] != augmented["frames"][:, :, 0]).any((1, 2, 3, 4))
     assert 0.3 < changed.mean() < 0.95, changed.mean()
-    drawn = (augmented["front_contrast"] != 1).all(1)                # rows with drawn parameters are the changed ones
-    np.testing.assert_array_equal(drawn, changed)
-    assert np.abs(augmented["front_shift"]).max() <= replay.cfg.shift_pad_px
-    params = ShiftJitter(augmented["front_shift"], augmented["front_contrast"], augmented["front_brightness"])
-    np.testing.assert_array_equal(augmented_front(augmented["frames"], 0, params), augmented["front"])
 
 
 def test_a_replay_is_reopened_only_in_the_frame_mode_it_was_made_in(tmp_path):
@@ -86,7 +79,7 @@ def test_proprio_vector_refuses_another_joint_count():
 
 def test_a_frames_batch_is_sized_by_its_frames_so_an_oversized_one_is_refused_up_front(tmp_path):
     """replay_node refuses a batch it could never send before sampling it; with frames that is every stored view
-    and the front view's augmentation of every step (plus the proprioception), not the cached features' bytes."""
+    and the front view of every step (plus the proprioception), not the cached features' bytes."""
     from robohorizon_msgs.srv import SampleBatch
     from robohorizon_nodes.ros.sample_batch import batch_to_response
 
@@ -95,12 +88,11 @@ def test_a_frames_batch_is_sized_by_its_frames_so_an_oversized_one_is_refused_up
         replay.insert(episode_with_views(8, tag, seed=tag), demo=tag == 0)
     batch = replay.sample(batch_size=3, seq_len=5)
     response = batch_to_response(batch, SampleBatch.Response(), replay_steps=0)
-    sent = sum(len(bytes(getattr(response, f))) for f in ("frames", "features")) + len(response.front_shift) \
-        + 8 * (len(response.front_contrast) + len(response.front_brightness))
+    sent = sum(len(bytes(getattr(response, f))) for f in ("frames", "front", "features"))
     sent += 4 * (len(response.proprio) + len(response.actions) + len(response.rewards)) \
         + 3 * 15 + 4 * (len(response.horizon_id) + len(response.steps_to_horizon_end))
     assert replay.batch_bytes(3, 5) == sent
-    frame_bytes = 4 * RES * RES * 3          # the four stored views of one step
+    frame_bytes = 5 * RES * RES * 3          # four stored views and the front view of one step
     replay.cfg.max_message_bytes = 10 * frame_bytes
     assert "exceeds max_message_bytes" in replay.sample_size_refusal(2, 5)
     assert replay.sample_size_refusal(1, 5) is None

@@ -80,19 +80,19 @@ def test_one_part_is_the_plain_port_and_a_batch_that_does_not_divide_is_refused(
         SplitSampler(FakePort(), parts=0)
 
 
-def test_the_paper_presets_frame_batch_needs_four_parts_each_under_the_cap():
+def test_the_paper_presets_frame_batch_needs_six_parts_each_under_the_cap():
     replay = load_section("replay", preset="paper")
     agent = load_section("agent", preset="paper")
     whole = sample_batch_bytes(replay, agent.batch_size, agent.seq_len, None, serve_frames=True)
-    assert whole > 3 * replay.max_message_bytes
+    assert whole > 4 * replay.max_message_bytes
     parts = sample_parts(replay, agent.batch_size, agent.seq_len, None, serve_frames=True)
     assert agent.batch_size % parts == 0
     assert sample_batch_bytes(replay, agent.batch_size // parts, agent.seq_len, None, True) <= replay.max_message_bytes
-    assert parts == 4          # the smallest divisor of 48 that fits: 12 sequences of 5.5 MB
+    assert parts == 6          # the smallest divisor of 48 that fits: 8 sequences of 6.9 MB
     assert sample_parts(replay, 16, 50, (16, 128)) == 1           # cached features: one request
 
 
 def test_a_single_sequence_over_the_cap_is_refused_with_the_way_out():
     replay = load_section("replay", preset="paper")
-    with pytest.raises(ValueError, match="one sequence of 700 steps.*seq_len"):
-        sample_parts(replay, 48, 700, None, serve_frames=True)
+    with pytest.raises(ValueError, match="one sequence of 500 steps.*seq_len"):
+        sample_parts(replay, 48, 500, None, serve_frames=True)

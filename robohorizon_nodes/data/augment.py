@@ -7,10 +7,11 @@ Each frame of each copy gets its own shift and jitter (DrQ augments every image 
     params = draw_shift_jitter(copies, t, pad_px, brightness_delta, contrast_range, rng)
     out = apply_shift_jitter(frames, params.shift[c], params.contrast[c], params.brightness[c])   # copy c
     copies = shifted_jittered_copies(frames, copies, pad_px, brightness_delta, contrast_range, rng)  # both at once
-    front = augmented_front(batch_frames, front_index, params)   # a frames batch's (B, T) front views
 
-The parameters are drawn apart from the pixels so a frames batch can carry them (a few bytes a step) instead of
-a second, augmented front image: the learner rebuilds the image from the view it already has.
+The parameters are drawn apart from the pixels so they can be looked at, kept or sent on their own. A frames batch
+(agent.mae_online) still carries the augmented front view as an image beside the stored views: rebuilding it from
+the parameters would move this work onto the learner's thread, where it costs more than the bytes it saves take to
+travel (benchmarks/frames_batch.py).
 """
 
 from __future__ import annotations
@@ -80,13 +81,3 @@ def shifted_jittered_copies(frames: np.ndarray, copies: int, pad_px: int, bright
         out[c] = apply_shift_jitter(frames, params.shift[c], params.contrast[c], params.brightness[c])
     return out
 
-
-def augmented_front(frames: np.ndarray, front_index: int, params: ShiftJitter) -> np.ndarray:
-    """(B, T, H, W, 3) uint8: view ``front_index`` of a frames batch (B, T, V, H, W, 3), each row shifted and
-    jittered by ``params`` ((B, T) each). The replay builds the learner's front view this way, and a learner
-    given the frames and the parameters over the wire rebuilds the same bytes."""
-    front = frames[:, :, front_index]
-    if not len(front):
-        return front.copy()
-    return np.stack([apply_shift_jitter(front[row], params.shift[row], params.contrast[row], params.brightness[row])
-                     for row in range(len(front))])

@@ -30,9 +30,7 @@ encoder runs outside it, and sampling holds it while it copies its rows.
 Online encoder (``serve_frames=True``, AgentConfig.mae_online: the learner encodes with the MAE it trains): the
 batch holds ``front`` (B, T, H, W, 3) uint8 -- per sequence the clean frames or, with probability
 ``augmented_copies / (1 + augmented_copies)`` (the cached copies' mix), a fresh shift/jitter of them -- and
-``frames`` (B, T, V, H, W, 3) uint8 (the stored views, clean: the MAE's own batch) instead of ``feat``, with
-that shift/jitter as ``front_shift`` (B, T, 2) int8, ``front_contrast`` / ``front_brightness`` (B, T) float64
-(the identity on clean rows): what replay_node sends instead of ``front``. Only the
+``frames`` (B, T, V, H, W, 3) uint8 (the stored views, clean: the MAE's own batch) instead of ``feat``. Only the
 clean copy's features are cached at insert then (for ``feat_shape``; augmented copies would be stale at once).
 ``serve_proprio=True`` (AgentConfig.proprio) adds ``proprio`` (B, T, PROPRIO_DIM) float32, the step's joint
 positions and finger gap (data/episode.py ``proprio_vector``), stored with every episode.
@@ -49,10 +47,9 @@ from typing import Any, Callable, Hashable, Protocol
 import numpy as np
 
 from robohorizon_nodes.data.action_space import ACTION_DIM, sim_range_violation, to_policy
-from robohorizon_nodes.data.augment import (ShiftJitter, augmented_front, draw_shift_jitter,
-                                            shifted_jittered_copies)
+from robohorizon_nodes.data.augment import shifted_jittered_copies
 from robohorizon_nodes.data.episode import JOINT_DIM, PROPRIO_DIM, Episode, proprio_vector
-from robohorizon_nodes.data.replay_config import FRONT_VIEW, ReplayConfig, sample_batch_bytes
+from robohorizon_nodes.data.replay_config import ReplayConfig, sample_batch_bytes
 from robohorizon_nodes.data.replay_storage import ReplayStorage
 
 Encoder = Callable[[np.ndarray], np.ndarray]  # (n, H, W, 3) uint8 -> (n, N, D) float32
@@ -289,9 +286,8 @@ class Replay:
     # ---- sample --------------------------------------------------------------------------------------------
     def batch_bytes(self, batch_size: int, seq_len: int) -> int:
         """Bytes of a batch of ``batch_size`` x ``seq_len`` as replay_node sends it: float16 features (none while
-        the replay is empty) or, serving frames, every stored view as uint8 and the front view's shift/jitter;
-        the proprioception when served; four float32 actions, a float32 reward, three bools and two int32 labels a
-        step."""
+        the replay is empty) or, serving frames, every stored view and the front view as uint8; the proprioception
+        when served; four float32 actions, a float32 reward, three bools and two int32 labels a step."""
         return sample_batch_bytes(self.cfg, batch_size, seq_len, self.feat_shape, self.serve_frames,
                                   self.serve_proprio)
 
@@ -363,23 +359,19 @@ class Replay:
                     out[name][row, t0:t0 + n] = ep[name][start:start + n]
                 out["is_first"][row, t0] = start == 0
         if self.serve_frames:
-            params = self._front_augmentation(b, t_len, row_copies, rng)
-            out["front"] = augmented_front(out["frames"], FRONT_VIEW, params)
-            out["front_shift"] = params.shift.astype(np.int8)
-            out["front_contrast"], out["front_brightness"] = params.contrast, params.brightness
+            out["front"] = self._front_views(out["frames"], row_copies, rng)
         return out
 
-    def _front_augmentation(self, b: int, t_len: int, row_copies: list[int],
-                            rng: np.random.Generator) -> ShiftJitter:
-        """(B, T) shift and jitter of a frames batch's front views: the identity for rows where ``row_copies[i]``
-        is 0 (the clean copy's index), else drawn afresh -- the mix the cached copies have."""
+    def _front_views(self, frames: np.ndarray, row_copies: list[int], rng: np.random.Generator) -> np.ndarray:
+        """(B, T, H, W, 3) uint8 front frames of a frames batch: row i clean where ``row_copies[i]`` is 0 (the
+        clean copy's index), else augmented afresh -- the mix the cached copies have."""
         cfg = self.cfg
-        shift, contrast, brightness = np.zeros((b, t_len, 2), np.int64), np.ones((b, t_len)), np.zeros((b, t_len))
+        front = frames[:, :, list(cfg.stored_views).index("front")].copy()
         for row, copy in enumerate(row_copies):
             if copy > 0:
-                drawn = draw_shift_jitter(1, t_len, cfg.shift_pad_px, cfg.brightness_delta, cfg.contrast_range, rng)
-                shift[row], contrast[row], brightness[row] = drawn.shift[0], drawn.contrast[0], drawn.brightness[0]
-        return ShiftJitter(shift, contrast, brightness)
+                front[row] = shifted_jittered_copies(front[row], 1, cfg.shift_pad_px, cfg.brightness_delta,
+                                                     cfg.contrast_range, rng)[0]
+        return front
 
     def _segments(self, pool: list[int], t_len: int, rng: np.random.Generator):
         """(episode id, start step, offset in the sequence, steps) pieces filling one sequence of ``t_len``."""
@@ -394,4 +386,3 @@ class Replay:
             t0 += n
             eid = pool[int(rng.integers(len(pool)))]
             length, start = self._loaded[eid]["length"], 0
-

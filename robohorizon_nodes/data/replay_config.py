@@ -8,8 +8,6 @@ from robohorizon_nodes.config import ConfigError, register_section
 from robohorizon_nodes.data.action_space import ACTION_DIM
 from robohorizon_nodes.data.episode import PROPRIO_DIM, VIEW_NAMES
 
-FRONT_VIEW = 0   # the front view's index in stored_views, so in a frames batch's views
-
 
 @register_section("replay")
 @dataclasses.dataclass
@@ -29,8 +27,7 @@ class ReplayConfig:
     prioritize_ends: bool = False
     # --- stored data ---
     resolution: int = 64  # sense cpu preset (64 px); an episode at another resolution is refused
-    # uint8 frames kept on disk, the front view first (a frames batch's learner finds it at FRONT_VIEW)
-    stored_views: tuple[str, ...] = VIEW_NAMES
+    stored_views: tuple[str, ...] = VIEW_NAMES  # uint8 frames kept on disk; the front view is always kept
     # --- augmentation of the front view, features cached per copy (FINDINGS.md: crop copies 5-25% -> 40-65% BC) ---
     augmented_copies: int = 4  # our choice: the FINDINGS.md probe's 4 crop copies (+ the clean frame = 5)
     shift_pad_px: int = 4  # DrQ: replicate-pad 4 px, random crop back to the resolution
@@ -80,12 +77,10 @@ class ReplayConfig:
         if self.resolution < 8:
             raise ValueError(f"resolution must be >= 8, got {self.resolution}")
         unknown = set(self.stored_views) - set(VIEW_NAMES)
-        if unknown or not self.stored_views or self.stored_views[FRONT_VIEW] != "front":
-            raise ValueError(f"stored_views must start with 'front' and name only {VIEW_NAMES}, "
-                             f"got {self.stored_views}")
-        if self.augmented_copies < 0 or not 0 <= self.shift_pad_px <= 127 or self.encode_batch < 1:
-            raise ValueError("augmented_copies must be >= 0, shift_pad_px in [0, 127] (a frames batch carries the "
-                             "shifts as int8), encode_batch >= 1")
+        if unknown or "front" not in self.stored_views:
+            raise ValueError(f"stored_views must include 'front' and name only {VIEW_NAMES}, got {self.stored_views}")
+        if self.augmented_copies < 0 or self.shift_pad_px < 0 or self.encode_batch < 1:
+            raise ValueError("augmented_copies and shift_pad_px must be >= 0, encode_batch >= 1")
         if self.stale_staged_after_chunks < 0:
             raise ValueError(f"stale_staged_after_chunks must be >= 0 (0 = never by count), got "
                              f"{self.stale_staged_after_chunks}")
@@ -136,11 +131,10 @@ def check_frames_replay(cfg: ReplayConfig, mae, where: str = "") -> None:
 def sample_batch_bytes(cfg: ReplayConfig, batch_size: int, seq_len: int, feat_shape: tuple[int, int] | None,
                        serve_frames: bool = False, serve_proprio: bool = False) -> int:
     """Bytes of a batch as replay_node sends it (ros/sample_batch.py): per step float16 features (none before the
-    replay knows their shape) or, serving frames, every stored view as uint8 and the front view's shift (two int8)
-    and jitter (two float64); the proprioception when served; four float32 actions, a float32 reward, three bools
-    and two int32 labels."""
+    replay knows their shape) or, serving frames, every stored view and the front view as uint8; the
+    proprioception when served; four float32 actions, a float32 reward, three bools and two int32 labels."""
     if serve_frames:
-        observation = len(cfg.stored_views) * cfg.resolution * cfg.resolution * 3 + 2 + 2 * 8
+        observation = (len(cfg.stored_views) + 1) * cfg.resolution * cfg.resolution * 3
     else:
         n_tokens, dim = feat_shape or (0, 0)
         observation = n_tokens * dim * 2

@@ -1,10 +1,10 @@
 """One learner batch asked of the replay in equal parts, for batches over the replay's message cap.
 
-    sampler = SplitSampler(port, parts=4)      # port: learner_cycle.py's sampler port (send / poll / idle / ready)
-    sampler.send(48, 50, demo_only=False)      # asks for 12 sequences, then the next 12 once those came, ...
+    sampler = SplitSampler(port, parts=6)      # port: learner_cycle.py's sampler port (send / poll / idle / ready)
+    sampler.send(48, 50, demo_only=False)      # asks for 8 sequences, then the next 8 once those came, ...
     sampler.poll() -> (batch, online_steps_inserted) | None     # the 48 sequences once every part is in
 
-Why: with agent.mae_online the replay serves four-view frames, and MV-MWM's 48 x 50 batch at 96 px is 253 MiB, four
+Why: with agent.mae_online the replay serves four-view frames, and MV-MWM's 48 x 50 batch at 96 px is 316 MiB, five
 times replay.max_message_bytes (one DDS message that size stalls the node, FINDINGS.md). ``parts`` comes from
 data/replay_config.py ``sample_parts``. The parts go one at a time through the same port, so its deadline and
 backoff apply to each; a part the port gave up on (its poll returned None and it went idle) is asked again, and the

@@ -12,18 +12,14 @@ import array
 
 import numpy as np
 
-from robohorizon_nodes.data.augment import ShiftJitter, augmented_front
-from robohorizon_nodes.data.replay_config import FRONT_VIEW
-
 _FLOAT_FIELDS = {"action": "actions", "reward": "rewards"}
 _BOOL_FIELDS = ("is_first", "is_demo", "success")
 _INT_FIELDS = ("horizon_id", "steps_to_horizon_end")
 
 
 def batch_to_response(batch: dict[str, np.ndarray], response, replay_steps: int, online_steps_inserted: int = 0):
-    """A replay batch into ``response``: cached ``feat``, or from a replay serving frames uint8 ``frames`` and the
-    front view's ``front_shift`` / ``front_contrast`` / ``front_brightness`` (its ``front`` is rebuilt from them
-    on the other side, data/augment.py augmented_front); ``proprio`` when the batch has it."""
+    """A replay batch into ``response``: cached ``feat``, or uint8 ``frames`` + ``front`` from a replay serving
+    frames; ``proprio`` when the batch has it."""
     b, t = batch["reward"].shape
     response.ok, response.message = True, ""
     response.batch_size, response.sequence_length = b, t
@@ -37,9 +33,7 @@ def batch_to_response(batch: dict[str, np.ndarray], response, replay_steps: int,
         views, size = int(batch["frames"].shape[2]), int(batch["frames"].shape[3])
         response.frame_views, response.frame_size = views, size
         response.frames = np.ascontiguousarray(batch["frames"], np.uint8).tobytes()   # bytes (FINDINGS.md)
-        response.front_shift = array.array("b", np.ascontiguousarray(batch["front_shift"], np.int8).tobytes())
-        for key in ("front_contrast", "front_brightness"):
-            setattr(response, key, array.array("d", np.ascontiguousarray(batch[key], np.float64).tobytes()))
+        response.front = np.ascontiguousarray(batch["front"], np.uint8).tobytes()
     if "proprio" in batch:
         response.proprio_dim = int(batch["proprio"].shape[-1])
         response.proprio = array.array("f", np.ascontiguousarray(batch["proprio"], np.float32).tobytes())
@@ -64,11 +58,7 @@ def response_to_batch(response) -> tuple[dict[str, np.ndarray], int]:
     batch = {}
     if views:
         batch["frames"] = _raw(response, "frames", (b, t, views, size, size, 3))
-        batch["front_shift"] = _column(response, "front_shift", np.int8, (b, t, 2))
-        batch["front_contrast"] = _column(response, "front_contrast", np.float64, (b, t))
-        batch["front_brightness"] = _column(response, "front_brightness", np.float64, (b, t))
-        batch["front"] = augmented_front(batch["frames"], FRONT_VIEW, ShiftJitter(
-            batch["front_shift"], batch["front_contrast"], batch["front_brightness"]))
+        batch["front"] = _raw(response, "front", (b, t, size, size, 3))
     else:
         if response.feature_dtype != "float16":
             raise ValueError(f"SampleBatch.feature_dtype: expected float16, got {response.feature_dtype!r}")
