@@ -285,13 +285,13 @@ def test_a_saved_online_run_evaluates_on_the_encoder_it_trained(tmp_path):
 
 def test_graph_mode_refuses_a_frames_batch_the_replay_could_never_send_before_any_work(tmp_path, capsys):
     """The paper preset in the graph asks for its ~330 MB frame batches in parts (graph/split_sampler.py); a single
-    sequence over replay.max_message_bytes (700 steps of four views and the front at 96 px, 97 MB) could never be
+    sequence over replay.max_message_bytes (500 steps of four views and the front at 96 px, 69 MB) could never be
     sent: said at once, before demos are made, with the ways out."""
     from robohorizon_nodes.cli.main import main
 
     out = tmp_path / "run"   # no demos there: a check that let the batch through ends on them, not in training
     assert main(["train", "--task", "phone_on_base", "--preset", "paper", "--out", str(out),
-                 "--demos", str(tmp_path / "no_demos"), "--agent-set", "agent.seq_len=700"]) == 2
+                 "--demos", str(tmp_path / "no_demos"), "--agent-set", "agent.seq_len=500"]) == 2
     err = capsys.readouterr().err
     assert "agent.mae_online in the graph" in err and "max_message_bytes" in err and "--in-process" in err, err
     assert not (out / "demos").exists()

@@ -28,10 +28,6 @@ class ShiftJitter:
     contrast: np.ndarray    # (copies, t) the factor c
     brightness: np.ndarray  # (copies, t) the offset b on the 0..255 scale
 
-    def astype(self, dtype) -> "ShiftJitter":
-        """The parameters with contrast and brightness in ``dtype`` (what a frames batch carries: float32)."""
-        return ShiftJitter(self.shift, self.contrast.astype(dtype), self.brightness.astype(dtype))
-
 
 def draw_shift_jitter(copies: int, t: int, pad_px: int, brightness_delta: float, contrast_range: float,
                       rng: np.random.Generator) -> ShiftJitter:
