@@ -105,7 +105,7 @@ def main() -> None:
     from robohorizon_nodes.sim.env import RoboHorizonEnv
     from robohorizon_nodes.train.collect import Collector
     from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds, evaluate
-    from robohorizon_nodes.train.rewards import with_program_rewards
+    from robohorizon_nodes.train.rewards import step_rewards
 
     torch.set_num_threads(1)
     torch.manual_seed(a.seed)
@@ -188,7 +188,7 @@ def main() -> None:
     env = RoboHorizonEnv(info.task, sim_cfg)
     policy = RefitPolicy(wm, actor, a.input, mu, sd, sim_cfg.max_delta_m)
     collector = Collector(env, encoder, policy, max_steps=info.train_cfg.max_episode_steps,
-                          reward_fn=lambda ep: with_program_rewards(ep, program, recognize_cfg))
+                          rewards=step_rewards(program, recognize_cfg))
     try:
         result = evaluate(collector, seeds)
     finally:

@@ -13,7 +13,7 @@ import pytest
 from robohorizon_nodes.graph.backoff import Backoff
 from robohorizon_nodes.graph.chunk_spool import ChunkSpool
 from robohorizon_nodes.graph.durable_counter import DurableCounter
-from robohorizon_nodes.graph.episode_recorder import EpisodeRecorder, chunk_slices
+from robohorizon_nodes.data.episode_recorder import EpisodeRecorder, chunk_slices
 from robohorizon_nodes.graph.policy_bundle import WeightsCheck, agent_config_yaml, bundle_fields
 from robohorizon_nodes.train.update_schedule import UpdateSchedule
 

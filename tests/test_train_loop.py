@@ -24,7 +24,7 @@ from robohorizon_nodes.sim.env import RoboHorizonEnv
 from robohorizon_nodes.train import demos as demo_io
 from robohorizon_nodes.train.collect import Collector
 from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds, evaluate
-from robohorizon_nodes.train.rewards import run_reward_program, with_program_rewards
+from robohorizon_nodes.train.rewards import run_reward_program, step_rewards
 
 
 TASK = "phone_on_base"
@@ -93,7 +93,7 @@ def small_env(cls=RoboHorizonEnv):
 def test_collector_episode_aligns_with_env_and_rewards_equal_the_gated_program(program):
     env = small_env(RecordingEnv)
     try:
-        collector = Collector(env, fake_encoder, ScriptedPolicy(), reward_fn=lambda ep: with_program_rewards(ep, program),
+        collector = Collector(env, fake_encoder, ScriptedPolicy(), rewards=step_rewards(program),
                               max_steps=12)
         episode = collector.run_episode(seed=1_000_000, explore=True)
     finally:

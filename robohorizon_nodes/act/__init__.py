@@ -12,7 +12,10 @@ Map of the package:
     bc_agent.py          the BC-alone baseline (BCLearner, BCPolicy) on the same frozen features
     control_step.py      one control step (front image -> features -> action, proprioception when the policy reads
                          it), shared by the one-process Collector and actor_node
+    actor_cycle.py       the one actor loop: reset, act on each observation, rewards by step id, resend/abandon,
+                         finish, ship; actor_node drives it over ROS, the Collector over an in-process env
 
-Imports run one way: config, truncated_normal <- behavior <- learner, policy (the world model comes from plan/, the
-frozen features from sense/, the action space's sim <-> policy units from data/action_space.py).
+Imports run one way: config, truncated_normal <- behavior <- learner, policy; control_step <- actor_cycle (the
+world model comes from plan/, the frozen features from sense/, the action space's sim <-> policy units from
+data/action_space.py, the episode being recorded from data/episode_recorder.py).
 """

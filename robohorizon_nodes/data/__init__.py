@@ -5,6 +5,7 @@ Map of the package:
     episode.py         Episode: per-step arrays of the four views, proprioception, actions, task state, rewards
     atomic.py          durable file replacement (temporary name, fsync, rename, fsync the folder)
     episode_store.py   the on-disk episode store: one directory, readable with numpy alone
+    episode_recorder.py  an episode from lock-step observations, rewards attached by step id; cut into chunks
     codec.py           the wire layout of observations, actions and episode chunks, written once, without ROS
     ros2_schema.py     ``ros2msg`` schema text for MCAP from the ``.msg`` files
     mcap_io.py         MCAP recording of episodes on the graph's topics;  mcap_recorder.py: already-serialised
@@ -16,6 +17,7 @@ Map of the package:
     replay.py          Replay: demo and online pools with cached encoder features, sampled as fixed-length sequences
     replay_chunks.py   chunked, idempotent inserts keyed (actor_id, episode_id, chunk_index); stale chunks dropped
 
-Imports run one way: episode <- codec <- mcap_io; atomic, episode <- episode_store; atomic <- replay_storage <-
-replay <- replay_chunks (replay also takes replay_config, augment and action_space; codec takes action_space).
+Imports run one way: episode <- episode_recorder; episode <- codec <- mcap_io; atomic, episode <- episode_store;
+atomic <- replay_storage <- replay <- replay_chunks (replay also takes replay_config, augment and action_space;
+codec takes action_space).
 """

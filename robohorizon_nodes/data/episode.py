@@ -163,6 +163,14 @@ class EpisodeBuilder:
         row["stage"].append(np.int16(stage))
         row["success"].append(bool(success))
 
+    def column(self, name: str) -> np.ndarray:
+        """One per-step field of the steps so far, stacked as the built Episode will hold it (not ``action``)."""
+        if name == "action" or name not in self._rows:
+            raise KeyError(f"no per-step column {name!r} to read before build()")
+        if not self._rows[name]:
+            raise ValueError("no steps yet")
+        return np.stack(self._rows[name])
+
     def set_last_action(self, action) -> None:
         """Attach the action chosen after the most recent observation."""
         if not self._rows["action"]:

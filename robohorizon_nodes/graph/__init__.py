@@ -5,8 +5,6 @@ Map of the package:
     backoff.py            retry timing for every service call: exponential backoff with jitter, a "peer gone" flag
     durable_counter.py    a counter that never repeats a value across restarts (policy versions, episode ids)
     chunk_spool.py        the actor's on-disk spool of episode chunks the replay has not acknowledged yet
-    episode_recorder.py   an episode from lock-step messages, rewards attached by step id; cut into chunks
-    actor_cycle.py        an actor's episode cycle: reset, act on each observation, resend/abandon, finish, ship
     policy_bundle.py      policy weights as message fields, and the actor's check before it loads them
     policy_versions.py    which learner state (updates, env steps) each published policy version is
     learner_cycle.py      the graph learner's cycle: prefetch, the update schedule, publish, checkpoint, resume
@@ -20,7 +18,7 @@ Map of the package:
     demo_inputs.py        the expert demos a graph run starts from, made before any node starts
     launcher.py           start, inspect and stop one supervised graph (start_graph.sh, stop_graph.sh)
 
-Imports run one way: episode_recorder <- actor_cycle; durable_counter, policy_versions <- learner_cycle;
+Imports run one way: durable_counter, policy_versions <- learner_cycle;
 progress <- policy_versions, readiness; policy_versions <- eval_rounds; supervisor_config, policy_versions <-
 graph_spec <- launcher (which also takes demo_inputs, readiness and run_record).
 """

@@ -11,7 +11,7 @@ the actor starts no new episode: the actors then run at the learner's update rat
 it while ``pause_unacked_chunks`` chunks wait unacknowledged in its spool (the replay down or too slow), until the
 replay has taken them all.
 All names above are relative: a pair runs under ``/robohorizon/pair<i>``. The episode cycle (when to reset, resend,
-abandon, finish, ship) is graph/actor_cycle.py; this node hands it the reset service, the topics and the timer.
+abandon, finish, ship) is act/actor_cycle.py; this node hands it the reset service, the topics and the timer.
 
 Weights: ``/robohorizon/policy`` (TRANSIENT_LOCAL) plus a ``/robohorizon/learner_node/get_weights`` poll every
 ``weights_poll_s``; loaded between episodes (or every ``swap_every_steps`` steps), only if the sha256 and the agent
@@ -44,7 +44,7 @@ from robohorizon_msgs.srv import Reset
 from robohorizon_nodes import graph_names
 from robohorizon_nodes.act.policy import Policy
 from robohorizon_nodes.config import ConfigError
-from robohorizon_nodes.graph.actor_cycle import ActorCycle, CycleSettings, ResetReply
+from robohorizon_nodes.act.actor_cycle import ActorCycle, CycleSettings, ResetReply
 from robohorizon_nodes.graph.chunk_spool import ChunkSpool
 from robohorizon_nodes.graph.durable_counter import DurableCounter
 from robohorizon_nodes.graph.eval_rounds import EvalRounds
@@ -147,7 +147,7 @@ class ActorNode(Node):
 
 
 class _DriverPort:
-    """The driver as graph/actor_cycle.py sees it: the ``reset`` service (with deadline and backoff) and the
+    """The driver as act/actor_cycle.py sees it: the ``reset`` service (with deadline and backoff) and the
     ``action`` topic."""
 
     def __init__(self, node: ActorNode, deadline_s: float):

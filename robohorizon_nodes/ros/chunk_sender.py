@@ -29,7 +29,7 @@ from robohorizon_msgs.msg import EpisodeChunk
 from robohorizon_msgs.srv import InsertChunk
 from robohorizon_nodes import graph_names
 from robohorizon_nodes.graph.chunk_spool import ChunkSpool
-from robohorizon_nodes.graph.episode_recorder import chunk_slices
+from robohorizon_nodes.data.episode_recorder import chunk_slices
 from robohorizon_nodes.ros.convert import episode_to_chunk
 from robohorizon_nodes.ros.service_call import DeadlineCall
 

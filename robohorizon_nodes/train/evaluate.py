@@ -44,7 +44,7 @@ def check_disjoint(eval_seed_list, demo_seed_list, training_seed_list=()) -> Non
 
 def evaluate(collector: Collector, seeds: list[int], num_stages: int | None = None,
              on_episode: Callable[[int, Episode], None] | None = None) -> dict:
-    """Run one eval-mode episode per seed with ``collector`` (its reward_fn gives the returns);
+    """Run one eval-mode episode per seed with ``collector`` (its rewards give the returns);
     ``on_episode(i, episode)`` sees each finished Episode (rollout videos)."""
     per_episode = []
     for i, seed in enumerate(seeds):

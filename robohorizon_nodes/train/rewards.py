@@ -2,6 +2,8 @@
 
     program = run_reward_program("phone_on_base", demos, run_dir)    # gated once, then read from RUN_DIR
     episode = with_program_rewards(episode, program)                 # reward[t] = program(state[t])
+    rewards = step_rewards(program)(state_names, state)              # the same for (T, S) states: the
+                                                                     # Collector's rewards by step id
 
 The program is the offline plan compiler's (config/recognize.yaml ``backend``), accepted by the gate on the
 run's own demos; its source is kept in RUN_DIR/reward_program.py so a resumed run labels with the same program.
@@ -12,7 +14,9 @@ from __future__ import annotations
 import dataclasses
 import os
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, NamedTuple, Sequence
+
+import numpy as np
 
 from robohorizon_nodes.config import load_section
 from robohorizon_nodes.recognize.config import RecognizeConfig
@@ -41,3 +45,19 @@ def with_program_rewards(episodes, program: RewardProgram, cfg: RecognizeConfig 
     labels = label_episodes(batch, program, cfg if cfg is not None else load_section("recognize"))
     out = [dataclasses.replace(ep, reward=r) for ep, (r, _) in zip(batch, labels)]
     return out[0] if single else out
+
+
+class _States(NamedTuple):   # what label_episodes reads of an episode
+    state_names: tuple[str, ...]
+    state: np.ndarray
+
+
+def step_rewards(program: RewardProgram, cfg: RecognizeConfig | None = None
+                 ) -> Callable[[Sequence[str], np.ndarray], np.ndarray]:
+    """``rewards(state_names, state (T, S)) -> (T,) float32``: the program's reward of each step (one sandbox call),
+    the same values :func:`with_program_rewards` gives the episode those states belong to."""
+    cfg = cfg if cfg is not None else load_section("recognize")
+
+    def rewards(state_names: Sequence[str], state: np.ndarray) -> np.ndarray:
+        return label_episodes([_States(tuple(state_names), state)], program, cfg)[0][0]
+    return rewards

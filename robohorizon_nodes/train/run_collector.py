@@ -17,12 +17,12 @@ import dataclasses
 
 from robohorizon_nodes.sim.env import RoboHorizonEnv
 from robohorizon_nodes.train.collect import Collector
-from robohorizon_nodes.train.rewards import with_program_rewards
+from robohorizon_nodes.train.rewards import step_rewards
 
 
 def open_collector(task: str, sim_cfg, encoder, policy, program, recognize_cfg, max_steps: int) -> Collector:
     """A Collector on a fresh env of ``task``; the caller closes ``collector.env``."""
     env = RoboHorizonEnv(task, dataclasses.replace(sim_cfg, resolution=encoder.resolution))
     act_encoder = getattr(policy, "front_encoder", None) or encoder
-    return Collector(env, act_encoder, policy, reward_fn=lambda ep: with_program_rewards(ep, program, recognize_cfg),
+    return Collector(env, act_encoder, policy, rewards=step_rewards(program, recognize_cfg),
                      max_steps=max_steps)

@@ -1,22 +1,28 @@
-"""One actor's lock-step episode cycle (msgs/DRIVER_CONTRACT.md), without ROS: the decisions ``actor_node`` makes
-on every timer tick, observation and reward, so they can be tested with a fake driver and a fake clock.
+"""The one actor loop (msgs/DRIVER_CONTRACT.md), without ROS: reset -> act on each observation -> finish, rewards
+attached by step id, new weights between episodes. ``actor_node`` drives it from a timer and its topics; the
+one-process Collector (train/collect.py) drives it synchronously over an in-process env. A fake driver and a fake
+clock test it.
 
     cycle = ActorCycle(settings, encoder, policy, driver, weights, episode_ids, sender=sender, rounds=None, log=log)
     cycle.tick()                                    # from a timer: start, poll, resend, finish
     cycle.on_observation(episode_id, step_id, msg)  # the driver's observation k (decoded only when it is wanted)
     cycle.on_reward(episode_id, step_id, reward, stage, program_sha256)
+    cycle.request(seed, explore)                    # with start_on_request: the next episode's seed and mode
+    cycle.abandon(why)                              # give up the episode in flight
 
 States: ``reset`` (no episode: start one when the driver's reset service takes a call, the weights are there if
-``wait_for_weights``, the sender does not hold back and, in evaluation rounds, a round is due) -> ``resetting``
-(the reset call in flight) -> ``step`` (each wanted observation is encoded, acted on and answered; an action
-without an answer for ``step_timeout_s`` is resent up to ``max_resends`` times, then the episode is abandoned)
--> ``finish`` (the driver said done, or ``max_episode_steps``: wait up to ``reward_wait_s`` for the rewards still
-missing; an episode without all of them is not shipped) -> ``reset``.
+``wait_for_weights``, the sender does not hold back, in evaluation rounds a round is due and, with
+``start_on_request``, an episode was requested) -> ``resetting`` (the reset call in flight) -> ``step`` (each
+wanted observation is encoded, acted on and answered; an action without an answer for ``step_timeout_s`` is resent
+up to ``max_resends`` times, then the episode is abandoned) -> ``finish`` (the driver said done, or
+``max_episode_steps``: wait up to ``reward_wait_s`` for the rewards still missing; an episode without all of them is
+not shipped) -> ``reset``.
 
 The ports are duck-typed so the node can hand in its ROS pieces unchanged:
     driver.idle / driver.ready() / driver.send_reset(task, seed) -> bool / driver.poll_reset() -> ResetReply | None
     driver.reset_failed(why) / driver.publish_action(action (4,) float64, episode_id, step_id)
     weights.version / weights.newest / weights.pending / weights.swap()     (ros/weights_follower.py)
+    episode_ids.next() -> int                                               (graph/durable_counter.py)
     sender.pump() / sender.backpressure / sender.ship(episode, episode_id)  (ros/chunk_sender.py)
     rounds.next_seed(newest, swap) / rounds.record(summary)                 (graph/eval_rounds.py)
     decode(msg) -> observation dict (data/codec.decode_observation's keys); ValueError for a bad one
@@ -33,7 +39,7 @@ import numpy as np
 
 from robohorizon_nodes.act.control_step import act, encode_front
 from robohorizon_nodes.data.episode import episode_summary
-from robohorizon_nodes.graph.episode_recorder import EpisodeRecorder
+from robohorizon_nodes.data.episode_recorder import EpisodeRecorder
 
 STATES = ("reset", "resetting", "step", "finish")
 
@@ -53,6 +59,10 @@ class CycleSettings:
     wait_for_weights: bool = False  # start no episode on the initial (untrained) weights
     max_resends: int = 3            # resent actions before an episode is given up (a lost message, not a gone driver)
     descriptions: tuple[str, ...] = ()   # the task's language descriptions, one per seed modulo their number
+    start_on_request: bool = False  # start an episode only when request() names its seed and mode
+    keep_features: bool = False     # keep each episode's front features, the final observation's too
+                                    # (last_front_feat: the replay caches them instead of encoding again)
+    extra_meta: dict = dataclasses.field(default_factory=dict)   # more keys for each episode's meta
 
     def __post_init__(self):
         for name in ("reward_wait_s", "step_timeout_s"):
@@ -98,6 +108,23 @@ class ActorCycle:
         self.counts = {"episodes": 0, "steps": 0, "rejected_observations": 0, "abandoned": 0, "no_rewards": 0}
         self.returns: deque[float] = deque(maxlen=100)          # recent episode returns (bounded)
         self._early_rewards: deque[_Reward] = deque(maxlen=16)  # step 0's reward can beat the reset's reply
+        self._explore = settings.explore
+        self._requested: tuple[int, bool] | None = None
+        self._feats: list[np.ndarray] = []
+        self.last_front_feat: np.ndarray | None = None   # (T, N, D) with keep_features: the last shipped episode's
+
+    def request(self, seed: int, explore: bool) -> None:
+        """The next episode's seed and mode (``start_on_request``: no episode starts without one)."""
+        if self.state != "reset":
+            raise RuntimeError(f"request() while an episode is in state {self.state!r}")
+        self._requested = (int(seed), bool(explore))
+
+    def abandon(self, why: str) -> None:
+        """Give up the episode in flight (nothing is shipped); the loop is back in ``reset``."""
+        if self.state != "reset":
+            self.log.warning(f"abandoning episode {self.rec.episode_id}: {why}")
+            self.counts["abandoned"] += 1
+            self.state = "reset"
 
     # ---- events ---------------------------------------------------------------------------------------------
     def tick(self) -> None:
@@ -139,13 +166,19 @@ class ActorCycle:
         eval_seed = None if self.rounds is None else self.rounds.next_seed(self.weights.newest, self.weights.swap)
         if self.rounds is not None and eval_seed is None:
             return  # no evaluation due yet
+        if self.s.start_on_request and self._requested is None:
+            return
         if self.rounds is None:
             self.weights.swap()
         eid = self.episode_ids.next()
         seed = self.s.seed_base + eid if eval_seed is None else eval_seed
+        self._explore = self.s.explore
+        if self._requested is not None:
+            (seed, self._explore), self._requested = self._requested, None
         self.rec = EpisodeRecorder(eid, seed, self._description(seed), meta={
-            "source": "policy", "explore": self.s.explore, "actor_id": self.s.actor_id,
-            "policy_version": self.weights.version, "max_delta_m": self.s.max_delta_m})
+            "source": "policy", "explore": self._explore, "actor_id": self.s.actor_id,
+            "policy_version": self.weights.version, "max_delta_m": self.s.max_delta_m, **self.s.extra_meta})
+        self._feats = []
         if self.driver.send_reset(self.s.task, seed):
             self.state, self._last_action, self._last_action_t = "resetting", None, now
 
@@ -190,12 +223,16 @@ class ActorCycle:
         step = int(obs["step_id"])
         self.counts["steps"] += int(step > 0)
         if obs["done"] or (self.s.max_episode_steps > 0 and step >= self.s.max_episode_steps):
+            if self.s.keep_features:   # the replay stores the last frame's features too
+                self._feats.append(encode_front(self.encoder, front))
             self.state, self._finish_by = "finish", self.clock() + self.s.reward_wait_s
             return
         if self.s.swap_every_steps > 0 and step > 0 and step % self.s.swap_every_steps == 0:
             self.weights.swap()
         feat = encode_front(self.encoder, front)
-        action = act(self.policy, feat, self.s.explore, obs["joint_pos"], obs["gripper_opening_m"]).astype(np.float64)
+        if self.s.keep_features:
+            self._feats.append(feat)
+        action = act(self.policy, feat, self._explore, obs["joint_pos"], obs["gripper_opening_m"]).astype(np.float64)
         self.rec.set_action(step, action)
         self._last_action = (action, self.driver_episode, step)
         self.driver.publish_action(*self._last_action)
@@ -212,6 +249,8 @@ class ActorCycle:
             return
         episode = self.rec.build()
         self.counts["episodes"] += 1
+        if self.s.keep_features:
+            self.last_front_feat, self._feats = np.stack(self._feats), []
         self.returns.append(float(episode.reward.sum()))
         if self.sender is not None:
             self.sender.ship(episode, self.rec.episode_id)
@@ -221,7 +260,8 @@ class ActorCycle:
                           f"episodes, success {row['success_rate']:.2f}, return {row['return_mean']:.2f}")
         self.log.info(f"episode {self.rec.episode_id}: {len(episode) - 1} steps, return {self.returns[-1]:.2f}, "
                       f"success {bool(episode.success.any())}, policy version {self.weights.version}"
-                      + (f", spool {len(self.sender.spool)}" if self.sender is not None else ""))
+                      + (f", spool {len(spool)}" if (spool := getattr(self.sender, "spool", None)) is not None
+                         else ""))
 
     def _description(self, seed: int) -> str:
         return self.s.descriptions[seed % len(self.s.descriptions)] if self.s.descriptions else ""

@@ -1,11 +1,11 @@
-"""graph/actor_cycle.py: the actor's episode cycle against a fake driver, fake weights and a fake clock (no ROS)."""
+"""act/actor_cycle.py: the actor's episode cycle against a fake driver, fake weights and a fake clock (no ROS)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from robohorizon_nodes.graph.actor_cycle import ActorCycle, CycleSettings, ResetReply
+from robohorizon_nodes.act.actor_cycle import ActorCycle, CycleSettings, ResetReply
 from robohorizon_nodes.graph.durable_counter import DurableCounter
 
 RES = 8

@@ -6,6 +6,7 @@ the reward node's StepRewards attached by step id; and the finished Episode cut 
     rec.set_action(k, action_sim)       # the action taken after observation k (CONTRACT.md units)
     rec.add_reward(k, reward, stage)    # StepReward of observation k, in any order, before or after it arrives
     rec.missing_rewards()               # steps still without one
+    rec.states()                        # (T, S) task state so far, as the Episode will hold it (rec.state_names)
     episode = rec.build()
     for i, part in enumerate(chunk_slices(episode, chunk_steps=100)): ...
 
@@ -64,6 +65,16 @@ class EpisodeRecorder:
 
     def add_reward(self, step_id: int, reward: float, stage: int) -> None:
         self._rewards[int(step_id)] = (float(reward), int(stage))
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return self._state_names
+
+    def states(self) -> np.ndarray:
+        """(T, S) float32: the task state of every observation so far, as the built Episode's ``state``."""
+        if self._builder is None:
+            raise ValueError(f"episode {self.episode_id}: no observation yet")
+        return self._builder.column("state")
 
     def missing_rewards(self) -> list[int]:
         return [t for t in range(len(self)) if t not in self._rewards]
