@@ -8,10 +8,15 @@ program's labels into them, and filling the replay's demo pool from them.
 
 from __future__ import annotations
 
+import dataclasses
 import os
+import time
 from pathlib import Path
 
 from robohorizon_nodes.config import load_section
+from robohorizon_nodes.data.episode_store import EpisodeStore
+from robohorizon_nodes.recognize.label import label_episodes
+from robohorizon_nodes.train.rewards import with_program_rewards
 
 
 def fill_demo_pool(replay, demos_dir: str | os.PathLike, task: str, program=None, recognize_cfg=None,
@@ -20,11 +25,7 @@ def fill_demo_pool(replay, demos_dir: str | os.PathLike, task: str, program=None
     skipped, so a run interrupted while filling completes it on resume). Rewards: ``program``'s (with
     ``recognize_cfg``), or with ``program`` None the labels `robohorizon reward` wrote into the store -- a store of
     ``task`` episodes without them, or without any, raises ValueError. Returns how many were inserted."""
-    import dataclasses  # noqa: PLC0415
-    import time  # noqa: PLC0415
 
-    from robohorizon_nodes.data.episode_store import EpisodeStore  # noqa: PLC0415
-    from robohorizon_nodes.train.rewards import with_program_rewards  # noqa: PLC0415
 
     store = EpisodeStore(demos_dir, create=False)
     if program is None:
@@ -59,7 +60,6 @@ def check_labelled(store, task: str) -> None:
 
 
 def load_demo_store(directory: str | os.PathLike, task: str, with_images: bool = True) -> list:
-    from robohorizon_nodes.data.episode_store import EpisodeStore  # noqa: PLC0415
 
     episodes = EpisodeStore(directory, create=False).episodes_of(task, with_images=with_images)
     if not episodes:
@@ -70,8 +70,6 @@ def load_demo_store(directory: str | os.PathLike, task: str, with_images: bool =
 def label_store(directory: str | os.PathLike, task: str, program, recognize_cfg) -> None:
     """Write ``program``'s rewards and stages into the store's episodes of ``task`` (what `robohorizon reward`
     does; KMV-MAE pretraining reads these labels)."""
-    from robohorizon_nodes.data.episode_store import EpisodeStore  # noqa: PLC0415
-    from robohorizon_nodes.recognize.label import label_episodes  # noqa: PLC0415
 
     store = EpisodeStore(directory, create=False)
     rows = store.indices_of(task)
@@ -84,7 +82,7 @@ def label_store(directory: str | os.PathLike, task: str, program, recognize_cfg)
 
 def generate_demos(task: str, count: int, out: str | os.PathLike, resolution: int, printer=print) -> Path:
     """``count`` successful scripted-expert demos (seeds from 0, failures skipped) into an episode store."""
-    from robohorizon_nodes.data.episode_store import EpisodeStore  # noqa: PLC0415
+    # the simulator only here: replay_node fills its demo pool with this module and never loads PyBullet
     from robohorizon_nodes.sim.env import rollout_expert  # noqa: PLC0415
     from robohorizon_nodes.sim.scene import Scene  # noqa: PLC0415
 

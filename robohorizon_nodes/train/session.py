@@ -14,8 +14,11 @@ import os
 from pathlib import Path
 
 from robohorizon_nodes.config import load_section
+from robohorizon_nodes.data.replay import Replay
 from robohorizon_nodes.data.replay_config import check_frames_replay
+from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
 from robohorizon_nodes.train.config import TrainConfig
+
 
 def open_replay(root: str | os.PathLike, cfg: TrainConfig, encoder, max_delta_m: float,
                 replay_overrides: dict | None = None, serve_frames: bool = False, serve_proprio: bool = False):
@@ -23,9 +26,6 @@ def open_replay(root: str | os.PathLike, cfg: TrainConfig, encoder, max_delta_m:
     serve_proprio: see ``AgentKind.replay_serving`` (train/agent_kinds.py). With serve_frames the replay must store
     every view the MAE trains on (its multi-view batch comes from the replay): ValueError naming
     ``replay.stored_views`` if not."""
-    from robohorizon_nodes.data.replay import Replay  # noqa: PLC0415
-    from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter  # noqa: PLC0415
-
     replay_cfg = load_section("replay", preset=cfg.replay_preset,
                               overrides={**(replay_overrides or {}), "resolution": encoder.resolution})
     if serve_frames:
