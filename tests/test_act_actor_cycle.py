@@ -260,3 +260,37 @@ def test_weights_swap_mid_episode_only_when_asked(tmp_path):
 def test_settings_refuse_values_that_would_stall_or_never_end(field, value):
     with pytest.raises(ValueError, match=field):
         CycleSettings(task="phone_on_base", resolution=RES, max_delta_m=0.02, **{field: value})
+
+
+def test_on_request_no_episode_starts_until_one_is_requested_and_then_with_its_seed_and_mode(tmp_path):
+    cycle, clock, driver, weights, policy, sender, log = make(tmp_path, start_on_request=True, keep_features=True,
+                                                              extra_meta={"control_hz": 10})
+    for _ in range(3):
+        cycle.tick()
+    assert cycle.state == "reset" and driver.resets == []
+    cycle.request(seed=4242, explore=False)
+    cycle.tick()
+    assert driver.resets == [("phone_on_base", 4242)] and cycle.state == "resetting"
+    with pytest.raises(RuntimeError, match="while an episode"):
+        cycle.request(seed=1, explore=True)
+    driver.replies.append(ResetReply(True, "", 5, observation(5, 0)))
+    cycle.tick()
+    cycle.on_observation(5, 1, observation(5, 1, done=True))
+    cycle.on_reward(5, 0, 0.0, 0)
+    cycle.on_reward(5, 1, 1.0, 1)
+    cycle.tick()
+    (_, episode), = sender.shipped
+    assert episode.seed == 4242 and episode.meta["explore"] is False and episode.meta["control_hz"] == 10
+    # every observation's front features, the final one's too (encoded though nothing acts on it)
+    np.testing.assert_array_equal(cycle.last_front_feat, np.stack([encoder(f[None])[0] for f in episode.images[:, 0]]))
+    cycle.tick()
+    assert driver.resets == [("phone_on_base", 4242)]          # the request was used up
+
+
+def test_abandon_gives_up_the_episode_in_flight_and_ships_nothing(tmp_path):
+    cycle, clock, driver, weights, policy, sender, log = make(tmp_path)
+    start_episode(cycle, driver)
+    cycle.abandon("test")
+    assert cycle.state == "reset" and cycle.counts["abandoned"] == 1 and sender.shipped == []
+    cycle.abandon("again")                                     # nothing in flight: nothing counted
+    assert cycle.counts["abandoned"] == 1
