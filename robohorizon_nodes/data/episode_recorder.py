@@ -10,8 +10,10 @@ the reward node's StepRewards attached by step id; and the finished Episode cut 
     episode = rec.build()
     for i, part in enumerate(chunk_slices(episode, chunk_steps=100)): ...
 
-Rewards come only from the reward node (the gated program, CONTRACT.md: ``reward[t]`` is the program applied to
-``state[t]``); ``stage`` from the same message. ``success`` is the driver's sparse flag.
+Rewards arrive by step id from whoever labels the steps — the reward node in the graph (the gated program,
+CONTRACT.md: ``reward[t]`` is the program applied to ``state[t]``, ``stage`` from the same message), the
+Collector's rewards callable in one process (train/collect.py) — and never from the driver. ``success`` is the
+driver's sparse flag.
 """
 
 from __future__ import annotations
@@ -80,7 +82,7 @@ class EpisodeRecorder:
         return [t for t in range(len(self)) if t not in self._rewards]
 
     def build(self) -> Episode:
-        """The Episode with every step's reward and stage from the reward node (ValueError if one is missing)."""
+        """The Episode with every step's reward and stage as they arrived (ValueError if one is missing)."""
         missing = self.missing_rewards()
         if missing:
             raise ValueError(f"episode {self.episode_id}: no StepReward for steps {missing[:8]} ({len(missing)})")
