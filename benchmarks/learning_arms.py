@@ -38,11 +38,17 @@ def main() -> int:
             label = label.replace(" with actor_lr ", ", actor_lr ").replace(" after the cycle", " after")
             label = re.sub(r"actor_cycle_updates=(\d+) \(actor_cycle_lr ([\de.-]+)\)", r"one-cycle \2 over \1", label)
             label = label.replace("+ bc_scale=1000 + actor_state=false + one-cycle", "+ no state + one-cycle")
-            if len(label) > 84:
-                label = label[:81] + "..."
+            label = re.sub(r", [\d,]+ demo-only updates then ([\d,]+) more demo-only updates", r", then \1 demo-only",
+                           label)
+            label = re.sub(r" \(the actor held still;[^)]*\)| \(no env steps\)| \(BC alone's direction[^)]*\)", "",
+                           label)
+            label = label.replace(" and bc_scale 1e6", ", bc_scale 1e6")
+            if len(label) > 100:
+                label = label[:97] + "..."
             steps = arm.get("env_steps", 0)
-            label += f" | {arm['updates']} upd" + (f", {steps} env" if steps else "")
-            key = (arm["arm"], arm["updates"], steps)
+            updates = arm.get("updates", arm.get("bc_updates", 0))   # actor refits record only their BC updates
+            label += f" | {updates} upd" + (f", {steps} env" if steps else "")
+            key = (arm["arm"], updates, steps)
             groups.setdefault(key, label)
             rows.setdefault(key, []).append(arm)
     if not rows:
