@@ -62,6 +62,7 @@ def main(argv=None) -> int:
     from robohorizon_nodes.train.agent_kinds import agent_kind
     from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds, evaluate
     from robohorizon_nodes.train.run_collector import open_collector
+    from paired_evals import flips   # benchmarks/, the script's own folder
 
     torch.set_num_threads(1)
     info = read_run(a.run_dir)
@@ -88,8 +89,7 @@ def main(argv=None) -> int:
             collector.env.close()
         ok = [bool(e["success"]) for e in result["per_episode"]]
         outcomes.append(ok)
-        lost = sum(1 for x, y in zip(outcomes[0], ok) if x and not y)
-        gained = sum(1 for x, y in zip(outcomes[0], ok) if y and not x)
+        lost, gained = flips(outcomes[0], ok)
         ci = wilson_interval(sum(ok), len(ok))
         rows.append({"draw": draw, "moved": round(moved, 5), "success": result["success_rate"], "ci95": ci,
                      "lost": lost, "gained": gained, "eval_s": round(time.monotonic() - t0, 1)})

@@ -38,12 +38,17 @@ def sign_test(lost: int, gained: int) -> float:
     return min(1.0, 2 * tail)
 
 
+def flips(before: list[bool], after: list[bool]) -> tuple[int, int]:
+    """(seeds lost, seeds gained) from ``before`` to ``after``, two outcome lists over the same seeds in one order."""
+    return (sum(1 for x, y in zip(before, after) if x and not y),
+            sum(1 for x, y in zip(before, after) if y and not x))
+
+
 def compare(before: str, after: str) -> dict:
     a, b = outcomes(before), outcomes(after)
     if set(a) != set(b):
         raise SystemExit(f"{before} and {after} were not run on the same seeds ({len(set(a) ^ set(b))} differ)")
-    lost = sum(1 for s in a if a[s] and not b[s])
-    gained = sum(1 for s in a if b[s] and not a[s])
+    lost, gained = flips([a[s] for s in a], [b[s] for s in a])
     return {"before": before, "after": after, "n": len(a), "before_successes": sum(a.values()),
             "after_successes": sum(b.values()), "lost": lost, "gained": gained, "p": sign_test(lost, gained)}
 

@@ -23,7 +23,8 @@ The ports are duck-typed so the node can hand in its ROS pieces unchanged:
     driver.reset_failed(why) / driver.publish_action(action (4,) float64, episode_id, step_id)
     weights.version / weights.newest / weights.pending / weights.swap()     (ros/weights_follower.py)
     episode_ids.next() -> int                                               (graph/durable_counter.py)
-    sender.pump() / sender.backpressure / sender.ship(episode, episode_id)  (ros/chunk_sender.py)
+    sender.pump() / sender.backpressure / sender.ship(episode, episode_id) / sender.spool (logged: len())
+                                                                            (ros/chunk_sender.py)
     rounds.next_seed(newest, swap) / rounds.record(summary)                 (graph/eval_rounds.py)
     decode(msg) -> observation dict (data/codec.decode_observation's keys); ValueError for a bad one
 """
@@ -200,10 +201,7 @@ class ActorCycle:
     def _resend_or_abandon(self, now: float) -> None:
         self.resends += 1
         if self.resends > self.s.max_resends or self._last_action is None:  # driver gone, or step 0 unusable
-            self.log.warning(f"no usable observation after {self.resends - 1} resent actions; abandoning episode "
-                             f"{self.rec.episode_id}")
-            self.counts["abandoned"] += 1
-            self.state = "reset"
+            self.abandon(f"no usable observation after {self.resends - 1} resent actions")
         else:  # a lost action or a lost observation: the driver answers a repeat with the current one
             self.driver.publish_action(*self._last_action)
             self._last_action_t = now
@@ -260,8 +258,7 @@ class ActorCycle:
                           f"episodes, success {row['success_rate']:.2f}, return {row['return_mean']:.2f}")
         self.log.info(f"episode {self.rec.episode_id}: {len(episode) - 1} steps, return {self.returns[-1]:.2f}, "
                       f"success {bool(episode.success.any())}, policy version {self.weights.version}"
-                      + (f", spool {len(spool)}" if (spool := getattr(self.sender, "spool", None)) is not None
-                         else ""))
+                      + (f", spool {len(self.sender.spool)}" if self.sender is not None else ""))
 
     def _description(self, seed: int) -> str:
         return self.s.descriptions[seed % len(self.s.descriptions)] if self.s.descriptions else ""

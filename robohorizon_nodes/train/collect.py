@@ -154,8 +154,9 @@ class _EnvDriver:
 
 
 class _Shipped:
-    """The sender port: keeps the finished episode for the Collector to return."""
+    """The sender port: keeps the finished episode for the Collector to return (nothing spooled)."""
     backpressure = False
+    spool = ()
 
     def __init__(self):
         self.episode: Episode | None = None
