@@ -224,3 +224,59 @@ def test_actor_cycle_updates_anneals_the_actors_learning_rate_then_returns_to_ac
     assert resumed.critic_opt.param_groups[0]["lr"] == cfg.critic_lr
     constant = Learner(tiny_config(actor_lr=3e-4), FEAT_SHAPE, seed=0)
     assert [constant.update(make_batch(seed=i))["actor_lr"] for i in range(3)] == [3e-4] * 3
+
+
+def _demo_and_online(seed=0):
+    """A 4-row batch whose first row is a demo and the other three online rows of different sequences."""
+    batch = make_batch(seed=seed)
+    batch["is_demo"][:] = False
+    batch["is_demo"][0] = True
+    return batch
+
+
+def _captured_starts(learner, batch):
+    """The world model's posterior (T, B, ...) and the starts the actor-critic losses got from one update."""
+    seen = {}
+    wm_loss, losses = learner.world_model.loss, learner.behavior.losses
+
+    def wm(*args, **kwargs):
+        out = wm_loss(*args, **kwargs)
+        seen["post"] = {k: v.detach().clone() for k, v in out[2].items()}
+        return out
+
+    def behavior(world_model, start, starts_left, *args, **kwargs):
+        seen["start"], seen["left"] = {k: v.clone() for k, v in start.items()}, starts_left.clone()
+        return losses(world_model, start, starts_left, *args, **kwargs)
+
+    learner.world_model.loss, learner.behavior.losses = wm, behavior
+    metrics = learner.update(batch)
+    return seen, metrics
+
+
+def test_imag_starts_demo_imagines_from_the_demo_rows_posterior_states_only():
+    batch = _demo_and_online()
+    seen, metrics = _captured_starts(Learner(tiny_config(imag_starts="demo", imag_start_stride=2), FEAT_SHAPE,
+                                             seed=0), batch)
+    t_len = batch["feat"].shape[1]
+    assert metrics["imag_starts"] == t_len // 2     # one demo row, every 2nd step
+    for key, post in seen["post"].items():
+        assert torch.equal(seen["start"][key], post[::2, 0])
+    assert torch.equal(seen["left"], torch.as_tensor(batch["steps_to_horizon_end"][0, ::2], dtype=seen["left"].dtype))
+    everything, metrics_all = _captured_starts(Learner(tiny_config(imag_start_stride=2), FEAT_SHAPE, seed=0), batch)
+    assert metrics_all["imag_starts"] == 4 * t_len // 2
+    for key, post in everything["post"].items():
+        assert torch.equal(everything["start"][key], post[::2].flatten(0, 1))
+
+
+def test_imag_starts_demo_on_a_batch_without_demo_rows_starts_from_every_row():
+    batch = make_batch(seed=0, demo=False)
+    _, metrics = _captured_starts(Learner(tiny_config(imag_starts="demo"), FEAT_SHAPE, seed=0), batch)
+    assert metrics["imag_starts"] == batch["feat"].shape[0] * batch["feat"].shape[1]
+    assert np.isfinite(metrics["actor_loss"])
+
+
+def test_imag_starts_must_be_a_known_mode():
+    from robohorizon_nodes.config import ConfigError, load_section  # noqa: PLC0415
+
+    with pytest.raises((ConfigError, ValueError), match="imag_starts"):
+        load_section("agent", preset="tiny", overrides={"imag_starts": "expert"})

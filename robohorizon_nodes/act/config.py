@@ -16,6 +16,8 @@ PRECISIONS = ("fp32", "bf16")
 # key_horizon: a start imagines the steps left in its key-horizon, capped at horizon_cap (RoboHorizon, §3.5);
 # fixed: every start imagines horizon_cap steps (MV-MWM's fixed H = 15; the "w/o key" ablation and the baselines).
 IMAGINATIONS = ("key_horizon", "fixed")
+# all: imagination starts from every batch row's posterior states (MV-MWM); demo: from the demo rows' only.
+IMAG_STARTS = ("all", "demo")
 
 
 @register_section("agent")
@@ -28,6 +30,12 @@ class AgentConfig(WorldModelConfig):
     imag_start_stride: int = 1
     horizon_cap: int = 15  # imagination horizon = steps left in the key-horizon, capped here (paper; MV-MWM 15)
     imagination: str = "key_horizon"  # key_horizon | fixed (IMAGINATIONS above): fixed imagines horizon_cap steps
+    # all: the actor's imagination term starts from every row of the batch (MV-MWM); demo: from the demo rows only
+    # (a batch without demo rows then starts from all of them). Why it is here: after the demo-only updates,
+    # updating the actor on mixed batches costs success where the same number of demo-only updates does not, and
+    # cutting the imagination term on those batches removes most of the cost (docs/train.md "env steps after the
+    # 2,500-update cycle"); this knob keeps the term but starts it only in the expert's states.
+    imag_starts: str = "all"
     gamma: float = 0.99
     lam: float = 0.95
     entropy_scale: float = 1e-4  # eta
@@ -117,6 +125,8 @@ class AgentConfig(WorldModelConfig):
                        "mae_batch_size", "mae_warmup_updates"), at_least=1)
         if self.imagination not in IMAGINATIONS:
             raise ValueError(f"imagination must be one of {IMAGINATIONS}, got {self.imagination!r}")
+        if self.imag_starts not in IMAG_STARTS:
+            raise ValueError(f"imag_starts must be one of {IMAG_STARTS}, got {self.imag_starts!r}")
         if self.precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {PRECISIONS}, got {self.precision!r}")
         require(self, ("gamma", "lam", "reward_norm_momentum"), within=(0, 1))

@@ -168,6 +168,14 @@ class Learner:
         return self._clip_and_step(self.actor_opt, actor_params) and self._clip_and_step(self.critic_opt,
                                                                                          critic_params)
 
+    def _start_rows(self, is_demo: torch.Tensor) -> torch.Tensor | slice:
+        """The batch rows imagination starts from: all, or with agent.imag_starts "demo" the demo rows (all rows
+        when the batch holds none, so the critic and the actor's imagination term still get starts)."""
+        if self.cfg.imag_starts == "all":
+            return slice(None)
+        demo_rows = is_demo[:, 0]
+        return demo_rows if bool(demo_rows.any()) else slice(None)
+
     def actor_lr(self) -> float:
         """The actor's learning rate for the next update: agent.actor_cycle_updates' one-cycle, then actor_lr."""
         cfg = self.cfg
@@ -202,16 +210,17 @@ class Learner:
         if not self._step(self.wm_opt, wm_loss, self.world_model.parameters()):
             skipped = True
         else:
-            stride = cfg.imag_start_stride  # (T/stride * B, ...) posterior states as imagination starts
-            start = {k: v.detach()[::stride].flatten(0, 1) for k, v in post.items()}
-            starts_left = steps_left.transpose(0, 1)[::stride].flatten()
+            stride = cfg.imag_start_stride  # (T/stride * B', ...) posterior states as imagination starts
+            rows = self._start_rows(is_demo)
+            start = {k: v.detach()[::stride][:, rows].flatten(0, 1) for k, v in post.items()}
+            starts_left = steps_left.transpose(0, 1)[::stride][:, rows].flatten()
             norm_state = self.behavior.norm_state()
             with frozen(self.world_model), self._autocast():
                 obs = None   # (T, B, O): the observation input of each posterior step, with agent.actor_obs
                 if cfg.actor_reads_obs:
                     with torch.no_grad():
                         obs = observed(self.world_model.encoder, feat, action).transpose(0, 1)
-                start_obs = None if obs is None else obs[::stride].flatten(0, 1)
+                start_obs = None if obs is None else obs[::stride][:, rows].flatten(0, 1)
                 behavior_losses = self._compiled[1] if self._compiled else self.behavior.losses
                 actor_loss, critic_loss, ac_metrics = behavior_losses(self.world_model, start, starts_left,
                                                                       self.generator, start_obs)
@@ -229,7 +238,7 @@ class Learner:
                 ok = self._actor_critic_step(total_actor, critic_loss)
                 skipped = not ok
             metrics.update(ac_metrics, actor_loss=actor_loss, critic_loss=critic_loss, bc_loss=demo_loss,
-                           bc_transitions=demo_count, actor_lr=actor_lr)
+                           bc_transitions=demo_count, actor_lr=actor_lr, imag_starts=starts_left.numel())
         if skipped:
             self.skipped_updates += 1
         else:
