@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Callable
 
 from robohorizon_nodes.config import load_section
+from robohorizon_nodes.data.episode import Episode
 from robohorizon_nodes.data.atomic import atomic_write_text
 from robohorizon_nodes.graph.run_record import git_sha
 from robohorizon_nodes.recognize.contract import RewardProgram
@@ -52,11 +53,13 @@ def load_policy(checkpoint: Path, agent: str, feat_shape: tuple[int, int], max_d
 
 def evaluate_run(run_dir: str | Path, episodes: int = 50, seed_base: int = 10_000, video: int = 0,
                  video_dir: str | Path | None = None, agent: str | None = None,
-                 printer: Callable[[str], None] | None = None) -> dict:
+                 printer: Callable[[str], None] | None = None,
+                 on_episode: Callable[[int, Episode], None] | None = None) -> dict:
     """Evaluate one run directory; the JSON-ready result (see RESULT_FORMAT's fields in docs/train.md).
 
     ``agent``: the label the results table files this run under (default: the trainer's agent kind); ``video``:
-    MP4s of the first ``video`` episodes into ``video_dir``. RunDirError / ValueError for a bad run or seeds."""
+    MP4s of the first ``video`` episodes into ``video_dir``; ``on_episode(i, episode)`` sees each finished Episode
+    (benchmarks/failure_modes.py reads their task states). RunDirError / ValueError for a bad run or seeds."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     say = printer or (lambda line: None)
@@ -74,7 +77,9 @@ def evaluate_run(run_dir: str | Path, episodes: int = 50, seed_base: int = 10_00
     env = collector.env
     videos: list[str] = []
 
-    def on_episode(i, episode):
+    def episode_done(i, episode):
+        if on_episode is not None:
+            on_episode(i, episode)
         if i < video:
             out_dir = Path(video_dir or ".")
             path = out_dir / f"{Path(info.run_dir).name}_{run_tag(info.run_dir)}_seed{episode.seed}.mp4"
@@ -88,7 +93,7 @@ def evaluate_run(run_dir: str | Path, episodes: int = 50, seed_base: int = 10_00
         f"training-episode seeds)")
     t0 = time.monotonic()
     try:
-        result = evaluate(collector, seeds, on_episode=on_episode)
+        result = evaluate(collector, seeds, on_episode=episode_done)
     finally:
         env.close()
     result |= {"seed_base": int(seed_base), "eval_s": round(time.monotonic() - t0, 1),
