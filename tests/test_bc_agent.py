@@ -122,7 +122,7 @@ def test_policy_feeds_its_own_last_action_as_the_replay_stores_it():
     feat = np.random.default_rng(2).normal(size=FEAT).astype(np.float32)
     assert torch.count_nonzero(policy.prev_action) == 0
     a = policy.act(feat, explore=True)
-    np.testing.assert_array_equal(policy.prev_action[0].numpy(), to_policy(a, 0.02))   # gripper exactly +-1
+    np.testing.assert_array_equal(policy.prev_action[0, 0].numpy(), to_policy(a, 0.02))   # gripper exactly +-1
     policy.reset()
     assert torch.count_nonzero(policy.prev_action) == 0
 
@@ -188,3 +188,42 @@ def test_without_the_previous_gripper_the_actor_cannot_see_it_in_training_or_act
         assert torch.equal(learner.actor(feat, closed)[0], learner.actor(feat, opened)[0])
         moved = torch.tensor([[-0.3, -0.2, 0.1, -1.0]])
         assert not torch.equal(learner.actor(feat, closed)[0], learner.actor(feat, moved)[0])
+
+
+def test_previous_actions_history_is_most_recent_first_and_zero_across_episode_starts():
+    from robohorizon_nodes.act.bc_agent import previous_actions  # noqa: PLC0415
+
+    t_len = 7
+    action = np.arange(1, t_len + 1, dtype=np.float32)[None, :, None].repeat(4, -1)   # action[:, t] = t + 1
+    is_first = np.zeros((1, t_len), bool)
+    is_first[0, 4] = True                                 # a new episode starts at step 4 (its action[4] is "none")
+    prev, known = previous_actions(action, is_first, k=3)
+    assert prev.shape == (1, t_len - 1, 3, 4)
+    x = prev[0, :, :, 0]
+    np.testing.assert_array_equal(x[3], [4, 3, 2])        # step 3: the actions before steps 3, 2, 1
+    np.testing.assert_array_equal(x[4], [0, 0, 0])        # step 4 starts an episode: nothing before it
+    np.testing.assert_array_equal(x[5], [6, 0, 0])        # step 5: one action of its episode, then nothing
+    np.testing.assert_array_equal(known[0], [False, False, True, True, True, True])   # steps 0, 1 reach before
+    one, known1 = previous_actions(action, is_first, k=1)  # k = 1 is the last action, zero at an episode start
+    np.testing.assert_array_equal(one[0, :, 0, 0], [1, 2, 3, 4, 0, 6])
+    assert known1.all()
+    is_first[0, 0] = True                                 # the sequence starts an episode: history known (zeros)
+    _, known = previous_actions(action, is_first, k=3)
+    assert known.all()
+
+
+def test_policy_with_a_history_of_actions_shifts_it_each_step_and_trains_on_known_windows():
+    cfg = BCConfig(hidden=(16,), prev_actions=3)
+    learner = BCLearner(cfg, FEAT, seed=0)
+    metrics = learner.update(demo_batch())
+    assert np.isfinite(metrics["bc_loss"])
+    policy = BCPolicy(cfg, FEAT, max_delta_m=0.02)
+    policy.load_weights(learner.export_policy())
+    rng = np.random.default_rng(2)
+    seen = [policy.act(rng.normal(size=FEAT).astype(np.float32), explore=True) for _ in range(2)]
+    hist = policy.prev_action[0].numpy()
+    np.testing.assert_array_equal(hist[0], to_policy(seen[1], 0.02))
+    np.testing.assert_array_equal(hist[1], to_policy(seen[0], 0.02))
+    np.testing.assert_array_equal(hist[2], 0.0)
+    with pytest.raises(ValueError, match="prev_actions"):
+        BCConfig(prev_actions=0).validate()

@@ -56,6 +56,14 @@ class BCConfig:
     prev_action_gripper: bool = False      # measured (docs/train.md, phone_on_base, 700 updates, 2 seeds): with
                                            # the previous gripper the policy copies "closed" and never releases
                                            # (8%, 4% success); with the previous xyz only 18%, 34%
+    # How many of its own previous actions the actor reads, most recent first (zeros before the episode's start).
+    # Why more than one: the expert stands still for 5 or 11 steps while the gripper closes or opens (32% of its
+    # steps, three pauses an episode), and with only the last action a still arm can see no cue in the tokens
+    # for when to move on; failed evaluation episodes end with the arm still (benchmarks/failure_modes.py,
+    # docs/train.md "where failed episodes end"). With k, the last k actions count the pause. Training steps
+    # whose window reaches before their sequence's first step (and no episode start inside it) are left out of
+    # the loss: their history is unknown, not zero.
+    prev_actions: int = 1
     prev_action_dropout: float = 0.0       # share of training steps whose previous action is zeroed, so the
                                            # features must carry the moment to release (docs/train.md: with the
                                            # input the policy copies a closed gripper and never lets go)
@@ -78,6 +86,8 @@ class BCConfig:
         if self.learning_rate <= 0 or self.weight_decay < 0:
             raise ValueError(f"learning_rate must be > 0 and weight_decay >= 0, got {self.learning_rate}, "
                              f"{self.weight_decay}")
+        if self.prev_actions < 1:
+            raise ValueError(f"prev_actions must be >= 1, got {self.prev_actions}")
         if not 0.0 <= self.prev_action_dropout < 1.0:
             raise ValueError(f"prev_action_dropout must be in [0, 1), got {self.prev_action_dropout}")
         if self.schedule_updates < 0 or not 0.0 < self.warmup_fraction < 1.0:
@@ -103,14 +113,15 @@ def one_cycle_lr(cfg: BCConfig, update: int) -> float:
 
 
 class BCActor(nn.Module):
-    """(B, N, D) features [, (B, 4) previous action] -> mean (B, 4) in (-1, 1) and std (B, 4)."""
+    """(B, N, D) features [, previous actions (B, k, 4), or (B, 4) when k = 1] -> mean (B, 4) in (-1, 1) and std
+    (B, 4); k = cfg.prev_actions, most recent first."""
 
     def __init__(self, cfg: BCConfig, feat_shape: tuple[int, int]):
         super().__init__()
         self.cfg = cfg
         feat_dim = int(feat_shape[0] * feat_shape[1])
         self.norm = RunningNorm(feat_dim) if cfg.standardize else None
-        layers, width = [], feat_dim + (ACTION_DIM if cfg.prev_action else 0)
+        layers, width = [], feat_dim + (ACTION_DIM * cfg.prev_actions if cfg.prev_action else 0)
         for h in cfg.hidden:
             layers += [nn.Linear(width, h), nn.LayerNorm(h), nn.ELU()]
             width = h
@@ -125,9 +136,14 @@ class BCActor(nn.Module):
         if self.cfg.prev_action:
             if prev_action is None:
                 raise ValueError("this BC actor takes the previous action as an input")
+            if prev_action.dim() == x.dim():     # (..., 4): one previous action
+                prev_action = prev_action.unsqueeze(-2)
+            if prev_action.shape[-2:] != (self.cfg.prev_actions, ACTION_DIM):
+                raise ValueError(f"previous actions: expected (..., {self.cfg.prev_actions}, {ACTION_DIM}), got "
+                                 f"{tuple(prev_action.shape)}")
             if not self.cfg.prev_action_gripper:
                 prev_action = torch.cat([prev_action[..., :3], torch.zeros_like(prev_action[..., 3:])], dim=-1)
-            x = torch.cat([x, prev_action], dim=-1)
+            x = torch.cat([x, prev_action.flatten(start_dim=-2)], dim=-1)
         out = self.net(x)
         mean_raw, std_raw = out.split(ACTION_DIM, dim=-1)
         std = (self.cfg.max_std - self.cfg.min_std) * torch.sigmoid(std_raw + 2.0) + self.cfg.min_std
@@ -138,6 +154,26 @@ def _state_bytes(module: nn.Module) -> bytes:
     buf = io.BytesIO()
     torch.save({k: v.detach().cpu() for k, v in module.state_dict().items()}, buf)   # policies act on the CPU
     return buf.getvalue()
+
+
+def previous_actions(action: np.ndarray, is_first: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The actor's previous-action input for steps 0..T-2 of (B, T) sequences: (B, T-1, k, 4), entry j = the action
+    before step t - j (``action[:, t - j]``), zero where that step is an episode's first or lies in an earlier
+    episode; and (B, T-1) ``known``: False where the window reaches before the sequence's first step with no episode
+    start inside it (that history exists but is not in the batch)."""
+    b, t_len = is_first.shape
+    episode = np.cumsum(is_first, axis=1)                        # (B, T): which episode of the sequence
+    steps = np.arange(t_len - 1)
+    out = np.zeros((b, t_len - 1, k, action.shape[-1]), np.float32)
+    for j in range(k):
+        src = steps - j
+        ok = src >= 0
+        srcc = np.clip(src, 0, None)
+        same = ok[None] & (episode[:, srcc] == episode[:, steps]) & ~is_first[:, srcc]
+        out[:, :, j] = np.where(same[..., None], action[:, srcc], 0.0)
+    started = is_first[:, 0:1] | (episode[:, steps] > episode[:, 0:1])   # an episode starts at or after step 0
+    known = (steps[None] >= k - 1) | started
+    return out, known
 
 
 class BCLearner:
@@ -173,8 +209,9 @@ class BCLearner:
         if "is_demo" in batch:
             demo = np.asarray(batch["is_demo"], bool)
             valid &= demo[:, :-1] & demo[:, 1:]
-        prev = np.clip(action[:, :-1], -1.0, 1.0).astype(np.float32)
-        prev[np.asarray(batch["is_first"], bool)[:, :-1]] = 0.0      # no action before an episode's first step
+        prev, known = previous_actions(np.clip(action, -1.0, 1.0).astype(np.float32),
+                                       np.asarray(batch["is_first"], bool), self.cfg.prev_actions)
+        valid &= known
         return (to_device(feat[:, :-1], self.device, np.float32),
                 to_device(np.clip(action[:, 1:], -1.0, 1.0).astype(np.float32), self.device),
                 to_device(valid, self.device), to_device(prev, self.device))
@@ -267,7 +304,7 @@ class BCPolicy:
 
     def reset(self) -> None:
         """The interface's episode start: no previous action yet (the replay's zeros at is_first)."""
-        self.prev_action = torch.zeros(1, ACTION_DIM)
+        self.prev_action = torch.zeros(1, self.cfg.prev_actions, ACTION_DIM)
 
     def act(self, feat: np.ndarray, explore: bool) -> np.ndarray:
         feat = np.asarray(feat, np.float32)
@@ -280,5 +317,6 @@ class BCPolicy:
                 noise = torch.randn(mean.shape, generator=self.generator)
                 a = (mean + self.cfg.explore_scale * std * noise).clamp(-1.0, 1.0)
         # The actor's next input is the action as the replay serves it (the demos' actions it was trained on).
-        self.prev_action = torch.from_numpy(as_replayed(a[0].numpy(), self.max_delta_m))[None]
+        last = torch.from_numpy(as_replayed(a[0].numpy(), self.max_delta_m))[None, None]
+        self.prev_action = torch.cat([last, self.prev_action[:, :-1]], dim=1)
         return to_sim(a[0].numpy(), self.max_delta_m)
