@@ -1,6 +1,6 @@
 """Where a trained run's failed evaluation episodes end: per furthest stage, whether the object was never grasped,
-dropped, or still held at the step limit, how far the next stage's pair ended apart, and whether the arm was still
-moving (robohorizon_nodes/results/failure_modes.py reads the episodes' privileged task state; the policy never sees
+dropped, or still held at the step limit, how far the next stage's pair ended apart, and how the arm moved over
+its last actions (cm a step, and net cm a step: back and forth when much smaller) (robohorizon_nodes/results/failure_modes.py reads the episodes' privileged task state; the policy never sees
 it). The same held-out seeds and eval mode as `robohorizon eval`.
 
 Run:  python benchmarks/failure_modes.py RUN_DIR [RUN_DIR ...] [--episodes 50] [--seed-base 10000] [--tail 30]
@@ -24,13 +24,14 @@ def _cm(value) -> str:
 
 
 def table(rows: list[dict]) -> str:
-    lines = ["stage  mode             count  share  reach pair       end cm  min cm  motion  toggles"]
+    lines = ["stage  mode             count  share  reach pair       end cm  min cm  cm/step  net cm/step  toggles"]
     for r in rows:
         pair = "-" if r["reach_pair"] is None else "-".join(r["reach_pair"])
-        motion = "-" if r["motion_end"] is None else f"{r['motion_end']:.3f}"
+        motion = "-" if r["motion_end"] is None else f"{100 * r['motion_end']:.2f}"
+        net = "-" if r["net_motion_end"] is None else f"{100 * r['net_motion_end']:.2f}"
         toggles = "-" if r["gripper_toggles"] is None else f"{r['gripper_toggles']:.1f}"
         lines.append(f"{r['furthest_stage']:>5}  {r['mode']:<15}  {r['count']:>5}  {r['share']:>5.0%}  {pair:<15}  "
-                     f"{_cm(r['reach_end_m']):>6}  {_cm(r['reach_min_m']):>6}  {motion:>6}  {toggles:>7}")
+                     f"{_cm(r['reach_end_m']):>6}  {_cm(r['reach_min_m']):>6}  {motion:>7}  {net:>11}  {toggles:>7}")
     return "\n".join(lines)
 
 

@@ -44,7 +44,7 @@ def test_a_grasp_lost_after_the_first_stage_and_a_never_grasped_episode():
             ((0.1, 0.1, 0.7), (0.1, 0.1, 0.63), BASE, 0, 0, 1, 1.0, (0.3, 0, 0))]     # dropped beside the base
     m = episode_mode(episode(lost), STAGES)
     assert m["mode"] == "lost_grasp" and m["grasps_lost"] == 1
-    assert m["motion_end"] == pytest.approx(0.3)
+    assert m["motion_end"] == pytest.approx(0.3) and m["net_motion_end"] == pytest.approx(0.3)
     never = [((0.0, 0.0, 0.8), (0.0, 0.2, 0.63), BASE, 0, 0, 0, 1.0, (0.1, 0, 0)),
              ((0.0, 0.1, 0.7), (0.0, 0.2, 0.63), BASE, 0, 0, 0, 0.0, (0.1, 0, 0))]
     m = episode_mode(episode(never, seed=5), STAGES)
@@ -68,3 +68,9 @@ def test_success_has_no_next_stage_and_the_summary_groups_by_stage_then_mode():
 def test_tail_must_be_positive():
     with pytest.raises(ValueError, match="tail"):
         episode_mode(episode([((0, 0, 0), (0, 0, 0), BASE, 0, 0, 0, 1.0, (0, 0, 0))] * 2), STAGES, tail=0)
+
+
+def test_back_and_forth_motion_has_a_small_net_motion():
+    rows = [((0.0, 0.0, 0.8), (0.0, 0.2, 0.63), BASE, 0, 0, 0, 1.0, (0.01 * (-1) ** t, 0, 0)) for t in range(5)]
+    m = episode_mode(episode(rows), STAGES, tail=4)    # +1, -1, +1, -1 cm: 1 cm a step, no net motion
+    assert m["motion_end"] == pytest.approx(0.01) and m["net_motion_end"] == pytest.approx(0.0, abs=1e-9)

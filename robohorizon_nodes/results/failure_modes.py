@@ -10,8 +10,10 @@ A failed episode's mode, at its furthest stage k (the first k stages done, stage
     holding_at_end  a ``grasped.*`` predicate is 1 at the last step
     no_grasp_state  the task has no ``grasped.*`` predicate (articulated stages): only distances are told
 Distances are between stage k+1's ``reach`` pair (e.g. the phone and the base) in metres: at the last step, and
-the smallest after stage k was reached. ``motion_end`` is the mean length of the last ``tail`` xyz actions (the
-policy's [-1, 1] units): near 0 means the arm stopped. Successful episodes get mode ``success``.
+the smallest after stage k was reached. ``motion_end`` is the mean length of the last ``tail`` xyz actions, in
+metres per step as the episode records them (the sim's limit is ``max_delta_m`` per axis; the expert averages
+~1.4 cm a step): near 0 means the arm stopped; ``net_motion_end`` is the length of their sum divided by ``tail``,
+so much smaller than ``motion_end`` means the arm goes back and forth. Successful episodes get mode ``success``.
 """
 
 from __future__ import annotations
@@ -53,6 +55,7 @@ def episode_mode(episode: Episode, stages: Sequence[Stage], tail: int = 30) -> d
            "gripper_toggles": int(np.sum(np.abs(np.diff(episode.gripper_open.astype(np.float64))) > 0.5))}
     xyz = episode.action[:-1, :3].astype(np.float64)    # the last row is zeros: no action after the final step
     out["motion_end"] = float(np.linalg.norm(xyz[-tail:], axis=1).mean()) if len(xyz) else 0.0
+    out["net_motion_end"] = float(np.linalg.norm(xyz[-tail:].sum(axis=0)) / len(xyz[-tail:])) if len(xyz) else 0.0
     out["reach_pair"], out["reach_end_m"], out["reach_min_m"] = None, None, None
     if furthest < len(stages) and stages[furthest].reach is not None:
         a, b = (_position(episode, n) for n in stages[furthest].reach)
@@ -95,6 +98,7 @@ def summarize_modes(modes: Sequence[dict]) -> list[dict]:
                      "reach_end_m": _mean([g["reach_end_m"] for g in group]),
                      "reach_min_m": _mean([g["reach_min_m"] for g in group]),
                      "motion_end": _mean([g["motion_end"] for g in group]),
+                     "net_motion_end": _mean([g["net_motion_end"] for g in group]),
                      "gripper_toggles": _mean([g["gripper_toggles"] for g in group]),
                      "grasps_gained": _mean([g["grasps_gained"] for g in group]),
                      "seeds": [g["seed"] for g in group]})
