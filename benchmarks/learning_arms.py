@@ -43,6 +43,11 @@ def main() -> int:
             label = re.sub(r" \(the actor held still;[^)]*\)| \(no env steps\)| \(BC alone's direction[^)]*\)", "",
                            label)
             label = label.replace(" and bc_scale 1e6", ", bc_scale 1e6")
+            label = label.replace("BC alone at the cpu defaults (2,500 updates, one-cycle AdamW 1e-3)", "BC alone")
+            label = re.sub(r" \((the last 12 own|the previous action's gripper|imagination only from)[^)]*\)", "",
+                           label)
+            label = label.replace(" and imag_starts=demo", ", imag_starts=demo")
+            label = re.sub(r"^(BC alone \+ .*), \w+ KMV-MAE$", r"\1", label)
             if len(label) > 100:
                 label = label[:97] + "..."
             steps = arm.get("env_steps", 0)
