@@ -29,7 +29,8 @@ from tests.ros_harness import ROOT, unique_domain_id
 # Values the validators accept, for fields whose generic "changed" value would not be valid.
 CHOICES = {"backend": "openai", "masking": "view_random", "segments": "fixed_clip", "reward_source": "episode",
            "stored_views": ("front",), "encoder": "attention", "precision": "bf16", "insert_error_buffer": 400.0,
-           "reward_variant": "manual", "imagination": "fixed", "representation": "tcn", "device": "cpu"}
+           "reward_variant": "manual", "imagination": "fixed", "imag_starts": "demo", "representation": "tcn",
+           "device": "cpu"}
 
 
 def _module_missing(name: str) -> bool:
