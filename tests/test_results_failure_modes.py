@@ -74,3 +74,9 @@ def test_back_and_forth_motion_has_a_small_net_motion():
     rows = [((0.0, 0.0, 0.8), (0.0, 0.2, 0.63), BASE, 0, 0, 0, 1.0, (0.01 * (-1) ** t, 0, 0)) for t in range(5)]
     m = episode_mode(episode(rows), STAGES, tail=4)    # +1, -1, +1, -1 cm: 1 cm a step, no net motion
     assert m["motion_end"] == pytest.approx(0.01) and m["net_motion_end"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_an_episode_without_stage_labels_gets_no_distances_rather_than_the_last_stages():
+    rows = [((0.0, 0.0, 0.8), (0.0, 0.2, 0.63), BASE, 0, 0, -1, 1.0, (0.1, 0, 0))] * 3   # stage -1: unknown
+    m = episode_mode(episode(rows), STAGES)
+    assert m["furthest_stage"] == -1 and m["reach_pair"] is None and m["reach_end_m"] is None

@@ -55,14 +55,16 @@ class BCConfig:
     prev_action: bool = True               # the previous action as an input (probe: 36% with it, 2% without)
     prev_action_gripper: bool = False      # measured (docs/train.md, phone_on_base, 700 updates, 2 seeds): with
                                            # the previous gripper the policy copies "closed" and never releases
-                                           # (8%, 4% success); with the previous xyz only 18%, 34%
+                                           # (8%, 4% success); with the previous xyz only 18%, 34%;
+                                           # at 2,500 updates 2% / 2% against 44% / 48%
     # How many of its own previous actions the actor reads, most recent first (zeros before the episode's start).
     # Why more than one: the expert stands still for 5 or 11 steps while the gripper closes or opens (32% of its
     # steps, three pauses an episode), and with only the last action a still arm can see no cue in the tokens
-    # for when to move on; failed evaluation episodes end with the arm still (benchmarks/failure_modes.py,
-    # docs/train.md "where failed episodes end"). With k, the last k actions count the pause. Training steps
-    # whose window reaches before their sequence's first step (and no episode start inside it) are left out of
-    # the loss: their history is unknown, not zero.
+    # for when to move on; with k, the last k actions count the pause. Training steps whose window reaches before
+    # their sequence's first step (and no episode start inside it) are left out of the loss: their history is
+    # unknown, not zero. Measured (docs/train.md "where failed episodes end", phone_on_base, 2,500 updates, 50
+    # held-out seeds, two seeds): k = 12 gives 42% / 40% against 44% / 48% at k = 1 (22 seeds lost, 17 gained),
+    # a lower training NLL and more episodes that never grasp. Default 1.
     prev_actions: int = 1
     prev_action_dropout: float = 0.0       # share of training steps whose previous action is zeroed, so the
                                            # features must carry the moment to release (docs/train.md: with the

@@ -9,6 +9,8 @@ Map of the package:
     run_eval.py       evaluate_run: a run's policy on held-out seeds -> one result record; aggregate, save_result
     results_plot.py   success rate vs env steps across evaluated runs
     stage_plot.py     stage by stage, where each agent's episodes stop
+    failure_modes.py  where failed episodes end, from their privileged task state (never grasped, lost the grasp,
+                      still holding; the next stage's distances, the arm's motion)
     curves.py         training-episode learning curves of one-process and graph runs alike
     sweep.py          the table's grid (agents x tasks x seeds): train each run, then evaluate it; resumable
 

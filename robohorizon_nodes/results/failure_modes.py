@@ -57,7 +57,7 @@ def episode_mode(episode: Episode, stages: Sequence[Stage], tail: int = 30) -> d
     out["motion_end"] = float(np.linalg.norm(xyz[-tail:], axis=1).mean()) if len(xyz) else 0.0
     out["net_motion_end"] = float(np.linalg.norm(xyz[-tail:].sum(axis=0)) / len(xyz[-tail:])) if len(xyz) else 0.0
     out["reach_pair"], out["reach_end_m"], out["reach_min_m"] = None, None, None
-    if furthest < len(stages) and stages[furthest].reach is not None:
+    if 0 <= furthest < len(stages) and stages[furthest].reach is not None:   # stage -1: not labelled
         a, b = (_position(episode, n) for n in stages[furthest].reach)
         if a is not None and b is not None:
             dist = np.linalg.norm(a - b, axis=1)

@@ -24,8 +24,8 @@ from pathlib import Path
 from typing import Callable
 
 from robohorizon_nodes.config import load_section
-from robohorizon_nodes.data.episode import Episode
 from robohorizon_nodes.data.atomic import atomic_write_text
+from robohorizon_nodes.data.episode import Episode
 from robohorizon_nodes.graph.run_record import git_sha
 from robohorizon_nodes.recognize.contract import RewardProgram
 from robohorizon_nodes.results.recorded_paths import from_record, to_record
