@@ -36,8 +36,8 @@ class AgentConfig(WorldModelConfig):
     # cutting the imagination term on those batches removes most of the cost; this knob keeps the term but starts
     # it only in the expert's states. Measured (docs/train.md "where failed episodes end", phone_on_base, 8,000 env
     # steps after the 2,500-update one-cycle, 50 held-out seeds, two seeds): 56% / 36% against 40% / 30% from every
-    # row (7 seeds lost, 18 gained, p = 0.04), level with the cycle it started from and with BC alone. Default all
-    # (MV-MWM's) until a longer run shows it above them.
+    # row (7 seeds lost, 18 gained, p = 0.04), level with the cycle it started from and with BC alone; 40% / 46% at
+    # 16,000 (level again). Default all (MV-MWM's) until a run shows it above them.
     imag_starts: str = "all"
     gamma: float = 0.99
     lam: float = 0.95
