@@ -50,7 +50,7 @@ def main(argv=None) -> int:
     from robohorizon_nodes.results.failure_modes import episode_mode, summarize_modes
     from robohorizon_nodes.results.run_dirs import RunDirError
     from robohorizon_nodes.results.run_eval import evaluate_run
-    from robohorizon_nodes.sim.tasks import TASKS
+    from robohorizon_nodes.sim.tasks import task_class
 
     per_run, everything = {}, []
     for run_dir in a.run_dirs:
@@ -58,7 +58,7 @@ def main(argv=None) -> int:
         t0 = time.monotonic()
 
         def seen(i, episode, modes=modes):
-            stages = TASKS[episode.task].spec.stages
+            stages = task_class(episode.task).spec.stages
             modes.append(episode_mode(episode, stages, tail=a.tail))
             m = modes[-1]
             print(f"  {i + 1}/{a.episodes} seed {m['seed']}: {m['mode']} (stage {m['furthest_stage']}, "

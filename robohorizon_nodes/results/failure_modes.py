@@ -6,7 +6,7 @@ policy): which stage stopped them, whether the object was still held, how far th
 
 A failed episode's mode, at its furthest stage k (the first k stages done, stage k+1 not):
     never_grasped   no ``grasped.*`` predicate was 1 at any step
-    lost_grasp      something was held after stage k was reached, and nothing is held at the end
+    lost_grasp      something was held at some step, and nothing is held at the end
     holding_at_end  a ``grasped.*`` predicate is 1 at the last step
     no_grasp_state  the task has no ``grasped.*`` predicate (articulated stages): only distances are told
 Distances are between stage k+1's ``reach`` pair (e.g. the phone and the base) in metres: at the last step, and
@@ -70,12 +70,10 @@ def episode_mode(episode: Episode, stages: Sequence[Stage], tail: int = 30) -> d
         mode = "no_grasp_state"
     elif held[-1]:
         mode = "holding_at_end"
-    elif held[reached_at:].any():
+    elif held.any():    # held at some step (before or after the furthest stage was reached), not at the end
         mode = "lost_grasp"
-    elif not held.any():
+    else:
         mode = "never_grasped"
-    else:       # held only before the furthest stage was reached, then let go: the grasp was lost too
-        mode = "lost_grasp"
     out["mode"] = mode
     return out
 
