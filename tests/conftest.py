@@ -13,6 +13,12 @@ os.environ["ROS_DOMAIN_ID"] = str(slot_domains()[0])
 
 import pytest  # noqa: E402
 
+from tests.stop_signal import turn_sigterm_into_interrupt  # noqa: E402
+
+
+def pytest_configure(config):
+    turn_sigterm_into_interrupt()
+
 
 @pytest.fixture
 def ros():
