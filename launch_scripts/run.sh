@@ -53,7 +53,12 @@ TRAIN_ARGS=(--task "$TASK" --preset "$PRESET" --mae "$OUT/kmv_mae" --demos "$OUT
             --steps "$TRAIN_STEPS" --set "pretrain_updates=$PRETRAIN_UPDATES" --resume)   # --resume: continue a
             # stopped run, or start fresh when there is none
 for kv in $AGENT_SETS; do TRAIN_ARGS+=(--agent-set "$kv"); done
-if [ "${IN_PROCESS:-0}" = "1" ]; then TRAIN_ARGS+=(--in-process); else TRAIN_ARGS+=(--actors "$ACTORS"); fi
+# The one-process loop runs its updates, its simulator and its policy one after another, so no other job of this
+# script needs a core while it trains: torch gets every core (0) unless TRAIN_THREADS says otherwise. Measured on
+# the 2-core machine idle: 2 threads 1.40 updates/s, one thread 0.93 (docs/plan.md); next to other jobs one
+# thread is faster (TRAIN_THREADS=1). The graph's learner keeps train.threads (1: its actors and sims share the cores).
+TRAIN_THREADS="${TRAIN_THREADS:-0}"
+if [ "$IN_PROCESS" = "1" ]; then TRAIN_ARGS+=(--in-process --set "threads=$TRAIN_THREADS"); else TRAIN_ARGS+=(--actors "$ACTORS"); fi
 echo "== plan + act: robohorizon train ${TRAIN_ARGS[*]}"
 robohorizon train "${TRAIN_ARGS[@]}"
 EVAL_EPISODES="${EVAL_EPISODES:-50}"
@@ -68,7 +73,7 @@ echo "== done: $TASK success rate $SUCCESS over $EVAL_EPISODES held-out seeds"
 echo "   table:   $OUT/results/TABLE.md      (the repository's: benchmarks/results/TABLE.md)"
 echo "   plots:   $OUT/results/curves.png, $OUT/reward_check.png, $OUT/kmv_mae/"
 echo "   videos:  $OUT/results/videos/"
-if [ "${IN_PROCESS:-0}" = "1" ]; then
+if [ "$IN_PROCESS" = "1" ]; then
   echo "   MCAP:    $OUT/demos (the demos' recording); the one-process loop records no MCAP"
 else
   echo "   MCAP:    $OUT/train/recording/graph.mcap (observations, actions, rewards of every pair)"
