@@ -57,3 +57,13 @@ def test_cli_writes_the_png_and_refuses_a_dir_that_is_no_run(tmp_path, capsys):
     assert "neither metrics.jsonl" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["curves", "--out", str(out)])
+
+
+def test_a_demo_only_run_draws_its_empty_curve_without_a_legend_warning(tmp_path, recwarn):
+    run = tmp_path / "demo_only"
+    run.mkdir()
+    (run / "metrics.jsonl").write_text(json.dumps({"kind": "progress", "env_steps": 0}) + "\n")
+    out = tmp_path / "c.png"
+    assert main(["curves", str(run), "--out", str(out)]) == 0
+    assert out.exists()
+    assert not [w for w in recwarn if "legend" in str(w.message)], [str(w.message) for w in recwarn]

@@ -116,7 +116,8 @@ def plot_curves(curves: list[EpisodeCurve], out: str | Path, window: int = 20, t
     axes[1, 0].set_ylabel(f"success (mean of last {window})")
     axes[1, 0].set_xlabel("env steps (training episodes)")
     axes[1, 1].set_xlabel("wall time (min)")
-    axes[0, 0].legend(fontsize=8)
+    if axes[0, 0].get_legend_handles_labels()[0]:   # a run with no training episode (demos only) draws no line
+        axes[0, 0].legend(fontsize=8)
     for ax in axes.ravel():
         ax.grid(alpha=0.3)
     fig.suptitle(title or "training episodes")
