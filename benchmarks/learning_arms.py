@@ -4,7 +4,8 @@ training seed with its 95% Wilson interval, one row per arm, so the one-knob com
     python benchmarks/learning_arms.py benchmarks/results/learning/phone_on_base_demo_only.json \\
         --match "fresh KMV-MAE" --out docs/images/learning_arms_fresh_encoder.png
 
-``--match`` keeps the arms whose name contains the text (all by default). Prints one line per arm and seed, and
+``--match`` keeps the arms whose name contains the text (all by default). An arm's ``label`` field, where given, is
+its row's name; otherwise the name is shortened. Prints one line per arm and seed, and
 ends with one JSON line {arm: {updates: {seed: success_rate}}}.
 """
 
@@ -48,6 +49,7 @@ def main() -> int:
                            label)
             label = label.replace(" and imag_starts=demo", ", imag_starts=demo")
             label = re.sub(r"^(BC alone \+ .*), \w+ KMV-MAE$", r"\1", label)
+            label = arm.get("label", label)     # an arm's own short label, where its JSON entry gives one
             if len(label) > 100:
                 label = label[:97] + "..."
             steps = arm.get("env_steps", 0)
