@@ -55,8 +55,9 @@ TRAIN_ARGS=(--task "$TASK" --preset "$PRESET" --mae "$OUT/kmv_mae" --demos "$OUT
 for kv in $AGENT_SETS; do TRAIN_ARGS+=(--agent-set "$kv"); done
 # The one-process loop runs its updates, its simulator and its policy one after another, so no other job of this
 # script needs a core while it trains: torch gets every core (0) unless TRAIN_THREADS says otherwise. Measured on
-# the 2-core machine idle: 2 threads 1.40 updates/s, one thread 0.93 (docs/plan.md); next to other jobs one
-# thread is faster (TRAIN_THREADS=1). The graph's learner keeps train.threads (1: its actors and sims share the cores).
+# the 2-core machine idle (benchmarks/update_breakdown.py, this arm): 1.26 s an update on 2 threads, 1.98 s on one;
+# next to other jobs one thread is faster (docs/plan.md; TRAIN_THREADS=1). The graph's learner keeps train.threads
+# (1: its actors and sims share the cores).
 TRAIN_THREADS="${TRAIN_THREADS:-0}"
 if [ "$IN_PROCESS" = "1" ]; then TRAIN_ARGS+=(--in-process --set "threads=$TRAIN_THREADS"); else TRAIN_ARGS+=(--actors "$ACTORS"); fi
 echo "== plan + act: robohorizon train ${TRAIN_ARGS[*]}"
