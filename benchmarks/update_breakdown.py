@@ -4,8 +4,9 @@ for each agent setting given (default: MV-MWM's settings at the cpu preset, and 
 child process on one thread.
 
 Each phase is timed by wrapping the function the learner calls for it (``WorldModel.loss``, ``Learner._step`` for
-the world model's backward and Adam step (not counting its calls inside the actor-critic step), ``observed``, ``Behavior.losses``, ``bc_loss``,
-``Learner._actor_critic_step``); what is left of the update (batch conversion, metrics) is ``other``. Synthetic batch
+the world model's backward and Adam step, not counting its calls inside the actor-critic step, ``observed``,
+``Behavior.losses``, ``bc_loss``, ``Learner._actor_critic_step``, whose backward also carries the BC term's); what is
+left of the update (batch conversion, metrics) is ``other``. Synthetic batch
 as in benchmarks/learner_speed.py (16 x 50, 16 tokens x 128, key-horizons of 30 steps so every start imagines the
 cap of 15 steps, a quarter of the rows demos). The figures are the median over the timed updates; on a machine
 shared with other jobs they are slower, the shares less so.
