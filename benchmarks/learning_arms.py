@@ -18,6 +18,27 @@ import sys
 from pathlib import Path
 
 
+def _shortened(name: str) -> str:
+    """An arm's full name without what its rows share (encoder, the joint agent's common settings, wording)."""
+    label = re.sub(r", \w+ KMV-MAE \(same settings\)", "", name)
+    label = label.replace("+ feat_standardize + actor_obs", "joint").split(" (--agent bc")[0]
+    label = re.sub(r"[\d,]+ demo-only updates then [\d,]+ env steps", "then env steps", label)
+    label = label.replace(" with actor_lr ", ", actor_lr ").replace(" after the cycle", " after")
+    label = re.sub(r"actor_cycle_updates=(\d+) \(actor_cycle_lr ([\de.-]+)\)", r"one-cycle \2 over \1", label)
+    label = label.replace("+ bc_scale=1000 + actor_state=false + one-cycle", "+ no state + one-cycle")
+    label = re.sub(r", [\d,]+ demo-only updates then ([\d,]+) more demo-only updates", r", then \1 demo-only",
+                   label)
+    label = re.sub(r" \(the actor held still;[^)]*\)| \(no env steps\)| \(BC alone's direction[^)]*\)", "",
+                   label)
+    label = label.replace(" and bc_scale 1e6", ", bc_scale 1e6")
+    label = label.replace("BC alone at the cpu defaults (2,500 updates, one-cycle AdamW 1e-3)", "BC alone")
+    label = re.sub(r" \((the last 12 own|the previous action's gripper|imagination only from)[^)]*\)", "",
+                   label)
+    label = label.replace(" and imag_starts=demo", ", imag_starts=demo")
+    label = re.sub(r"^(BC alone \+ .*), \w+ KMV-MAE$", r"\1", label)
+    return label
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("results", type=Path, help="a learning results JSON with an 'arms' list")
@@ -33,23 +54,7 @@ def main() -> int:
     groups: dict[tuple, str] = {}          # the row's shortened label
     for arm in arms:
         if args.match in arm["arm"] and arm.get("success_ci95"):
-            label = re.sub(r", \w+ KMV-MAE \(same settings\)", "", arm["arm"])
-            label = label.replace("+ feat_standardize + actor_obs", "joint").split(" (--agent bc")[0]
-            label = re.sub(r"[\d,]+ demo-only updates then [\d,]+ env steps", "then env steps", label)
-            label = label.replace(" with actor_lr ", ", actor_lr ").replace(" after the cycle", " after")
-            label = re.sub(r"actor_cycle_updates=(\d+) \(actor_cycle_lr ([\de.-]+)\)", r"one-cycle \2 over \1", label)
-            label = label.replace("+ bc_scale=1000 + actor_state=false + one-cycle", "+ no state + one-cycle")
-            label = re.sub(r", [\d,]+ demo-only updates then ([\d,]+) more demo-only updates", r", then \1 demo-only",
-                           label)
-            label = re.sub(r" \(the actor held still;[^)]*\)| \(no env steps\)| \(BC alone's direction[^)]*\)", "",
-                           label)
-            label = label.replace(" and bc_scale 1e6", ", bc_scale 1e6")
-            label = label.replace("BC alone at the cpu defaults (2,500 updates, one-cycle AdamW 1e-3)", "BC alone")
-            label = re.sub(r" \((the last 12 own|the previous action's gripper|imagination only from)[^)]*\)", "",
-                           label)
-            label = label.replace(" and imag_starts=demo", ", imag_starts=demo")
-            label = re.sub(r"^(BC alone \+ .*), \w+ KMV-MAE$", r"\1", label)
-            label = arm.get("label", label)     # an arm's own short label, where its JSON entry gives one
+            label = arm.get("label") or _shortened(arm["arm"])   # the entry's own short label, where given
             if len(label) > 100:
                 label = label[:97] + "..."
             steps = arm.get("env_steps", 0)
