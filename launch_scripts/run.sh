@@ -47,18 +47,19 @@ else
 fi
 echo "== recognize: reward program for $TASK (offline plan compiler; --backend openai for an LLM)"
 robohorizon reward --task "$TASK" --demos "$OUT/demos" --check --out "$OUT/reward_check.png" --save-dir "$OUT/reward"
+# KMV-MAE pretraining and the one-process loop each run alone (the loop's updates, simulator and policy one after
+# another), so torch gets every core (0) for both unless TRAIN_THREADS says otherwise. Measured on the 2-core machine
+# idle (benchmarks/update_breakdown.py, this arm): 1.26 s an update on 2 threads, 1.98 s on one; next to other jobs
+# one thread is faster (docs/plan.md; TRAIN_THREADS=1). The graph's learner keeps train.threads (1: its actors and
+# sims share the cores).
+TRAIN_THREADS="${TRAIN_THREADS:-0}"
 echo "== sense: KMV-MAE pretraining ($PRESET preset, $STEPS steps) -> $OUT/kmv_mae"
-robohorizon pretrain --task "$TASK" --demos "$OUT/demos" --preset "$PRESET" --out "$OUT/kmv_mae" --steps "$STEPS" --resume
+robohorizon pretrain --task "$TASK" --demos "$OUT/demos" --preset "$PRESET" --out "$OUT/kmv_mae" --steps "$STEPS" --resume \
+    --threads "$TRAIN_THREADS"
 TRAIN_ARGS=(--task "$TASK" --preset "$PRESET" --mae "$OUT/kmv_mae" --demos "$OUT/demos" --out "$OUT/train"
             --steps "$TRAIN_STEPS" --set "pretrain_updates=$PRETRAIN_UPDATES" --resume)   # --resume: continue a
             # stopped run, or start fresh when there is none
 for kv in $AGENT_SETS; do TRAIN_ARGS+=(--agent-set "$kv"); done
-# The one-process loop runs its updates, its simulator and its policy one after another, so no other job of this
-# script needs a core while it trains: torch gets every core (0) unless TRAIN_THREADS says otherwise. Measured on
-# the 2-core machine idle (benchmarks/update_breakdown.py, this arm): 1.26 s an update on 2 threads, 1.98 s on one;
-# next to other jobs one thread is faster (docs/plan.md; TRAIN_THREADS=1). The graph's learner keeps train.threads
-# (1: its actors and sims share the cores).
-TRAIN_THREADS="${TRAIN_THREADS:-0}"
 if [ "$IN_PROCESS" = "1" ]; then TRAIN_ARGS+=(--in-process --set "threads=$TRAIN_THREADS"); else TRAIN_ARGS+=(--actors "$ACTORS"); fi
 echo "== plan + act: robohorizon train ${TRAIN_ARGS[*]}"
 robohorizon train "${TRAIN_ARGS[@]}"
