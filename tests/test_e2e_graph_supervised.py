@@ -24,6 +24,7 @@ from robohorizon_nodes.data.episode import EpisodeBuilder
 from robohorizon_nodes.graph import launcher
 from tests.graph_fixtures import labelled_demo_store
 from tests.ros_harness import ROOT, RosHarness, _shm_files, remove_stale_shm
+from tests.waiting import wait_until
 
 pytestmark = pytest.mark.e2e
 RES = 64       # the replay's cpu preset resolution (= the random test MAE's)
@@ -239,14 +240,7 @@ def published_version(run_dir):
 
 
 def wait_for(predicate, timeout_s, what, ros=None):
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"{what}: not within {timeout_s} s")
-        if ros is not None:
-            ros.spin_for(0.2)
-        else:
-            time.sleep(0.2)
+    wait_until(predicate, timeout_s, what, between=ros.spin_for if ros is not None else None)
 
 
 @pytest.fixture(scope="module")

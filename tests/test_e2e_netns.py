@@ -25,6 +25,7 @@ from robohorizon_nodes.graph import launcher
 from tests.graph_fixtures import labelled_demo_store
 from tests.netns import NetnsPair, NetnsUnavailable
 from tests.ros_harness import ROOT, _shm_files, remove_stale_shm, unique_domain_id
+from tests.waiting import wait_until
 
 pytestmark = pytest.mark.e2e
 EPISODE_LINE = re.compile(r"episode (\d+): (\d+) steps, .*policy version (\d+)")
@@ -74,14 +75,6 @@ class Side:
             os.kill(pid, signal.SIGKILL)
 
 
-def wait_for(predicate, timeout_s, what):
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"{what}: not within {timeout_s} s")
-        time.sleep(0.5)
-
-
 def online_entries(replay_root):
     path = replay_root / "manifest.json"
     if not path.is_file():
@@ -114,8 +107,8 @@ def test_actors_in_a_second_namespace_feed_the_replay_and_run_the_learners_weigh
             assert 'FASTDDS_BUILTIN_TRANSPORTS="UDPv4"' in conf
 
         # B's actor ships its episodes to A's replay, and runs on weights A's learner published
-        wait_for(lambda: steps()["actor1"] > 0, 600, "an episode of the actor in namespace B in A's replay")
-        wait_for(lambda: any(int(v) >= 1 for *_, v in EPISODE_LINE.findall(b.log("actor_1"))), 600,
+        wait_until(lambda: steps()["actor1"] > 0, 600, "an episode of the actor in namespace B in A's replay")
+        wait_until(lambda: any(int(v) >= 1 for *_, v in EPISODE_LINE.findall(b.log("actor_1"))), 600,
                  "an episode of B's actor on a published policy version")
         versions_b = [int(v) for *_, v in EPISODE_LINE.findall(b.log("actor_1"))]
         published = [json.loads(line)["version"] for line in
@@ -124,7 +117,7 @@ def test_actors_in_a_second_namespace_feed_the_replay_and_run_the_learners_weigh
 
         # side by side over one window: env steps each actor added to the replay, bytes that crossed the veth
         before, wire_before, t_before = steps(), pair.wire_bytes("a"), time.monotonic()
-        wait_for(lambda: steps()["actor1"] >= before["actor1"] + 80, 600, "80 more env steps of B's actor")
+        wait_until(lambda: steps()["actor1"] >= before["actor1"] + 80, 600, "80 more env steps of B's actor")
         after, wire, elapsed = steps(), pair.wire_bytes("a") - wire_before, time.monotonic() - t_before
         gained = {k: after[k] - before[k] for k in after}
         assert gained["actor0"] > 0, (before, after)

@@ -25,6 +25,7 @@ from robohorizon_nodes.ros.convert import episode_to_chunk
 from robohorizon_nodes.sense.front_encoder import FrontEncoder
 from tests.ros_harness import RosHarness
 from tests.test_data_replay_chunks import piece
+from tests.waiting import wait_until
 
 torch.set_num_threads(1)
 INSERT, SAMPLE, STATS = ("/robohorizon/replay_node/insert", "/robohorizon/replay_node/sample",
@@ -245,14 +246,9 @@ def test_the_rate_limiter_refuses_samples_with_a_reason_without_blocking(ros, tm
 
 
 # ---- kill -9 of the real process -------------------------------------------------------------------------------
-def _wait_for(pred, timeout_s, what, proc=None):
-    deadline = time.monotonic() + timeout_s
-    while not pred():
-        if proc is not None and not proc.alive():
-            pytest.fail(f"replay_node died: {proc.log_text()}")
-        if time.monotonic() > deadline:
-            pytest.fail(f"timed out waiting for {what}; log:\n{proc.log_text() if proc else ''}")
-        time.sleep(0.1)
+def _wait_for(pred, timeout_s, what, proc):
+    wait_until(pred, timeout_s, what, interval_s=0.1, details=proc.log_text,
+               died=lambda: None if proc.alive() else "replay_node died")
 
 
 @pytest.mark.e2e
