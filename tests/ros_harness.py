@@ -25,6 +25,8 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 
+from tests.waiting import wait_until
+
 ROOT = Path(__file__).resolve().parent.parent
 _domain_counter = itertools.count()
 # Domains the tests use: outside 0..100, where people run graphs (the launch scripts default to 42), and below 171
@@ -82,11 +84,8 @@ class RosHarness:
         return node
 
     def spin_until(self, predicate: Callable[[], bool], timeout_s: float = 5.0, what: str = "condition") -> None:
-        deadline = time.monotonic() + timeout_s
-        while not predicate():
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"timed out after {timeout_s:.1f} s waiting for {what}")
-            self.executor.spin_once(timeout_sec=0.01)
+        wait_until(predicate, timeout_s, what, between=lambda s: self.executor.spin_once(timeout_sec=s),
+                   interval_s=0.01)
 
     def spin_for(self, seconds: float) -> None:
         end = time.monotonic() + seconds
