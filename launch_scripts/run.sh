@@ -60,7 +60,11 @@ TRAIN_ARGS=(--task "$TASK" --preset "$PRESET" --mae "$OUT/kmv_mae" --demos "$OUT
             --steps "$TRAIN_STEPS" --set "pretrain_updates=$PRETRAIN_UPDATES" --resume)   # --resume: continue a
             # stopped run, or start fresh when there is none
 for kv in $AGENT_SETS; do TRAIN_ARGS+=(--agent-set "$kv"); done
-if [ "$IN_PROCESS" = "1" ]; then TRAIN_ARGS+=(--in-process --set "threads=$TRAIN_THREADS"); else TRAIN_ARGS+=(--actors "$ACTORS"); fi
+# The one-process trainer's own final evaluation would run the same 50 held-out seeds as step 4's `robohorizon eval`
+# (identical numbers on the three short tasks); step 4 alone evaluates, which saves those minutes (162 s of the 37
+# minutes on phone_on_base, README).
+if [ "$IN_PROCESS" = "1" ]; then TRAIN_ARGS+=(--in-process --set "threads=$TRAIN_THREADS" --set final_eval_episodes=0)
+else TRAIN_ARGS+=(--actors "$ACTORS"); fi
 echo "== plan + act: robohorizon train ${TRAIN_ARGS[*]}"
 robohorizon train "${TRAIN_ARGS[@]}"
 EVAL_EPISODES="${EVAL_EPISODES:-50}"

@@ -197,6 +197,25 @@ def test_a_demo_only_world_model_run_resumed_with_more_pretrain_updates_trains_t
     assert json.loads((out / "eval.json").read_text())["updates"] == 4
 
 
+def test_final_eval_episodes_0_evaluates_nothing_and_drops_an_earlier_segments_eval_json(demo_store, tmp_path):
+    """run.sh's trainer leaves the evaluation to `robohorizon eval`; a stale eval.json would describe a policy that
+    is no longer the checkpoint's."""
+    mae = tiny_mae(demo_store, tmp_path / "mae", steps=1)
+    out = tmp_path / "run"
+    args = ("--mae", str(mae), "--demos", str(demo_store), "--out", str(out), "--steps", "0")
+    first = _run_cli(*args)
+    assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]
+    assert json.loads((out / "eval.json").read_text())["updates"] == 2
+    more = _run_cli(*args, "--resume", "--set", "pretrain_updates=4", "--set", "final_eval_episodes=0")
+    assert more.returncode == 0, more.stdout[-3000:] + more.stderr[-3000:]
+    assert "no final evaluation" in more.stdout and "[eval final]" not in more.stdout
+    assert not (out / "eval.json").exists()
+    state = json.loads((out / "loop_state.json").read_text())
+    assert (state["updates"], state["finished"]) == (4, True) and (out / "checkpoint" / "learner.pt").is_file()
+    bad = _run_cli(*args, "--resume", "--set", "final_eval_episodes=-1")
+    assert bad.returncode == 2 and "final_eval_episodes" in bad.stderr
+
+
 def test_cli_bc_baseline_and_bad_input(demo_store, tmp_path):
     cfg = load_section("train", preset="tiny")
     mae = tiny_mae(demo_store, tmp_path / "mae", steps=2)

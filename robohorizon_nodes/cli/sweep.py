@@ -13,7 +13,7 @@ Example:
    (`robohorizon eval`'s evaluate_run; log seed<K>.eval.log) into RESULTS/<task>__<agent>__seed<K>.json.
 4. at the end: RESULTS/TABLE.md and RESULTS/stages.png rebuilt (`robohorizon table --stages`).
 Budget: --set steps=N (env steps: the same for every agent whatever the machine's load; --set
-final_eval_episodes=1 skips the trainer's own final evaluation, since step 3 evaluates every run), and/or
+final_eval_episodes=0 skips the trainer's own final evaluation, since step 3 evaluates every run), and/or
 --budget-minutes M (wall time; SIGINT: the run checkpoints and that checkpoint is evaluated). Resume: run the same
 command again -- finished runs (their sweep.json) are skipped, interrupted ones continue (--resume), runs with a
 result JSON are not evaluated again; a finished run recorded with other --set / --budget-minutes values is named and

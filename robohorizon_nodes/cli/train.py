@@ -39,7 +39,8 @@ Phases:
      go into the replay's online pool; an evaluation every `eval_every` env steps (`eval_episodes` episodes).
      --agent bc skips this phase: `bc_updates` BC updates on the demo pool, evaluated every `bc_eval_every_updates`.
   3. final evaluation: `final_eval_episodes` (>= 50) episodes on held-out seeds `eval_seed_base`+i (demos use
-     0..N-1), the actor's mean action, success = any step succeeds; and the furthest stage of each episode.
+     0..N-1), the actor's mean action, success = any step succeeds; and the furthest stage of each episode
+     (0: none, and no eval.json -- for callers that run `robohorizon eval` on the checkpoint, as run.sh does).
 Settings: config/train.yaml (presets cpu, paper, tiny; --set key=value overrides); the agent uses the `agent`
 section's preset `agent_preset`, the replay the `replay` section's `replay_preset`.
 
@@ -312,6 +313,9 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float
         print(f"robohorizon train: stopped at {loop.state.env_steps} env steps, {loop.state.updates} updates; "
               f"continue with --resume --out {out}", file=sys.stderr)
         return 130
+    if not (out / "eval.json").is_file():
+        _say(f"[done] no final evaluation (final_eval_episodes 0): robohorizon eval --run {out}")
+        return 0
     result = json.loads((out / "eval.json").read_text())
     _say(json.dumps({k: v for k, v in result.items() if k != "per_episode"}))
     return 0

@@ -21,7 +21,9 @@ class TrainConfig:
     pretrain_updates: int = 1_000        # agent updates on demos only before RL (MV-MWM: 1,000; no random prefill)
     eval_every: int = 10_000             # env steps between periodic evaluations (MV-MWM: every 1e4 env steps)
     eval_episodes: int = 24              # episodes per periodic evaluation (MV-MWM: 24, actor's mode)
-    final_eval_episodes: int = 50        # the final evaluation (>= 50: 20 episodes cannot resolve < ~20 points)
+    # the final evaluation (>= 50: 20 episodes cannot resolve < ~20 points); 0 = none in the trainer, for callers
+    # that evaluate the checkpoint themselves (run.sh's `robohorizon eval`, the sweep) on the same seeds
+    final_eval_episodes: int = 50
     eval_seed_base: int = 10_000         # our choice: eval seeds eval_seed_base + i, disjoint from demo seeds 0..N-1
     train_seed_base: int = 1_000_000     # our choice: online episode i starts from seed train_seed_base + i
     max_episode_steps: int = 0           # 0 = the task's own step limit (MV-MWM: the task's episode length)
@@ -65,8 +67,9 @@ class TrainConfig:
     bc_eval_every_updates: int = 1_000   # our choice: periodic evaluation of the BC baseline, in updates
 
     def validate(self) -> None:
-        require(self, ("steps", "pretrain_updates", "max_episode_steps", "bc_updates"), at_least=0)
-        require(self, ("train_ratio", "eval_every", "eval_episodes", "final_eval_episodes", "checkpoint_every",
+        require(self, ("steps", "pretrain_updates", "max_episode_steps", "bc_updates", "final_eval_episodes"),
+                at_least=0)
+        require(self, ("train_ratio", "eval_every", "eval_episodes", "checkpoint_every",
                        "policy_sync_every", "graph_publish_every", "num_demos", "mae_steps", "bc_eval_every_updates"),
                 at_least=1)
         check_device_spec(self.device)

@@ -47,7 +47,7 @@ class LoopState:
     episodes_started: int = 0       # online episode i starts from seed train_seed_base + i
     last_eval_env_steps: int = -1   # env steps (bc: updates) at the last periodic evaluation
     wall_s: float = 0.0             # wall time of all sessions so far
-    finished: bool = False          # the final evaluation has been written
+    finished: bool = False          # the run reached its end (and wrote its final evaluation, if it has one)
 
     def save(self, path: Path) -> None:
         atomic_write(path, lambda f: f.write(json.dumps(dataclasses.asdict(self), indent=1).encode()))
@@ -228,10 +228,13 @@ class TrainLoop:
         if self._window["env_steps"] or self._window["updates"]:
             self.progress("final", force=True)
         self.checkpoint()
-        result = self.evaluate(cfg.final_eval_episodes, "final")
-        result |= {"agent": self.agent, "env_steps": s.env_steps, "updates": s.updates,
-                   "task": self.collector.env.task.spec.name}
-        atomic_write(self.run_dir / "eval.json", lambda f: f.write(json.dumps(result, indent=1).encode()))
+        if cfg.final_eval_episodes:
+            result = self.evaluate(cfg.final_eval_episodes, "final")
+            result |= {"agent": self.agent, "env_steps": s.env_steps, "updates": s.updates,
+                       "task": self.collector.env.task.spec.name}
+            atomic_write(self.run_dir / "eval.json", lambda f: f.write(json.dumps(result, indent=1).encode()))
+        else:   # an eval.json of an earlier, shorter segment of this run would describe another policy
+            (self.run_dir / "eval.json").unlink(missing_ok=True)
         self.plot()
         s.finished = True
         self.checkpoint()
