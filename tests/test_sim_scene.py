@@ -66,6 +66,23 @@ def test_four_square_rgb_views_with_intrinsics(resolution):
             assert not np.array_equal(stack[i], stack[j])
 
 
+def test_body_ids_label_the_pixels_the_rgb_view_shows():
+    """The segmentation benchmarks/object_pixels.py counts is the RGB view's: same view, same projection."""
+    with Scene(load_section("sim", preset="cpu")) as scene:
+        obs = scene.reset("phone_on_base", 0)
+        hand = scene.robot.hand_pose()
+        phone, table = scene.task.bodies["phone"], scene.table
+        ids = scene.cameras.body_ids("front", *hand)
+        ids_128 = scene.cameras.body_ids("front", *hand, resolution=128)
+    rgb = obs.images["front"].astype(float)
+    assert ids.shape == rgb.shape[:2] and ids_128.shape == (128, 128)
+    on_phone, on_table = ids == phone, ids == table
+    assert on_phone.sum() >= 10 and on_table.sum() > 500
+    # the phone's pixels look like the phone, not the table around it
+    assert np.abs(rgb[on_phone].mean(0) - rgb[on_table].mean(0)).max() > 40
+    assert 3.0 < (ids_128 == phone).sum() / on_phone.sum() < 5.0     # four times the pixels at twice the side
+
+
 def test_focal_length_matches_field_of_view():
     cfg = load_section("sim", preset="cpu", overrides={"resolution": 96})
     with Scene(cfg) as scene:

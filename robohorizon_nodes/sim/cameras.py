@@ -61,3 +61,14 @@ class CameraRig:
             rgb = np.asarray(rgba, dtype=np.uint8).reshape(self.resolution, self.resolution, 4)[..., :3]
             images[name] = np.ascontiguousarray(rgb)
         return images
+
+    def body_ids(self, name: str, hand_pos_m: np.ndarray, hand_rot: np.ndarray,
+                 resolution: int | None = None) -> np.ndarray:
+        """Which body each pixel of view ``name`` shows, ``(H, W)`` int (-1: none), at ``resolution`` (default the
+        rig's) with the same view and projection as ``render``: for measuring what a view resolves, never an input
+        of a policy."""
+        res = resolution or self.resolution
+        view = self._fixed_views[name] if name in self._fixed_views else self.wrist_view_matrix(hand_pos_m, hand_rot)
+        _, _, _, _, seg = self.pb.getCameraImage(res, res, viewMatrix=view, projectionMatrix=self._projections[name],
+                                                 renderer=self.pb.ER_TINY_RENDERER, shadow=0)
+        return np.asarray(seg, dtype=np.int64).reshape(res, res)
