@@ -182,14 +182,20 @@ def test_cli_end_to_end_resume_and_refusing_to_clobber(demo_store, tmp_path):
     assert json.loads((out / "eval.json").read_text())["env_steps"] == 40
 
 
-def test_a_demo_only_world_model_run_resumed_with_more_pretrain_updates_trains_them_and_evaluates_again(
-        demo_store, tmp_path):
+def _finished_demo_only_run(demo_store, tmp_path):
+    """A world-model run on demos alone, finished and evaluated at the tiny preset's 2 updates: (its CLI args, dir)."""
     mae = tiny_mae(demo_store, tmp_path / "mae", steps=1)
     out = tmp_path / "run"
     args = ("--mae", str(mae), "--demos", str(demo_store), "--out", str(out), "--steps", "0")
     first = _run_cli(*args)
     assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]
     assert json.loads((out / "eval.json").read_text())["updates"] == 2
+    return args, out
+
+
+def test_a_demo_only_world_model_run_resumed_with_more_pretrain_updates_trains_them_and_evaluates_again(
+        demo_store, tmp_path):
+    args, out = _finished_demo_only_run(demo_store, tmp_path)
     more = _run_cli(*args, "--resume", "--set", "pretrain_updates=4")
     assert more.returncode == 0, more.stdout[-3000:] + more.stderr[-3000:]
     state = json.loads((out / "loop_state.json").read_text())
@@ -200,12 +206,7 @@ def test_a_demo_only_world_model_run_resumed_with_more_pretrain_updates_trains_t
 def test_final_eval_episodes_0_evaluates_nothing_and_drops_an_earlier_segments_eval_json(demo_store, tmp_path):
     """run.sh's trainer leaves the evaluation to `robohorizon eval`; a stale eval.json would describe a policy that
     is no longer the checkpoint's."""
-    mae = tiny_mae(demo_store, tmp_path / "mae", steps=1)
-    out = tmp_path / "run"
-    args = ("--mae", str(mae), "--demos", str(demo_store), "--out", str(out), "--steps", "0")
-    first = _run_cli(*args)
-    assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]
-    assert json.loads((out / "eval.json").read_text())["updates"] == 2
+    args, out = _finished_demo_only_run(demo_store, tmp_path)
     more = _run_cli(*args, "--resume", "--set", "pretrain_updates=4", "--set", "final_eval_episodes=0")
     assert more.returncode == 0, more.stdout[-3000:] + more.stderr[-3000:]
     assert "no final evaluation" in more.stdout and "[eval final]" not in more.stdout
