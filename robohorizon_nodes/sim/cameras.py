@@ -48,14 +48,16 @@ class CameraRig:
         up = hand_rot[:, 0]  # hand x axis: keeps the image upright relative to the gripper
         return self.pb.computeViewMatrix(eye.tolist(), target.tolist(), up.tolist())
 
+    def _view_matrix(self, name: str, hand_pos_m: np.ndarray, hand_rot: np.ndarray):
+        return self._fixed_views[name] if name in self._fixed_views else self.wrist_view_matrix(hand_pos_m, hand_rot)
+
     def render(self, hand_pos_m: np.ndarray, hand_rot: np.ndarray) -> dict[str, np.ndarray]:
         """All four views as ``{view: (H, W, 3) uint8}`` in ``VIEW_NAMES`` order."""
-        views = dict(self._fixed_views)
-        views["wrist"] = self.wrist_view_matrix(hand_pos_m, hand_rot)
         images = {}
         for name in VIEW_NAMES:
             _, _, rgba, _, _ = self.pb.getCameraImage(
-                self.resolution, self.resolution, viewMatrix=views[name], projectionMatrix=self._projections[name],
+                self.resolution, self.resolution, viewMatrix=self._view_matrix(name, hand_pos_m, hand_rot),
+                projectionMatrix=self._projections[name],
                 renderer=self.pb.ER_TINY_RENDERER, shadow=0, lightDirection=list(LIGHT_DIRECTION),
                 flags=self.pb.ER_NO_SEGMENTATION_MASK)
             rgb = np.asarray(rgba, dtype=np.uint8).reshape(self.resolution, self.resolution, 4)[..., :3]
@@ -68,7 +70,7 @@ class CameraRig:
         rig's) with the same view and projection as ``render``: for measuring what a view resolves, never an input
         of a policy."""
         res = resolution or self.resolution
-        view = self._fixed_views[name] if name in self._fixed_views else self.wrist_view_matrix(hand_pos_m, hand_rot)
-        _, _, _, _, seg = self.pb.getCameraImage(res, res, viewMatrix=view, projectionMatrix=self._projections[name],
+        _, _, _, _, seg = self.pb.getCameraImage(res, res, viewMatrix=self._view_matrix(name, hand_pos_m, hand_rot),
+                                                 projectionMatrix=self._projections[name],
                                                  renderer=self.pb.ER_TINY_RENDERER, shadow=0)
         return np.asarray(seg, dtype=np.int64).reshape(res, res)
