@@ -11,6 +11,7 @@
 # KMV-MAE checkpoints, TensorBoard scalars, reconstruction PNGs, the training run in runs/<task>/train).
 #   bash launch_scripts/run.sh                       # default: phone_on_base
 #   TASK=put_item_in_drawer DEMOS=20 STEPS=1500 IN_PROCESS=0 TRAIN_STEPS=5000 ACTORS=2 bash launch_scripts/run.sh
+#   RESOLUTION=96 bash launch_scripts/run.sh         # demos and KMV-MAE at 96 px (MV-MWM's size; the preset's is 64)
 #   4. evaluation on EVAL_EPISODES (50) held-out seeds -> runs/<task>/results (JSON, TABLE.md, curves.png, videos)
 # Ctrl-C during training stops the graph and leaves a run that the same command resumes.
 set -euo pipefail
@@ -30,6 +31,11 @@ ACTORS="${ACTORS:-1}"
 # baseline's one-cycle over the demo-only updates. AGENT_SETS="" gives the defaults back.
 AGENT_SETS="${AGENT_SETS-agent.bc_truncated_nll=false agent.feat_standardize=true agent.actor_obs=true agent.bc_scale=1000 agent.actor_state=false agent.actor_cycle_updates=$PRETRAIN_UPDATES}"
 PRESET="${PRESET:-cpu}"
+# Camera size of the demos, the KMV-MAE and so of the env the policy acts in (training and evaluation follow the
+# encoder's). Empty: the preset's (cpu 64 px).
+RESOLUTION="${RESOLUTION:-}"
+DEMO_ARGS=(); SENSE_ARGS=()
+if [ -n "$RESOLUTION" ]; then DEMO_ARGS=(--resolution "$RESOLUTION"); SENSE_ARGS=(--set "resolution=$RESOLUTION"); fi
 OUT="${OUT:-$ROOT/runs/$TASK}"
 bash "$ROOT/launch_scripts/setup.sh"
 # shellcheck disable=SC1091
@@ -40,10 +46,15 @@ echo "== doctor"
 robohorizon doctor
 echo "== demos: $DEMOS expert demos of $TASK -> $OUT/demos"
 if [ -f "$OUT/demos/meta/info.json" ] && [ "$(python -c "import json,sys; print(json.load(open(sys.argv[1]))['num_episodes'])" "$OUT/demos/meta/info.json")" -ge "$DEMOS" ]; then
+  have="$(python -c "import json,sys; print(json.load(open(sys.argv[1])).get('resolution', ''))" "$OUT/demos/meta/info.json")"
+  if [ -n "$RESOLUTION" ] && [ "$have" != "$RESOLUTION" ]; then
+    echo "run.sh: $OUT/demos holds ${have} px demos but RESOLUTION=$RESOLUTION; use another OUT or delete $OUT (its encoder and training are at ${have} px too)" >&2
+    exit 2
+  fi
   echo "   (already there; delete $OUT/demos to regenerate)"
 else
   rm -rf "$OUT/demos"
-  robohorizon demos --task "$TASK" --num "$DEMOS" --out "$OUT/demos"
+  robohorizon demos --task "$TASK" --num "$DEMOS" --out "$OUT/demos" "${DEMO_ARGS[@]}"
 fi
 echo "== recognize: reward program for $TASK (offline plan compiler; --backend openai for an LLM)"
 robohorizon reward --task "$TASK" --demos "$OUT/demos" --check --out "$OUT/reward_check.png" --save-dir "$OUT/reward"
@@ -55,7 +66,7 @@ robohorizon reward --task "$TASK" --demos "$OUT/demos" --check --out "$OUT/rewar
 TRAIN_THREADS="${TRAIN_THREADS:-0}"
 echo "== sense: KMV-MAE pretraining ($PRESET preset, $STEPS steps) -> $OUT/kmv_mae"
 robohorizon pretrain --task "$TASK" --demos "$OUT/demos" --preset "$PRESET" --out "$OUT/kmv_mae" --steps "$STEPS" --resume \
-    --threads "$TRAIN_THREADS"
+    --threads "$TRAIN_THREADS" "${SENSE_ARGS[@]}"
 TRAIN_ARGS=(--task "$TASK" --preset "$PRESET" --mae "$OUT/kmv_mae" --demos "$OUT/demos" --out "$OUT/train"
             --steps "$TRAIN_STEPS" --set "pretrain_updates=$PRETRAIN_UPDATES" --resume)   # --resume: continue a
             # stopped run, or start fresh when there is none
