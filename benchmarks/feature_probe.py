@@ -13,6 +13,12 @@ first ``--train-episodes`` demos and scored on the rest by held-out R^2 per coor
              (as the policy acts in evaluation); ``wm_embed``: the world model's input embedding of the same frames
 
 Two frame sets: ``t0`` (each demo's first frame: where the policy must reach from) and ``all`` (every frame).
+
+``--offset OBJ`` predicts instead where the gripper is relative to OBJ (``OBJ - gripper`` in the front camera's
+frame: ``right`` and ``up`` in the image plane, ``depth`` along its optical axis, which one view shows only through
+size and perspective), adds a third frame set ``near`` (the frames with the gripper within 10 cm of OBJ, where a
+grasp is decided) and the held-out RMSE in cm beside R^2 (the JSON's ``rmse_cm``; ``mean_rmse_cm`` is the
+training mean's, the floor to beat). ``--demos`` must be at the encoder's resolution.
 Each input column is z-scored on the training split; ridge alpha is picked per (input, target) by 5-fold CV
 grouped by episode on the training split (our choice: a log grid 1e-3..1e5 times the number of columns).
 Run:  python benchmarks/feature_probe.py [--demos runs/pob/demos] [--mae-run runs/pob/kmv_mae] [--agent-run DIR]
@@ -29,6 +35,8 @@ import time
 import numpy as np
 
 DEFAULT_TARGETS = ("phone.x", "phone.y", "base.x", "base.y", "gripper.x", "gripper.y")
+CAMERA_AXES = ("right", "up", "depth")
+NEAR_M = 0.10
 ALPHA_GRID = np.logspace(-3, 5, 17)  # times the number of input columns
 
 
@@ -66,7 +74,24 @@ def probe(x: np.ndarray, y: np.ndarray, groups: np.ndarray, train_mask: np.ndarr
     pred = ridge_fit_predict(xs[train_mask], y[train_mask], xs[~train_mask], alphas)
     scores = r2(y[~train_mask], pred)  # (a, k)
     k = np.arange(y.shape[1])
-    return {"r2": scores[best, k], "alpha": alphas[best]}
+    err = pred[best, :, k].T - y[~train_mask]  # (m, k) at each target's alpha
+    return {"r2": scores[best, k], "alpha": alphas[best], "rmse": np.sqrt((err ** 2).mean(0)),
+            "mean_rmse": np.sqrt(((y[train_mask].mean(0) - y[~train_mask]) ** 2).mean(0))}
+
+
+def camera_axes(eye, target) -> np.ndarray:
+    """(3, 3) rows: a camera's right, up and forward (depth) unit vectors in the world frame (z up)."""
+    fwd = np.asarray(target, float) - np.asarray(eye, float)
+    fwd /= np.linalg.norm(fwd)
+    right = np.cross(fwd, (0.0, 0.0, 1.0))
+    right /= np.linalg.norm(right)
+    return np.stack([right, np.cross(right, fwd), fwd])
+
+
+def offset_targets(ep, obj: str, axes: np.ndarray) -> np.ndarray:
+    """(T, 3) ``obj - gripper`` in the camera axes ``axes`` (rows right, up, depth), metres."""
+    world = np.stack([ep.state_column(f"{obj}.{c}") - ep.state_column(f"gripper.{c}") for c in "xyz"], 1)
+    return world @ axes.T
 
 
 def pixel_inputs(front: np.ndarray, side: int) -> np.ndarray:
@@ -122,6 +147,8 @@ def main() -> None:
     ap.add_argument("--pixels", type=int, default=16, help="side of the block-averaged pixel baseline")
     ap.add_argument("--train-episodes", type=int, default=40, help="first N episodes train, the rest test")
     ap.add_argument("--targets", nargs="+", default=list(DEFAULT_TARGETS), help="state_names columns to predict")
+    ap.add_argument("--offset", default=None, metavar="OBJ",
+                    help="predict OBJ - gripper in the front camera's right / up / depth axes instead of --targets")
     ap.add_argument("--threads", type=int, default=1, help="torch threads for the encoders")
     a = ap.parse_args()
 
@@ -130,16 +157,24 @@ def main() -> None:
     torch.set_num_threads(a.threads)
     from robohorizon_nodes.data.episode_store import EpisodeStore
     from robohorizon_nodes.sense.front_encoder import FrontEncoder
+    from robohorizon_nodes.sense.kmv_mae import KMVMAE
 
     t0 = time.time()
     store = EpisodeStore(a.demos, create=False)
     if not 0 < a.train_episodes < len(store):
         raise ValueError(f"--train-episodes: need 0 < N < {len(store)} episodes, got {a.train_episodes}")
     fronts, states, groups, steps = [], [], [], []
+    if a.offset:
+        from robohorizon_nodes.config import load_section
+
+        cam = load_section("sim", preset="cpu").front_camera
+        axes = camera_axes(cam.eye_m, cam.target_m)
+        a.targets = [f"{a.offset}-gripper.{c}" for c in CAMERA_AXES]
     for i in range(len(store)):
         ep = store.load(i)
         fronts.append(ep.images[:, ep.view_names.index("front")])
-        states.append(np.stack([ep.state_column(name) for name in a.targets], 1))
+        states.append(offset_targets(ep, a.offset, axes) if a.offset
+                      else np.stack([ep.state_column(name) for name in a.targets], 1))
         groups.append(np.full(len(ep), i))
         steps.append(np.arange(len(ep)))
     front, y = np.concatenate(fronts), np.concatenate(states).astype(np.float64)
@@ -149,8 +184,9 @@ def main() -> None:
           f"({train_mask.sum()} frames) ({time.time() - t0:.0f}s)", flush=True)
 
     inputs = {}
-    for name, spec in (("mae", a.mae_run), ("random", f"random:{a.random_seed}")):
-        enc = FrontEncoder.from_spec(spec)
+    trained = FrontEncoder.from_spec(a.mae_run)
+    torch.manual_seed(a.random_seed)      # the random baseline has the trained encoder's sizes and resolution
+    for name, enc in (("mae", trained), ("random", FrontEncoder(KMVMAE(trained.sense_cfg), f"random:{a.random_seed}"))):
         inputs[name] = enc(front).reshape(len(front), -1).astype(np.float64)
         print(f"encoded {name} {enc.feat_shape} ({time.time() - t0:.0f}s)", flush=True)
     inputs[f"pixels{a.pixels}"] = pixel_inputs(front, a.pixels).astype(np.float64)
@@ -162,16 +198,28 @@ def main() -> None:
     print("t=0 spread across episodes (std): "
           + ", ".join(f"{n} {s:.3f} m" for n, s in zip(a.targets, y[t0_mask].std(0))))
     result: dict = {}
-    for frames, mask in (("t0", t0_mask), ("all", np.ones(len(front), bool))):
+    frame_sets = [("t0", t0_mask), ("all", np.ones(len(front), bool))]
+    if a.offset:
+        frame_sets.append(("near", np.linalg.norm(y, axis=1) < NEAR_M))
+        result["rmse_cm"], result["mean_rmse_cm"] = {}, {}
+    for frames, mask in frame_sets:
         result[frames] = {}
-        print(f"\nheld-out R^2, frames={frames} (train {int((mask & train_mask).sum())}, "
-              f"test {int((mask & ~train_mask).sum())})")
+        print(f"\nheld-out R^2{' | RMSE cm' if a.offset else ''}, frames={frames} "
+              f"(train {int((mask & train_mask).sum())}, test {int((mask & ~train_mask).sum())})")
         print(f"{'input':>10} {'dims':>5} " + " ".join(f"{n:>10}" for n in a.targets))
         for name, x in inputs.items():
             out = probe(x[mask], y[mask], groups[mask], train_mask[mask])
             result[frames][name] = {n: None if np.isnan(v) else round(float(v), 3)
                                     for n, v in zip(a.targets, out["r2"])}
-            print(f"{name:>10} {x.shape[1]:>5} " + " ".join(f"{v:>10.3f}" for v in out["r2"]), flush=True)
+            line = f"{name:>10} {x.shape[1]:>5} " + " ".join(f"{v:>10.3f}" for v in out["r2"])
+            if a.offset:
+                result["rmse_cm"].setdefault(frames, {})[name] = [round(100 * float(v), 2) for v in out["rmse"]]
+                result["mean_rmse_cm"][frames] = [round(100 * float(v), 2) for v in out["mean_rmse"]]
+                line += " | " + " ".join(f"{100 * v:>6.2f}" for v in out["rmse"])
+            print(line, flush=True)
+        if a.offset:
+            print(f"{'mean only':>16} " + " " * 11 * len(a.targets) + " | "
+                  + " ".join(f"{v:>6.2f}" for v in result["mean_rmse_cm"][frames]))
     result["elapsed_s"] = round(time.time() - t0, 1)
     print(json.dumps(result))
 
