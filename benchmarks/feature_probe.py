@@ -14,7 +14,9 @@ first ``--train-episodes`` demos and scored on the rest by held-out R^2 per coor
 
 Two frame sets: ``t0`` (each demo's first frame: where the policy must reach from) and ``all`` (every frame).
 
-``--offset OBJ`` predicts instead where the gripper is relative to OBJ (``OBJ - gripper`` in the front camera's
+``--view NAME`` probes another camera's tokens (KMV-MAE ``encode_view``: that view alone, its own view embedding,
+the others masked; the pixel baseline from the same view) -- what a policy reading that camera could find, not
+what the front-camera policy reads. ``--offset OBJ`` predicts instead where the gripper is relative to OBJ (``OBJ - gripper`` in the front camera's
 frame: ``right`` and ``up`` in the image plane, ``depth`` along its optical axis, which one view shows only through
 size and perspective), adds a third frame set ``near`` (the frames with the gripper within 10 cm of OBJ, where a
 grasp is decided) and the held-out RMSE in cm beside R^2 (the JSON's ``rmse_cm``; ``mean_rmse_cm`` is the
@@ -77,6 +79,19 @@ def probe(x: np.ndarray, y: np.ndarray, groups: np.ndarray, train_mask: np.ndarr
     err = pred[best, :, k].T - y[~train_mask]  # (m, k) at each target's alpha
     return {"r2": scores[best, k], "alpha": alphas[best], "rmse": np.sqrt((err ** 2).mean(0)),
             "mean_rmse": np.sqrt(((y[train_mask].mean(0) - y[~train_mask]) ** 2).mean(0))}
+
+
+def view_features(enc, images: np.ndarray, view: int, batch: int = 64) -> np.ndarray:
+    """(n, H, W, 3) uint8 of camera ``view`` -> (n, N, D) tokens of that view alone (the policy's path for view 0)."""
+    import torch
+
+    if view == 0:
+        return enc(images)
+    out = []
+    with torch.inference_mode():
+        for i in range(0, len(images), batch):
+            out.append(enc.model.encode_view(torch.from_numpy(np.ascontiguousarray(images[i:i + batch])), view).numpy())
+    return np.concatenate(out)
 
 
 def camera_axes(eye, target) -> np.ndarray:
@@ -147,6 +162,8 @@ def main() -> None:
     ap.add_argument("--pixels", type=int, default=16, help="side of the block-averaged pixel baseline")
     ap.add_argument("--train-episodes", type=int, default=40, help="first N episodes train, the rest test")
     ap.add_argument("--targets", nargs="+", default=list(DEFAULT_TARGETS), help="state_names columns to predict")
+    ap.add_argument("--view", default="front", choices=("front", "left_shoulder", "right_shoulder", "wrist"),
+                    help="camera whose tokens are probed (default front: the policy's)")
     ap.add_argument("--offset", default=None, metavar="OBJ",
                     help="predict OBJ - gripper in the front camera's right / up / depth axes instead of --targets")
     ap.add_argument("--threads", type=int, default=1, help="torch threads for the encoders")
@@ -155,6 +172,7 @@ def main() -> None:
     import torch
 
     torch.set_num_threads(a.threads)
+    from robohorizon_nodes.data.episode import VIEW_NAMES
     from robohorizon_nodes.data.episode_store import EpisodeStore
     from robohorizon_nodes.sense.front_encoder import FrontEncoder
     from robohorizon_nodes.sense.kmv_mae import KMVMAE
@@ -172,7 +190,7 @@ def main() -> None:
         a.targets = [f"{a.offset}-gripper.{c}" for c in CAMERA_AXES]
     for i in range(len(store)):
         ep = store.load(i)
-        fronts.append(ep.images[:, ep.view_names.index("front")])
+        fronts.append(ep.images[:, ep.view_names.index(a.view)])
         states.append(offset_targets(ep, a.offset, axes) if a.offset
                       else np.stack([ep.state_column(name) for name in a.targets], 1))
         groups.append(np.full(len(ep), i))
@@ -186,9 +204,10 @@ def main() -> None:
     inputs = {}
     trained = FrontEncoder.from_spec(a.mae_run)
     torch.manual_seed(a.random_seed)      # the random baseline has the trained encoder's sizes and resolution
+    view = list(VIEW_NAMES).index(a.view)
     for name, enc in (("mae", trained), ("random", FrontEncoder(KMVMAE(trained.sense_cfg), f"random:{a.random_seed}"))):
-        inputs[name] = enc(front).reshape(len(front), -1).astype(np.float64)
-        print(f"encoded {name} {enc.feat_shape} ({time.time() - t0:.0f}s)", flush=True)
+        inputs[name] = view_features(enc, front, view).reshape(len(front), -1).astype(np.float64)
+        print(f"encoded {name} {enc.feat_shape} from the {a.view} view ({time.time() - t0:.0f}s)", flush=True)
     inputs[f"pixels{a.pixels}"] = pixel_inputs(front, a.pixels).astype(np.float64)
     if a.agent_run:
         inputs.update(agent_inputs(a.agent_run, store, front, groups))

@@ -77,6 +77,21 @@ def test_a_control_batch_trains_exactly_the_encode_front_path():
     assert torch.allclose(latent, front, atol=1e-5)
 
 
+@pytest.mark.parametrize("view", [1, 3])
+def test_encode_view_is_the_full_pass_with_only_that_view_visible(view):
+    model = KMVMAE(tiny_cfg()).eval()
+    images = torch.randint(0, 256, (3, 1, 4, 64, 64, 3), dtype=torch.uint8)
+    keep = torch.zeros(3, 1, 4, model.tokens, dtype=torch.bool)
+    keep[:, :, view] = True
+    with torch.no_grad():
+        latent = model(images, keep=keep)["latent"]
+        alone = model.encode_view(images[:, 0, view], view)
+        assert not torch.allclose(alone, model.encode_view(images[:, 0, view], 0), atol=1e-3)  # its own embedding
+    assert torch.allclose(latent, alone, atol=1e-5)
+    with pytest.raises(ValueError):
+        model.encode_view(images[:, 0, 0], 4)
+
+
 @pytest.mark.parametrize("frames", [1, 2, 4])
 def test_output_shapes_for_any_number_of_frames(frames):
     cfg = tiny_cfg()

@@ -107,9 +107,19 @@ class KMVMAE(nn.Module):
         controls from one camera after multi-view pretraining; the pretrainer's control batches
         (``control_batch_fraction``, ``masking.control_setting``) train exactly this path.
         """
+        return self.encode_view(images, 0, grad)
+
+    def encode_view(self, images: torch.Tensor, view: int, grad: bool = False) -> torch.Tensor:
+        """Features of one camera alone, the others masked: (B, H, W, 3) uint8 of view index ``view`` (VIEW_NAMES
+        order) -> (B, N, D). View 0 is ``encode_front``; the others serve probes of what each camera's tokens hold
+        (benchmarks/feature_probe.py --view), not the policy."""
+        if not 0 <= view < self.views:
+            raise ValueError(f"view {view}: this model has views 0..{self.views - 1}")
         with torch.set_grad_enabled(grad):
             x = self.normalise(images)[:, None, None]  # (B, 1, 1, 3, H, W)
-            tok = self._tokens(x)[:, 0, 0]
+            b = x.shape[0]
+            tok = self.stem(x.flatten(0, 2)).view(b, self.tokens, -1)
+            tok = tok + self.enc_pos + self.enc_view[view] + self.enc_frame[0]
             return self.encoder(tok)
 
     def drop_decoder(self) -> "KMVMAE":
