@@ -12,9 +12,9 @@ others masked; the token rows of the views stacked), then acting in the simulato
 
 Its own pipeline, the same for every ``--views``: ``--copies`` shift + brightness/contrast copies of each view
 beside the clean frame (``data/augment.py``, the replay's augmentation, drawn per view), features encoded once;
-batches of 16 sequences of 50 steps, each from one demo (uniform start) and one copy. So ``--views front`` is the
-control arm of the same code, close to but not the same as ``robohorizon train --agent bc`` (whose replay also
-samples sequences across episode boundaries). Reading the wrist camera departs from the paper; nothing in the
+batches of 16 sequences of 50 steps drawn as the replay draws them (a uniform start, continued into further
+demos), one copy per sequence. So ``--views front`` is the control arm of the same code, close to
+``robohorizon train --agent bc`` (same network, loss, schedule and augmentation; its own draws). Reading the wrist camera departs from the paper; nothing in the
 project's trainer or nodes does it.
 Last line: JSON {views, seed, updates, success_rate, success_ci95, grasp_rate, per_episode, ...}.
 """
@@ -80,25 +80,25 @@ def demo_features(model, store, views: list[int], copies: int, replay_cfg, max_d
 
 
 def sample(demos: list[dict], rng: np.random.Generator) -> dict:
-    feats, actions, firsts = [], [], []
-    for _ in range(BATCH):
+    """16 sequences of 50 steps as the replay draws them (``prioritize_ends`` off): a uniform start in a random
+    demo, continued from the first step of further random demos (``is_first`` there), one copy per sequence. Every
+    step is covered about equally often; a start limited to len - 50 would starve each demo's first steps, the
+    approach to the object (measured: 0 of 50 held-out episodes reached the rubbish that way)."""
+    feats = np.empty((BATCH, SEQ_LEN, *demos[0]["feat"].shape[2:]), np.float32)
+    actions = np.empty((BATCH, SEQ_LEN, 4), np.float32)
+    firsts = np.zeros((BATCH, SEQ_LEN), bool)
+    for row in range(BATCH):
+        copy = int(rng.integers(demos[0]["feat"].shape[0]))
         d = demos[int(rng.integers(len(demos)))]
-        t_len = d["action"].shape[0]
-        start = int(rng.integers(0, max(t_len - SEQ_LEN, 0) + 1))
-        stop = min(start + SEQ_LEN, t_len)
-        copy = int(rng.integers(d["feat"].shape[0]))
-        f = d["feat"][copy, start:stop].astype(np.float32)
-        a = d["action"][start:stop]
-        first = np.zeros(len(a), bool)
-        first[0] = start == 0
-        if len(a) < SEQ_LEN:          # a demo shorter than a sequence: pad with a repeat of it, marked as a start
-            reps = -(-SEQ_LEN // len(a))
-            f, a = np.concatenate([f] * reps)[:SEQ_LEN], np.concatenate([a] * reps)[:SEQ_LEN]
-            first = np.concatenate([first | (np.arange(len(first)) == 0)] * reps)[:SEQ_LEN]
-        feats.append(f)
-        actions.append(a)
-        firsts.append(first)
-    return {"feat": np.stack(feats), "action": np.stack(actions), "is_first": np.stack(firsts)}
+        start, t0 = int(rng.integers(d["action"].shape[0])), 0
+        while t0 < SEQ_LEN:
+            n = min(d["action"].shape[0] - start, SEQ_LEN - t0)
+            feats[row, t0:t0 + n] = d["feat"][copy, start:start + n]
+            actions[row, t0:t0 + n] = d["action"][start:start + n]
+            firsts[row, t0] = start == 0
+            t0 += n
+            d, start = demos[int(rng.integers(len(demos)))], 0
+    return {"feat": feats, "action": actions, "is_first": firsts}
 
 
 def evaluate(model, policy, task: str, views: list[int], view_names: list[str], resolution: int, seeds: list[int],
