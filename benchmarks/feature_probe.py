@@ -16,11 +16,13 @@ Two frame sets: ``t0`` (each demo's first frame: where the policy must reach fro
 
 ``--view NAME`` probes another camera's tokens (KMV-MAE ``encode_view``: that view alone, its own view embedding,
 the others masked; the pixel baseline from the same view) -- what a policy reading that camera could find, not
-what the front-camera policy reads. ``--offset OBJ`` predicts instead where the gripper is relative to OBJ (``OBJ - gripper`` in the front camera's
-frame: ``right`` and ``up`` in the image plane, ``depth`` along its optical axis, which one view shows only through
-size and perspective), adds a third frame set ``near`` (the frames with the gripper within 10 cm of OBJ, where a
-grasp is decided) and the held-out RMSE in cm beside R^2 (the JSON's ``rmse_cm``; ``mean_rmse_cm`` is the
-training mean's, the floor to beat). ``--demos`` must be at the encoder's resolution.
+what the front-camera policy reads. ``--offset OBJ`` predicts instead where the gripper is relative to OBJ
+(``OBJ - gripper`` in the front camera's frame: ``right`` and ``up`` in the image plane, ``depth`` along its optical
+axis, which one view shows only through size and perspective), adds a third frame set ``near`` (the frames with the
+gripper within 10 cm of OBJ, where a grasp is decided) and the held-out RMSE in cm beside R^2 (the JSON's
+``rmse_cm``; ``mean_rmse_cm`` is the training mean's, the floor to beat). ``--demos`` must be at the encoder's
+resolution. Beside other jobs set OMP_NUM_THREADS=1 (2026-12-25, three other jobs running: the 96 px offset probe
+with BLAS on both cores took 1,453 s, the 64 px one with one BLAS thread 130 s).
 Each input column is z-scored on the training split; ridge alpha is picked per (input, target) by 5-fold CV
 grouped by episode on the training split (our choice: a log grid 1e-3..1e5 times the number of columns).
 Run:  python benchmarks/feature_probe.py [--demos runs/pob/demos] [--mae-run runs/pob/kmv_mae] [--agent-run DIR]
@@ -168,6 +170,8 @@ def main() -> None:
                     help="predict OBJ - gripper in the front camera's right / up / depth axes instead of --targets")
     ap.add_argument("--threads", type=int, default=1, help="torch threads for the encoders")
     a = ap.parse_args()
+    if a.agent_run and a.view != "front":
+        ap.error("--agent-run rolls the world model over the front view; it cannot be combined with --view")
 
     import torch
 

@@ -14,8 +14,8 @@ Its own pipeline, the same for every ``--views``: ``--copies`` shift + brightnes
 beside the clean frame (``data/augment.py``, the replay's augmentation, drawn per view), features encoded once;
 batches of 16 sequences of 50 steps drawn as the replay draws them (a uniform start, continued into further
 demos), one copy per sequence. So ``--views front`` is the control arm of the same code, close to
-``robohorizon train --agent bc`` (same network, loss, schedule and augmentation; its own draws). Reading the wrist camera departs from the paper; nothing in the
-project's trainer or nodes does it.
+``robohorizon train --agent bc`` (same network, loss, schedule and augmentation; its own draws). Reading the
+wrist camera departs from the paper; nothing in the project's trainer or nodes does it.
 Last line: JSON {views, seed, updates, success_rate, success_ci95, grasp_rate, per_episode, ...}.
 """
 
