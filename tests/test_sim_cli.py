@@ -68,7 +68,8 @@ def test_demos_at_96_pixels(tmp_path):
 
 
 @pytest.mark.parametrize("extra", [["--num", "0"], ["--num", "1", "--resolution", "8"],
-                                   ["--num", "1", "--preset", "huge"]])
+                                   ["--num", "1", "--preset", "huge"], ["--num", "1", "--action-noise", "-0.01"],
+                                   ["--num", "1", "--action-noise", "0.01", "--action-noise-prob", "1.5"]])
 def test_demos_bad_input_is_a_one_line_error(tmp_path, capsys, extra):
     args = ["demos", "--task", "phone_on_base", "--out", str(tmp_path / "x"), "--no-progress"] + extra
     assert main(args) == 2

@@ -27,6 +27,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_config_arguments(parser, "sim", default_preset="cpu", preset_help="paper = 96 px")
     parser.add_argument("--max-failures", type=int, default=None, metavar="K",
                         help="give up after K failed seeds (default: max(10, N))")
+    parser.add_argument("--action-noise", type=float, default=0.0, metavar="SIGMA_M",
+                        help="per-axis Gaussian noise (metres) on the xyz the expert executes while its own action is "
+                             "recorded, so the demos show corrections from off-path states (DART); only moving steps "
+                             "are perturbed (default 0: clean demos)")
+    parser.add_argument("--action-noise-prob", type=float, default=0.5, metavar="P",
+                        help="chance that a moving step is perturbed when --action-noise is set (default 0.5)")
     parser.add_argument("--no-mcap", action="store_true", help="skip writing DIR/demos.mcap")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
@@ -35,6 +41,7 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from robohorizon_nodes.data.episode_store import EpisodeStore
+    from robohorizon_nodes.sim.action_noise import ActionNoise
     from robohorizon_nodes.sim.env import rollout_expert
     from robohorizon_nodes.sim.robot import JOINT_NAMES
     from robohorizon_nodes.sim.scene import Scene
@@ -48,6 +55,11 @@ def run(args: argparse.Namespace) -> int:
     if (out / "meta" / "episodes.jsonl").is_file() and (out / "meta" / "episodes.jsonl").stat().st_size > 0:
         print(f"robohorizon demos: {out} already holds episodes; choose a new --out", file=sys.stderr)
         return 2
+    try:
+        ActionNoise(args.action_noise, args.action_noise_prob)
+    except ValueError as err:
+        print(f"robohorizon demos: {err}", file=sys.stderr)
+        return 2
     overrides = {} if args.resolution is None else {"resolution": args.resolution}
     cfg = config_from_args(args, "sim", overrides)  # ConfigError -> exit 2 in cli.main
     max_failures = args.max_failures if args.max_failures is not None else max(10, args.num)
@@ -59,7 +71,9 @@ def run(args: argparse.Namespace) -> int:
         camera_k = scene.camera_k
         bar = tqdm(total=args.num, desc=f"demos {args.task}", unit="demo", disable=args.no_progress)
         while len(store) < args.num:
-            episode = rollout_expert(scene, args.task, seed)
+            # Seeded by the episode seed, so a store's episodes do not depend on which seeds failed before them.
+            noise = ActionNoise(args.action_noise, args.action_noise_prob, seed) if args.action_noise > 0 else None
+            episode = rollout_expert(scene, args.task, seed, noise=noise)
             if episode.succeeded:
                 store.append(episode)
                 bar.update(1)
@@ -81,5 +95,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {out / 'demos.mcap'} ({count} messages)")
     seeds = [row["seed"] for row in store.index]
     print(f"wrote {len(store)} demos of {args.task} to {out} (seeds {seeds[0]}..{seeds[-1]}, "
-          f"{sum(r['length'] for r in store.index)} steps, {cfg.resolution} px); failed seeds: {failed or 'none'}")
+          f"{sum(r['length'] for r in store.index)} steps, {cfg.resolution} px"
+          + (f", action noise {args.action_noise} m on {args.action_noise_prob:.0%} of moving steps"
+             if args.action_noise > 0 else "") + f"); failed seeds: {failed or 'none'}")
     return 0

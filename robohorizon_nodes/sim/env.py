@@ -24,6 +24,7 @@ import numpy as np
 from robohorizon_nodes.config import load_section
 from robohorizon_nodes.data.action_space import ACTION_DIM
 from robohorizon_nodes.data.episode import VIEW_NAMES, Episode, EpisodeBuilder
+from robohorizon_nodes.sim.action_noise import ActionNoise
 from robohorizon_nodes.sim.config import SimConfig
 from robohorizon_nodes.sim.scene import Observation, Scene
 from robohorizon_nodes.sim.task import Task
@@ -95,12 +96,15 @@ def add_observation(builder: EpisodeBuilder, o: Observation, spec_names: tuple[s
                 state=[o.task_state[n] for n in spec_names], stage=o.stage, success=o.success)
 
 
-def rollout_expert(scene: Scene, task: Task | str, seed: int, description: str | None = None) -> Episode:
+def rollout_expert(scene: Scene, task: Task | str, seed: int, description: str | None = None,
+                   noise: ActionNoise | None = None) -> Episode:
     """Run the scripted expert for ``task`` from ``seed`` and record every step as an :class:`Episode`.
 
     The episode holds T = (actions + 1) observations; ``action[t]`` is the action taken after observation t
     (the last row is zeros). ``stage`` is the number of completed stages from the task spec. The rollout
-    ends when the expert's plan is done or at the step limit; check ``episode.succeeded``.
+    ends when the expert's plan is done or at the step limit; check ``episode.succeeded``. With ``noise`` the
+    executed action is ``noise.perturb(action)`` while ``action[t]`` stays the expert's own (see
+    :mod:`~robohorizon_nodes.sim.action_noise`); the meta says so.
     """
     o = scene.reset(task, seed)
     task = scene.task
@@ -109,13 +113,15 @@ def rollout_expert(scene: Scene, task: Task | str, seed: int, description: str |
         description = spec.descriptions[seed % len(spec.descriptions)]
     builder = EpisodeBuilder(spec.name, seed, spec.state_names, description=description,
                              meta={"source": "scripted_expert", "control_hz": scene.cfg.control_hz,
-                                   "max_delta_m": scene.cfg.max_delta_m})
+                                   "max_delta_m": scene.cfg.max_delta_m,
+                                   **({} if noise is None else {"action_noise": {"sigma_m": noise.sigma_m,
+                                                                                 "prob": noise.prob}})})
     add_observation(builder, o, spec.state_names)
     for action in task.expert(scene):
         if scene.step_id >= scene.max_steps:
             break
         builder.set_last_action(action)
-        o = scene.step(action)
+        o = scene.step(action if noise is None else noise.perturb(action))
         add_observation(builder, o, spec.state_names)
     return builder.build(ACTION_DIM)
 
