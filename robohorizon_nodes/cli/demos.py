@@ -12,8 +12,8 @@ half its moving steps and the store holds its own action, so the demos show how 
 Clean demos stay the default: the gain depends on the policy's input and on the task (docs/train.md). On
 put_rubbish_in_bin, BC alone from the front camera (the paper's and this project's policy input) measured 7% on
 0.02 m noisy demos against 18% on clean ones, while BC reading the front and wrist cameras (benchmarks/view_bc.py)
-measured 70% on 0.01 m noisy demos against 25% (two training seeds each); on stack_wine, whose expert moves 1-1.5 cm
-a step near the bottle, 0.01 m noise halved that front-and-wrist policy's 61% and 0.02 m took it to 0%.
+measured 70% on 0.01 m noisy demos against 25% (two training seeds each); on stack_wine the same front-and-wrist
+policy measured 61% on clean demos and less on every noise tried (0.005 m 36%, 0.01 m 28%, 0.02 m 0%; one seed each).
 """
 
 from __future__ import annotations
@@ -38,9 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--action-noise", type=float, default=0.0, metavar="SIGMA_M",
                         help="per-axis Gaussian noise (metres) on the xyz the expert executes while its own action is "
                              "recorded, so the demos show corrections from off-path states (DART); only moving steps "
-                             "are perturbed (default 0: clean demos; keep it well under the expert's step; measured "
-                             "to help only a policy that also reads the wrist camera, and not on every task: "
-                             "docs/train.md)")
+                             "are perturbed (default 0: clean demos; measured to help one task of two, and only a "
+                             "policy that also reads the wrist camera: docs/train.md)")
     parser.add_argument("--action-noise-prob", type=float, default=0.5, metavar="P",
                         help="chance that a moving step is perturbed when --action-noise is set (default 0.5)")
     parser.add_argument("--no-mcap", action="store_true", help="skip writing DIR/demos.mcap")
