@@ -94,11 +94,13 @@ class KMVMAE(nn.Module):
         return images
 
     # ---- encoder -----------------------------------------------------------------------------------------------
-    def _tokens(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, T, V, 3, H, W) normalised -> (B, T, V, N, D) stem tokens with encoder embeddings added."""
+    def _tokens(self, x: torch.Tensor, first_view: int = 0) -> torch.Tensor:
+        """(B, T, V, 3, H, W) normalised -> (B, T, V, N, D) stem tokens with encoder embeddings added; the V views
+        are views ``first_view`` .. ``first_view + V - 1`` (one camera alone: V = 1 from its own index)."""
         b, t, v = x.shape[:3]
         tok = self.stem(x.flatten(0, 2)).view(b, t, v, self.tokens, -1)
-        return (tok + self.enc_pos + self.enc_view[:v, None, :] + self.enc_frame[:t, None, None, :])
+        return (tok + self.enc_pos + self.enc_view[first_view:first_view + v, None, :]
+                + self.enc_frame[:t, None, None, :])
 
     def encode_front(self, images: torch.Tensor, grad: bool = False) -> torch.Tensor:
         """World-model features from the front camera alone: (B, H, W, 3) uint8 -> (B, N, D).
@@ -117,10 +119,7 @@ class KMVMAE(nn.Module):
             raise ValueError(f"view {view}: this model has views 0..{self.views - 1}")
         with torch.set_grad_enabled(grad):
             x = self.normalise(images)[:, None, None]  # (B, 1, 1, 3, H, W)
-            b = x.shape[0]
-            tok = self.stem(x.flatten(0, 2)).view(b, self.tokens, -1)
-            tok = tok + self.enc_pos + self.enc_view[view] + self.enc_frame[0]
-            return self.encoder(tok)
+            return self.encoder(self._tokens(x, first_view=view)[:, 0, 0])
 
     def drop_decoder(self) -> "KMVMAE":
         """Keep only what ``encode_front`` reads (FRONT_ENCODER_MODULES) and return self: a policy encodes and never
