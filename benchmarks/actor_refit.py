@@ -22,16 +22,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 
 import numpy as np
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> list[float]:
-    p, d = k / n, 1 + z * z / n
-    c, h = (p + z * z / (2 * n)) / d, z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return [round(max(0.0, c - h), 3), round(min(1.0, c + h), 3)]
 
 
 class RefitPolicy:
@@ -99,7 +92,7 @@ def main() -> None:
     from robohorizon_nodes.plan.rssm import embed_observation
     from robohorizon_nodes.recognize.contract import RewardProgram
     from robohorizon_nodes.results.run_dirs import read_run
-    from robohorizon_nodes.results.run_eval import EVAL_SANDBOX_WALL_S
+    from robohorizon_nodes.results.run_eval import EVAL_SANDBOX_WALL_S, wilson_interval
     from robohorizon_nodes.sense.front_encoder import FrontEncoder
     from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
     from robohorizon_nodes.sim.env import RoboHorizonEnv
@@ -198,7 +191,7 @@ def main() -> None:
            "wm_updates": int(run_learner.updates) if a.wm_updates < 0 else a.wm_updates, "seed": a.seed,
            "set": a.set, "bc_updates": a.bc_updates, "batches": a.batches, "episodes": result["episodes"],
            "seeds": result["seeds"], "success_rate": result["success_rate"],
-           "success_ci95": wilson(k, result["episodes"]), "stage_reached": result["stage_reached"],
+           "success_ci95": wilson_interval(k, result["episodes"]), "stage_reached": result["stage_reached"],
            "bc_nll": round(float(loss.detach()), 3), "elapsed_s": round(time.time() - t0, 1)}
     print(f"{a.input} / {a.head}: success {k}/{result['episodes']} (95% CI {row['success_ci95']}), stages "
           f"{result['stage_reached']}, {row['elapsed_s']:.0f} s")

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -32,12 +31,6 @@ import numpy as np
 
 SEQ_LEN = 50
 BATCH = 16
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> list[float]:
-    p, d = k / n, 1 + z * z / n
-    c, h = (p + z * z / (2 * n)) / d, z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return [round(max(0.0, c - h), 3), round(min(1.0, c + h), 3)]
 
 
 def encode_views(model, images_by_view: list[np.ndarray], views: list[int], batch: int = 64) -> np.ndarray:
@@ -150,6 +143,7 @@ def main(argv=None) -> int:
     from robohorizon_nodes.config import load_section
     from robohorizon_nodes.data.episode import VIEW_NAMES
     from robohorizon_nodes.data.episode_store import EpisodeStore
+    from robohorizon_nodes.results.run_eval import wilson_interval
     from robohorizon_nodes.sense.representation import load_representation
 
     torch.set_num_threads(a.threads)
@@ -191,7 +185,7 @@ def main(argv=None) -> int:
     k = sum(r["success"] for r in per)
     out = {"task": task, "views": names, "mae": a.mae, "demos": a.demos, "resolution": res, "seed": a.seed,
            "updates": a.updates, "copies": a.copies, "feat_shape": list(feat_shape), "episodes": len(per),
-           "seeds": [seeds[0], seeds[-1]], "success_rate": k / len(per), "success_ci95": wilson(k, len(per)),
+           "seeds": [seeds[0], seeds[-1]], "success_rate": k / len(per), "success_ci95": wilson_interval(k, len(per)),
            "grasp_rate": sum(r["max_stage"] >= 1 for r in per) / len(per), "final_bc_loss": m["bc_loss"],
            "encode_s": round(encode_s), "train_s": round(train_s), "eval_s": round(time.time() - t2),
            "per_episode": per}
