@@ -14,6 +14,7 @@ from __future__ import annotations
 import fcntl
 import itertools
 import os
+import re
 import signal
 import subprocess
 import tempfile
@@ -126,6 +127,15 @@ class RosHarness:
 
 
 # ---- real processes -----------------------------------------------------------------------------------------
+def recorder_matched(log: str, topic: str) -> int:
+    """The publishers a recorder_node process last said its subscription to ``topic`` matched (0 if it has not).
+
+    Waiting on a publisher's subscription count is not enough across processes: the publisher's side turns first,
+    and a volatile sample sent before the recorder's side has matched it never reaches the file."""
+    counts = re.findall(rf"{re.escape(topic)}: (\d+) publisher\(s\) matched", log)
+    return int(counts[-1]) if counts else 0
+
+
 def _shm_files() -> set[str]:
     try:
         return {n for n in os.listdir("/dev/shm") if n.startswith(("fastrtps_", "fast_datasharing", "sem.fastrtps_"))}

@@ -8,7 +8,7 @@ from robohorizon_nodes.data.mcap_io import read_messages
 from robohorizon_nodes.recognize.contract import RewardProgram
 from robohorizon_nodes.recognize.sandbox import run_reward_program
 from robohorizon_nodes.ros import convert
-from tests.ros_harness import RosHarness
+from tests.ros_harness import RosHarness, recorder_matched
 from tests.test_sim_node import COMMANDS, Actor, assert_gripper_follows
 
 pytestmark = pytest.mark.e2e
@@ -22,12 +22,12 @@ def test_sim_and_recorder_processes_record_a_lockstep_episode(node_processes, tm
     try:
         actor = Actor(ros)
         ros.spin_until(lambda: actor.reset_client.service_is_ready(), timeout_s=60, what="sim_node's reset service")
-        # the recorder subscribes once the topics exist: wait until it is matched on both lock-step topics
-        # (the test actor + recorder on observation, sim + recorder on action), else early messages are lost
-        ros.spin_until(lambda: actor.node.count_subscribers("/robohorizon/observation") >= 2
-                       and actor.node.count_subscribers("/robohorizon/action") >= 2
-                       and actor.pub.get_subscription_count() >= 2, timeout_s=30,
-                       what="the recorder to subscribe to observation and action")
+        # the recorder subscribes once the topics exist: wait until its own side has matched the publisher of both
+        # lock-step topics (sim on observation, the test actor on action), else early messages are lost
+        ros.spin_until(lambda: recorder_matched(rec.log_text(), "/robohorizon/observation") >= 1
+                       and recorder_matched(rec.log_text(), "/robohorizon/action") >= 1
+                       and actor.pub.get_subscription_count() >= 2, timeout_s=60,
+                       what="the recorder to match observation and action")
         assert actor.reset(seed=4).ok
         for command in COMMANDS:
             actor.send(command)
@@ -73,7 +73,9 @@ def test_sim_reward_and_recorder_processes_form_one_graph(node_processes, tmp_pa
         ros.spin_until(lambda: actor.reset_client.service_is_ready()
                        and actor.node.count_subscribers("/robohorizon/observation") >= 3   # actor, reward, recorder
                        and actor.node.count_subscribers("/robohorizon/action") >= 2        # sim, recorder
-                       and actor.node.count_subscribers("/robohorizon/reward") >= 1,       # recorder
+                       and actor.node.count_subscribers("/robohorizon/reward") >= 1        # recorder
+                       and all(recorder_matched(rec.log_text(), f"/robohorizon/{t}") >= 1
+                               for t in ("observation", "action", "reward")),
                        timeout_s=60, what="the graph to connect")
         assert actor.reset(seed=0).ok
         for _ in range(4):

@@ -17,7 +17,7 @@ from robohorizon_nodes.nodes.recorder_node import RecorderNode
 from robohorizon_nodes.ros import qos
 from robohorizon_nodes.ros.convert import action_to_msg, fill_message
 from robohorizon_nodes.sim.robot import JOINT_NAMES
-from tests.ros_harness import RosHarness
+from tests.ros_harness import RosHarness, recorder_matched
 from tests.test_replay_node import episode  # noqa: F401 (fixture: 12 steps of the phone_on_base expert, 64 px)
 
 EVERY_N = 3
@@ -36,7 +36,8 @@ def record(ros, out, episode, image_every_n: int) -> list[bytes]:
     arrived: list[bytes] = []
     peer.create_subscription(MultiViewObservation, graph_names.OBSERVATION_TOPIC, arrived.append, qos.LOCKSTEP,
                              raw=True)
-    ros.spin_until(lambda: obs_pub.get_subscription_count() >= 2 and act_pub.get_subscription_count() >= 1, 60.0,
+    ros.spin_until(lambda: obs_pub.get_subscription_count() >= 2 and rec.matched_publishers(OBSERVATION_TOPIC) >= 1
+                   and rec.matched_publishers(ACTION_TOPIC) >= 1, 60.0,
                    "the recorder to subscribe to observation and action")
     for t in range(len(episode)):
         obs_pub.publish(fill_message(MultiViewObservation(), episode_step_observation_fields(
@@ -122,7 +123,7 @@ def test_a_stopped_recorder_writes_the_messages_that_had_already_arrived(ros, tm
 
         def subscribed():
             rec_executor.spin_once(timeout_sec=0.01)
-            return ACTION_TOPIC in rec.recorder.counts and act_pub.get_subscription_count() >= 2
+            return rec.matched_publishers(ACTION_TOPIC) >= 1 and act_pub.get_subscription_count() >= 2
         ros.spin_until(subscribed, 60.0, "the recorder to subscribe to the action topic")
         for t in range(8):
             act_pub.publish(action_to_msg(np.array([0.01, 0.0, 0.0, 1.0], np.float32), episode_id=1, step_id=t))
@@ -148,9 +149,12 @@ def test_a_sim_and_recorder_process_graph_recording_decodes_with_rosbags(node_pr
     try:
         actor = Actor(harness)
         harness.spin_until(lambda: actor.reset_client.service_is_ready(), timeout_s=60, what="sim_node's reset")
-        harness.spin_until(lambda: actor.node.count_subscribers("/robohorizon/observation") >= 2
+        # The recorder's own side must have matched both publishers: the publishers' counts turn first, and an
+        # action sent in between is lost to the file.
+        harness.spin_until(lambda: all(recorder_matched(rec.log_text(), topic) >= 1
+                                       for topic in (OBSERVATION_TOPIC, ACTION_TOPIC))
                            and actor.pub.get_subscription_count() >= 2, timeout_s=60,
-                           what="the recorder to subscribe to observation and action")
+                           what="the recorder to match the observation and action publishers")
         assert actor.reset(seed=4).ok
         for command in COMMANDS:
             actor.send(command)

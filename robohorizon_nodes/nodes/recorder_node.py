@@ -5,9 +5,10 @@ Parameters: ``topics`` (names, relative ones resolve in the node namespace; defa
 restarted recorder writes ``<name>.1.mcap``), ``image_every_n`` (observations keep their four images only every
 n-th step of an episode, 0 = never, 1 = always (default); the state, joints and flags of every step are kept).
 Topics are subscribed as soon as they appear in the graph, with their advertised type, and stored as the raw CDR
-bytes that arrived (no re-encoding), except observations that lose their images to ``image_every_n``: those are
-re-encoded by ``data/mcap_recorder.ImageDecimator`` (exact CDR; rclpy's serialize_message pads the buffer with
-bytes that strict CDR readers refuse).
+bytes that arrived (no re-encoding); the log says each time a topic's matched publishers change (a sample published
+before the recorder has matched its publisher is not in the file). Observations that lose their images to
+``image_every_n`` are the exception: ``data/mcap_recorder.ImageDecimator`` re-encodes those (exact CDR; rclpy's
+serialize_message pads the buffer with bytes that strict CDR readers refuse).
 SIGINT/SIGTERM finalise the file (summary + index) before the process exits.
 """
 
@@ -16,6 +17,7 @@ from __future__ import annotations
 import sys
 import time
 
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 
 from robohorizon_nodes import graph_names
@@ -52,8 +54,20 @@ class RecorderNode(Node):
 
                 def write(data: bytes, topic: str = name, thin: bool = thin) -> None:
                     self.recorder.write(topic, self.decimator.apply(data) if thin else data, time.time_ns())
-                self._subs[name] = self.create_subscription(msg_class, name, write, qos.LOCKSTEP, raw=True)
+                def matched(info, topic: str = name) -> None:
+                    self.get_logger().info(f"{topic}: {info.current_count} publisher(s) matched")
+                self._subs[name] = self.create_subscription(
+                    msg_class, name, write, qos.LOCKSTEP, raw=True,
+                    event_callbacks=SubscriptionEventCallbacks(matched=matched))
                 self.get_logger().info(f"recording {name} ({datatype})")
+
+    def matched_publishers(self, topic: str) -> int:
+        """Publishers this recorder's own subscription to ``topic`` has matched (0 before it subscribes).
+
+        A publisher's subscription count turns before the subscriber's side does; a volatile sample sent in that
+        gap never reaches the file, so "the recorder can hear X" is this count, not the publisher's."""
+        sub = self._subs.get(self.resolve_topic_name(topic))
+        return sub.get_publisher_count() if sub is not None else 0
 
     def activity(self) -> int:
         """Messages written so far: run_node spins after a stop until this holds still, so a recording keeps what
