@@ -172,7 +172,7 @@ def main() -> None:
             print(f"[fit] update {u + 1}/{a.bc_updates}: NLL {float(loss.detach()):.2f}", flush=True)
     actor.eval()
 
-    encoder = FrontEncoder.from_spec(info.mae)
+    encoder = FrontEncoder.from_spec(info.mae, views=info.train_cfg.policy_views)
     sim_cfg = dataclasses.replace(info.sim_cfg, resolution=encoder.resolution)
     seeds = eval_seeds(a.seed_base, a.episodes)
     check_disjoint(seeds, info.demo_seeds, info.training_seeds)

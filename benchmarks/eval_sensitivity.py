@@ -68,7 +68,7 @@ def main(argv=None) -> int:
     info = read_run(a.run_dir)
     seeds = eval_seeds(a.seed_base, a.episodes)
     check_disjoint(seeds, info.demo_seeds, info.training_seeds)
-    encoder = FrontEncoder.from_spec(info.mae)
+    encoder = FrontEncoder.from_spec(info.mae, views=info.train_cfg.policy_views)
     kind = agent_kind(info.agent)
     program = RewardProgram(info.reward_program.read_text(), backend=info.reward_source["backend"])
     recognize_cfg = load_section("recognize", overrides={"timeout_s": EVAL_SANDBOX_WALL_S})

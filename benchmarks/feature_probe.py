@@ -135,6 +135,9 @@ def agent_inputs(run_dir: str, store, front: np.ndarray, groups: np.ndarray) -> 
     info = read_run(run_dir)
     if info.agent != "dreamer":
         raise ValueError(f"--agent-run: {run_dir} trained agent {info.agent!r}; only a world-model run has an RSSM")
+    if info.train_cfg.policy_views != ("front",):
+        raise ValueError(f"--agent-run: {run_dir} reads {list(info.train_cfg.policy_views)}; this probe feeds its "
+                         f"world model front-camera features only")
     wm = Learner.load(info.checkpoint).world_model
     feat = FrontEncoder.from_spec(info.mae)(front)
     max_delta_m = load_section("sim", preset="cpu").max_delta_m

@@ -38,8 +38,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from robohorizon_nodes.act.control_step import act, encode_front
-from robohorizon_nodes.data.episode import episode_summary
+from robohorizon_nodes.act.control_step import act, encode_step
+from robohorizon_nodes.data.episode import episode_summary, policy_views
 from robohorizon_nodes.data.episode_recorder import EpisodeRecorder
 
 STATES = ("reset", "resetting", "step", "finish")
@@ -209,9 +209,11 @@ class ActorCycle:
     def _take_observation(self, msg: Any) -> None:
         try:
             obs = self.decode(msg)
-            front = obs["images"]["front"]
-            if front.shape != (self.s.resolution, self.s.resolution, 3):
-                raise ValueError(f"front image {front.shape}, expected {self.s.resolution} px square rgb8")
+            for view in policy_views(self.encoder):
+                image = obs["images"].get(view)
+                if image is None or image.shape != (self.s.resolution, self.s.resolution, 3):
+                    raise ValueError(f"{view} image {None if image is None else image.shape}, expected "
+                                     f"{self.s.resolution} px square rgb8")
             self.rec.add_observation(obs)
         except ValueError as exc:
             self.counts["rejected_observations"] += 1
@@ -222,12 +224,12 @@ class ActorCycle:
         self.counts["steps"] += int(step > 0)
         if obs["done"] or (self.s.max_episode_steps > 0 and step >= self.s.max_episode_steps):
             if self.s.keep_features:   # the replay stores the last frame's features too
-                self._feats.append(encode_front(self.encoder, front))
+                self._feats.append(encode_step(self.encoder, obs["images"]))
             self.state, self._finish_by = "finish", self.clock() + self.s.reward_wait_s
             return
         if self.s.swap_every_steps > 0 and step > 0 and step % self.s.swap_every_steps == 0:
             self.weights.swap()
-        feat = encode_front(self.encoder, front)
+        feat = encode_step(self.encoder, obs["images"])
         if self.s.keep_features:
             self._feats.append(feat)
         action = act(self.policy, feat, self._explore, obs["joint_pos"], obs["gripper_opening_m"]).astype(np.float64)

@@ -2,6 +2,8 @@
 actor_node (nodes/actor_node.py) both call it, so what the policy sees cannot differ between the two.
 
     feat = encode_front(encoder, front)                        # (H, W, 3) uint8 -> (N, D) frozen features
+    feat = encode_step(encoder, images)     # {view: (H, W, 3)} -> the features of the encoder's views (the same
+                                            # as encode_front for a front-only encoder)
     action = act(policy, feat, explore, joint_pos, gripper_opening_m)   # (4,) float32, sim units
 
 ``act`` hands the policy its proprioception (9 joint positions and the finger gap) only when the policy reads it
@@ -16,7 +18,7 @@ from typing import Callable
 import numpy as np
 
 from robohorizon_nodes.data.action_space import ACTION_DIM
-from robohorizon_nodes.data.episode import proprio_vector
+from robohorizon_nodes.data.episode import policy_views, proprio_vector
 
 
 def encode_front(encoder: Callable[[np.ndarray], np.ndarray], front: np.ndarray) -> np.ndarray:
@@ -25,6 +27,21 @@ def encode_front(encoder: Callable[[np.ndarray], np.ndarray], front: np.ndarray)
     if front.ndim != 3 or front.shape[-1] != 3:
         raise ValueError(f"front image must be (H, W, 3), got {front.shape}")
     return encoder(front[None])[0]
+
+
+def encode_step(encoder, images: dict[str, np.ndarray]) -> np.ndarray:
+    """One step's camera images by name -> the (N x views, D) features of the cameras ``encoder`` reads; ValueError
+    naming a camera the observation lacks or one of the wrong shape."""
+    views = policy_views(encoder)
+    missing = [v for v in views if v not in images]
+    if missing:
+        raise ValueError(f"the policy reads {list(views)}; the observation has no {missing} image")
+    if views == ("front",):
+        return encode_front(encoder, images["front"])
+    for view in views:
+        if np.asarray(images[view]).ndim != 3 or np.asarray(images[view]).shape[-1] != 3:
+            raise ValueError(f"{view} image must be (H, W, 3), got {np.asarray(images[view]).shape}")
+    return encoder.encode_views([np.asarray(images[v])[None] for v in views])[0]
 
 
 def act(policy, feat: np.ndarray, explore: bool, joint_pos: np.ndarray, gripper_opening_m: float) -> np.ndarray:

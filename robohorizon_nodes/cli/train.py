@@ -201,6 +201,9 @@ def run(args: argparse.Namespace) -> int:
     mode = "in-process" if args.in_process else "graph"
     if mode == "graph" and args.agent != "dreamer":
         return _fail(f"--agent {args.agent}: the graph trains the dreamer agent only; add --in-process")
+    if mode == "graph" and cfg.policy_views != ("front",):
+        return _fail(f"policy_views {list(cfg.policy_views)}: the graph's replay and actor nodes encode the front "
+                     f"camera only; add --in-process")
     if mode == "graph":
         too_big = _graph_batch_too_big(variant, cfg)
         if too_big:

@@ -21,6 +21,22 @@ from typing import Any
 import numpy as np
 
 VIEW_NAMES = ("front", "left_shoulder", "right_shoulder", "wrist")
+
+
+def check_view_names(views, what: str) -> tuple[str, ...]:
+    """``views`` as a tuple of distinct VIEW_NAMES, at least one; ValueError naming ``what`` otherwise."""
+    views = (views,) if isinstance(views, str) else tuple(views)
+    if not views or len(set(views)) != len(views) or not set(views) <= set(VIEW_NAMES):
+        raise ValueError(f"{what}: expected distinct camera names from {list(VIEW_NAMES)}, got {list(views)}")
+    return views
+
+
+def policy_views(encoder) -> tuple[str, ...]:
+    """The cameras a feature encoder reads: its ``views`` (sense/front_encoder.py), the front alone for a bare
+    callable."""
+    return tuple(getattr(encoder, "views", ("front",)))
+
+
 # The agent's optional proprioception (agent.proprio): joint positions (7 arm + 2 finger, rad / m) then the measured
 # finger gap (m), the observation's "proprio" without its joint velocities.
 JOINT_DIM = 9

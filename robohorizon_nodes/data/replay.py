@@ -48,7 +48,7 @@ import numpy as np
 
 from robohorizon_nodes.data.action_space import ACTION_DIM, sim_range_violation, to_policy
 from robohorizon_nodes.data.augment import shifted_jittered_copies
-from robohorizon_nodes.data.episode import JOINT_DIM, PROPRIO_DIM, Episode, proprio_vector
+from robohorizon_nodes.data.episode import JOINT_DIM, PROPRIO_DIM, Episode, policy_views, proprio_vector
 from robohorizon_nodes.data.replay_config import ReplayConfig, sample_batch_bytes
 from robohorizon_nodes.data.replay_storage import ReplayStorage
 
@@ -227,23 +227,33 @@ class Replay:
             raise ValueError(f"Episode.action: {outside}")
 
     def encode(self, episode: Episode, key: str, front_feat: np.ndarray | None = None) -> np.ndarray:
-        """(C, T, N, D) float16: copy 0 the clean front view, copies 1.. augmented; each image encoded once. The
-        augmentation is a function of (augment_seed, key)."""
+        """(C, T, N, D) float16: copy 0 the clean views, copies 1.. augmented; each image encoded once. The views
+        are the encoder's (``policy_views``: the front alone, or several cameras each augmented with its own draws,
+        their tokens stacked); ``front_feat`` is copy 0 already encoded. The augmentation is a function of
+        (augment_seed, key)."""
         augmented = self.feat_copies - 1
         if self.encoder is None and (front_feat is None or augmented):
             raise ValueError("encoder: this replay was opened without one and cannot insert")
         cfg = self.cfg
-        front = episode.images[:, episode.view_names.index("front")]
+        views = policy_views(self.encoder)
+        missing = [v for v in views if v not in episode.view_names]
+        if missing:
+            raise ValueError(f"Episode.view_names: {list(episode.view_names)} lacks {missing}, which the policy reads")
         rng = np.random.default_rng([cfg.augment_seed, int(hashlib.sha256(key.encode()).hexdigest()[:15], 16)])
-        aug = shifted_jittered_copies(front, augmented, cfg.shift_pad_px, cfg.brightness_delta,
-                                      cfg.contrast_range, rng)
-        images = (aug if front_feat is not None else np.concatenate([front[None], aug])).reshape(-1, *front.shape[1:])
+        per_view = []
+        for view in views:
+            clean = episode.images[:, episode.view_names.index(view)]
+            aug = shifted_jittered_copies(clean, augmented, cfg.shift_pad_px, cfg.brightness_delta,
+                                          cfg.contrast_range, rng)
+            per_view.append((aug if front_feat is not None else np.concatenate([clean[None], aug]))
+                            .reshape(-1, *clean.shape[1:]))
         parts = [] if front_feat is None else [np.asarray(front_feat, np.float32)]
         if front_feat is not None and (parts[0].ndim != 3 or len(parts[0]) != len(episode)):
             raise ValueError(f"front_feat: expected (T={len(episode)}, tokens, D), got {parts[0].shape}")
-        for i in range(0, len(images), cfg.encode_batch):
-            out = np.asarray(self.encoder(images[i:i + cfg.encode_batch]))
-            if out.ndim != 3 or out.shape[0] != len(images[i:i + cfg.encode_batch]):
+        for i in range(0, len(per_view[0]), cfg.encode_batch):
+            chunks = [images[i:i + cfg.encode_batch] for images in per_view]
+            out = np.asarray(self.encoder(chunks[0]) if views == ("front",) else self.encoder.encode_views(chunks))
+            if out.ndim != 3 or out.shape[0] != len(chunks[0]):
                 raise ValueError(f"encoder output: expected (n, tokens, D) for n images, got {out.shape}")
             parts.append(out)
         if any(p.shape[1:] != parts[0].shape[1:] for p in parts):

@@ -66,7 +66,7 @@ def evaluate_run(run_dir: str | Path, episodes: int = 50, seed_base: int = 10_00
     info = read_run(run_dir)
     seeds = eval_seeds(seed_base, episodes)
     check_disjoint(seeds, info.demo_seeds, info.training_seeds)
-    encoder = FrontEncoder.from_spec(info.mae)
+    encoder = FrontEncoder.from_spec(info.mae, views=info.train_cfg.policy_views)
     policy, updates = load_policy(info.checkpoint, info.agent, encoder.feat_shape, info.sim_cfg.max_delta_m)
     program = RewardProgram(info.reward_program.read_text(), backend=info.reward_source["backend"])
     # The sandbox's 20 s wall-clock cap timed out labelling one episode at load average 25 (measured); the program

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 from robohorizon_nodes.config import register_section, require
+from robohorizon_nodes.data.episode import check_view_names
 from robohorizon_nodes.device_spec import check_device_spec
 
 
@@ -65,6 +66,13 @@ class TrainConfig:
     # At 2,500 on two more 750-step encoders of the same settings: 28% / 48% and 44% / 48% (6 runs: mean 42%).
     bc_updates: int = 2_500
     bc_eval_every_updates: int = 1_000   # our choice: periodic evaluation of the BC baseline, in updates
+    # Cameras the policy (and the world model) reads, each encoded alone by the frozen KMV-MAE, their token rows
+    # stacked in this order. The paper controls from the front camera only, and that stays the default. Measured
+    # for BC alone (docs/train.md, "demos that show corrections"; 50 held-out seeds, two training seeds each):
+    # front + wrist 60% / 62% against front 22% / 22% on stack_wine, 72% / 68% against 26% / 16% on
+    # put_rubbish_in_bin's 0.01 m DART demos, but 38% / 36% against 50% / 52% on phone_on_base -- a per-task
+    # choice. One-process trainer only (the graph's nodes encode the front camera), with a frozen encoder.
+    policy_views: tuple[str, ...] = ("front",)
 
     def validate(self) -> None:
         require(self, ("steps", "pretrain_updates", "max_episode_steps", "bc_updates", "final_eval_episodes"),
@@ -73,6 +81,7 @@ class TrainConfig:
                        "policy_sync_every", "graph_publish_every", "num_demos", "mae_steps", "bc_eval_every_updates"),
                 at_least=1)
         check_device_spec(self.device)
+        self.policy_views = check_view_names(self.policy_views, "policy_views")
         if self.threads < 0:
             raise ValueError(f"threads must be >= 0 (0 = every core), got {self.threads}")
         if self.log_every_s <= 0 or self.checkpoint_every_s <= 0:

@@ -53,7 +53,7 @@ class RunParts:
 def build_run(task: str, agent: str, variant, cfg: TrainConfig, out: Path, mae: str | Path, demos: Path, program,
               printer: Callable[[str], None]) -> RunParts:
     """ValueError for a bad input (seeds that overlap, an encoder the agent cannot use, a demo store without labels)."""
-    encoder = FrontEncoder.from_spec(mae)
+    encoder = FrontEncoder.from_spec(mae, views=cfg.policy_views)
     demo_states = demo_io.load_demo_store(demos, task, with_images=False)
     # online episode i starts from train_seed_base + i, and a run of cfg.steps env steps starts at most steps + 1
     check_disjoint(eval_seeds(cfg.eval_seed_base, cfg.final_eval_episodes), [d.seed for d in demo_states],
@@ -65,8 +65,12 @@ def build_run(task: str, agent: str, variant, cfg: TrainConfig, out: Path, mae: 
     sim_cfg = load_section("sim", preset="cpu", overrides={"resolution": encoder.resolution})
     kind = agent_kind(agent)
     learner_cfg = kind.config(cfg, variant.section_overrides("agent"), variant.section_overrides("bc"))
+    serving = kind.replay_serving(learner_cfg)
+    if serving.get("serve_frames") and encoder.views != ("front",):
+        raise ValueError(f"policy_views {list(encoder.views)}: an encoder trained online (agent.mae_online) reads the "
+                         f"front camera only; keep policy_views [front] or freeze the encoder")
     replay = session.open_replay(Path(out) / "replay", cfg, encoder, sim_cfg.max_delta_m,
-                                 variant.section_overrides("replay"), **kind.replay_serving(learner_cfg))
+                                 variant.section_overrides("replay"), **serving)
     demo_io.fill_demo_pool(replay, demos, task, program, recognize_cfg, printer=printer)
     learner, policy = kind.build(cfg, learner_cfg, encoder.feat_shape, sim_cfg.max_delta_m,
                                  mae=getattr(encoder, "model", None))
