@@ -30,7 +30,8 @@ Rewards = Callable[[Sequence[str], np.ndarray], np.ndarray]
 
 class Collector:
     """Steps one :class:`RoboHorizonEnv` with ``policy`` (CONTRACT.md's Policy: ``reset()``, ``act(feat,
-    explore)`` in sim units) on features ``encoder(front (1, H, W, 3) uint8) -> (1, N, D)``; a policy whose
+    explore)`` in sim units) on features ``encoder(front (1, H, W, 3) uint8) -> (1, N, D)`` (or, for an encoder
+    with several ``views``, ``encoder.encode_views`` of those cameras: control_step.encode_step); a policy whose
     ``uses_proprio`` is true also gets ``proprio=`` the observation's joint positions and finger gap."""
 
     def __init__(self, env: RoboHorizonEnv, encoder: Callable[[np.ndarray], np.ndarray], policy,
