@@ -136,6 +136,13 @@ def recorder_matched(log: str, topic: str) -> int:
     return int(counts[-1]) if counts else 0
 
 
+def recorder_written(log: str, topic: str) -> int:
+    """The messages of ``topic`` a recorder_node process last said it had written (its ``status_every_s`` lines;
+    0 before the first): a test stops the recorder once these reach what was sent, not after a fixed wait."""
+    counts = re.findall(rf"written so far \([^)]*{re.escape(topic)}: (\d+)", log)
+    return int(counts[-1]) if counts else 0
+
+
 def _shm_files() -> set[str]:
     try:
         return {n for n in os.listdir("/dev/shm") if n.startswith(("fastrtps_", "fast_datasharing", "sem.fastrtps_"))}

@@ -8,7 +8,7 @@ from robohorizon_nodes.data.mcap_io import read_messages
 from robohorizon_nodes.recognize.contract import RewardProgram
 from robohorizon_nodes.recognize.sandbox import run_reward_program
 from robohorizon_nodes.ros import convert
-from tests.ros_harness import RosHarness, recorder_matched
+from tests.ros_harness import RosHarness, recorder_matched, recorder_written
 from tests.test_sim_node import COMMANDS, Actor, assert_gripper_follows
 
 pytestmark = pytest.mark.e2e
@@ -17,7 +17,7 @@ pytestmark = pytest.mark.e2e
 def test_sim_and_recorder_processes_record_a_lockstep_episode(node_processes, tmp_path):
     out = tmp_path / "run.mcap"
     sim = node_processes("sim_node.sh", "--ros-args", "-p", "task:=phone_on_base")
-    rec = node_processes("recorder_node.sh", "--ros-args", "-p", f"output:={out}")
+    rec = node_processes("recorder_node.sh", "--ros-args", "-p", f"output:={out}", "-p", "status_every_s:=0.2")
     ros = RosHarness(domain_id=node_processes.domain_id)
     try:
         actor = Actor(ros)
@@ -31,7 +31,9 @@ def test_sim_and_recorder_processes_record_a_lockstep_episode(node_processes, tm
         assert actor.reset(seed=4).ok
         for command in COMMANDS:
             actor.send(command)
-        ros.spin_for(0.5)
+        ros.spin_until(lambda: recorder_written(rec.log_text(), "/robohorizon/observation") == 6
+                       and recorder_written(rec.log_text(), "/robohorizon/action") == 5, timeout_s=60,
+                       what="the recorder to write the episode")
         seen = list(actor.observations)
         assert sim.alive() and rec.alive(), sim.log_text() + rec.log_text()
     finally:
@@ -64,7 +66,7 @@ def test_sim_reward_and_recorder_processes_form_one_graph(node_processes, tmp_pa
     node_processes("sim_node.sh", "--ros-args", "-p", "task:=phone_on_base")
     reward = node_processes("reward_node.sh", "--ros-args", "-p", "task:=phone_on_base",
                             "-p", "generate_on_start:=true", "-p", f"run_dir:={run_dir}")
-    rec = node_processes("recorder_node.sh", "--ros-args", "-p", f"output:={out}")
+    rec = node_processes("recorder_node.sh", "--ros-args", "-p", f"output:={out}", "-p", "status_every_s:=0.2")
     ros = RosHarness(domain_id=node_processes.domain_id)
     try:
         actor = Actor(ros)
@@ -80,7 +82,9 @@ def test_sim_reward_and_recorder_processes_form_one_graph(node_processes, tmp_pa
         assert actor.reset(seed=0).ok
         for _ in range(4):
             actor.send([0.0, 0.0, -0.01, 1.0])
-        ros.spin_for(1.0)
+        ros.spin_until(lambda: all(recorder_written(rec.log_text(), f"/robohorizon/{t}") == n
+                                   for t, n in (("observation", 5), ("action", 4), ("reward", 5))), timeout_s=60,
+                       what="the recorder to write the episode and its rewards")
         assert reward.alive(), reward.log_text()
     finally:
         ros.close()

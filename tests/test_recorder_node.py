@@ -17,7 +17,7 @@ from robohorizon_nodes.nodes.recorder_node import RecorderNode
 from robohorizon_nodes.ros import qos
 from robohorizon_nodes.ros.convert import action_to_msg, fill_message
 from robohorizon_nodes.sim.robot import JOINT_NAMES
-from tests.ros_harness import RosHarness, recorder_matched
+from tests.ros_harness import RosHarness, recorder_matched, recorder_written
 from tests.test_replay_node import episode  # noqa: F401 (fixture: 12 steps of the phone_on_base expert, 64 px)
 
 EVERY_N = 3
@@ -144,7 +144,8 @@ def test_a_sim_and_recorder_process_graph_recording_decodes_with_rosbags(node_pr
 
     out = tmp_path / "graph.mcap"
     sim = node_processes("sim_node.sh", "--ros-args", "-p", "task:=phone_on_base")
-    rec = node_processes("recorder_node.sh", "--ros-args", "-p", f"output:={out}", "-p", "image_every_n:=2")
+    rec = node_processes("recorder_node.sh", "--ros-args", "-p", f"output:={out}", "-p", "image_every_n:=2",
+                         "-p", "status_every_s:=0.2")
     harness = RosHarness(domain_id=node_processes.domain_id)
     try:
         actor = Actor(harness)
@@ -160,6 +161,10 @@ def test_a_sim_and_recorder_process_graph_recording_decodes_with_rosbags(node_pr
             actor.send(command)
         harness.spin_until(lambda: len(actor.observations) == len(COMMANDS) + 1, timeout_s=60, what="the episode")
         seen = list(actor.observations)
+        # what the actor has seen may still be on its way to the recorder (a loaded machine delays it by seconds)
+        harness.spin_until(lambda: recorder_written(rec.log_text(), OBSERVATION_TOPIC) == len(COMMANDS) + 1
+                           and recorder_written(rec.log_text(), ACTION_TOPIC) == len(COMMANDS), timeout_s=60,
+                           what="the recorder to write the episode")
     finally:
         harness.close()
     assert rec.stop() == 0, rec.log_text()

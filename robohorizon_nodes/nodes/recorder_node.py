@@ -3,7 +3,9 @@
 Parameters: ``topics`` (names, relative ones resolve in the node namespace; default the lock-step topics),
 ``output`` (file path; default ``runs/recordings/<UTC time>.mcap``; an existing file is never overwritten: a
 restarted recorder writes ``<name>.1.mcap``), ``image_every_n`` (observations keep their four images only every
-n-th step of an episode, 0 = never, 1 = always (default); the state, joints and flags of every step are kept).
+n-th step of an episode, 0 = never, 1 = always (default); the state, joints and flags of every step are kept),
+``status_every_s`` (seconds between "written so far" log lines with each topic's count, only when a count moved;
+default 5, 0 = none: a long recording shows that it is still receiving, and a caller can wait on it).
 Topics are subscribed as soon as they appear in the graph, with their advertised type, and stored as the raw CDR
 bytes that arrived (no re-encoding); the log says each time a topic's matched publishers change (a sample published
 before the recorder has matched its publisher is not in the file). Observations that lose their images to
@@ -32,7 +34,8 @@ DEFAULT_TOPICS = [graph_names.OBSERVATION_TOPIC, graph_names.ACTION_TOPIC, graph
 class RecorderNode(Node):
     def __init__(self, **kwargs):
         super().__init__("recorder_node", namespace=kwargs.pop("namespace", graph_names.DEFAULT_NAMESPACE), **kwargs)
-        p = declare_node_parameters(self, {"topics": DEFAULT_TOPICS, "output": "", "image_every_n": 1})
+        p = declare_node_parameters(self, {"topics": DEFAULT_TOPICS, "output": "", "image_every_n": 1,
+                                           "status_every_s": 5.0})
         topics = list(p["topics"])
         output = p["output"] or time.strftime("runs/recordings/%Y%m%dT%H%M%SZ.mcap", time.gmtime())
         self.image_every_n = int(p["image_every_n"])
@@ -41,6 +44,11 @@ class RecorderNode(Node):
         self.recorder = McapRecorder(fresh_path(output))
         self._subs = {}
         self.create_timer(0.2, self.discover)
+        self._reported: dict[str, int] = {}
+        if float(p["status_every_s"]) < 0:
+            raise ValueError(f"status_every_s must be >= 0 (0 = no status lines), got {p['status_every_s']}")
+        if float(p["status_every_s"]) > 0:
+            self.create_timer(float(p["status_every_s"]), self.report)
         self.discover()
         self.get_logger().info(f"recording {sorted(self.wanted)} to {self.recorder.path}")
 
@@ -68,6 +76,13 @@ class RecorderNode(Node):
         gap never reaches the file, so "the recorder can hear X" is this count, not the publisher's."""
         sub = self._subs.get(self.resolve_topic_name(topic))
         return sub.get_publisher_count() if sub is not None else 0
+
+    def report(self) -> None:
+        counts = dict(self.recorder.counts)
+        if counts != self._reported:
+            self._reported = counts
+            self.get_logger().info("written so far (" + ", ".join(f"{t}: {n}" for t, n in sorted(counts.items()))
+                                   + ")")
 
     def activity(self) -> int:
         """Messages written so far: run_node spins after a stop until this holds still, so a recording keeps what
