@@ -42,7 +42,9 @@ Phases:
      0..N-1), the actor's mean action, success = any step succeeds; and the furthest stage of each episode
      (0: none, and no eval.json -- for callers that run `robohorizon eval` on the checkpoint, as run.sh does).
 Settings: config/train.yaml (presets cpu, paper, tiny; --set key=value overrides); the agent uses the `agent`
-section's preset `agent_preset`, the replay the `replay` section's `replay_preset`.
+section's preset `agent_preset`, the replay the `replay` section's `replay_preset`. --set 'policy_views=[front,
+wrist]' (--in-process, frozen encoder only) has the policy and world model read the wrist camera's tokens beside
+the front's (the paper reads the front alone; measured per task in docs/train.md).
 
 Outputs in DIR (--in-process): metrics.jsonl (episode / progress / eval records), tb/ (TensorBoard scalars), curve.png (return and
 success vs env steps), eval.json (the final evaluation, per episode), checkpoint/learner.pt + loop_state.json
