@@ -30,7 +30,7 @@ from tests.ros_harness import ROOT, unique_domain_id
 CHOICES = {"backend": "openai", "masking": "view_random", "segments": "fixed_clip", "reward_source": "episode",
            "stored_views": ("front",), "encoder": "attention", "precision": "bf16", "insert_error_buffer": 400.0,
            "reward_variant": "manual", "imagination": "fixed", "imag_starts": "demo", "representation": "tcn",
-           "device": "cpu"}
+           "device": "cpu", "policy_views": ("front", "wrist")}
 
 
 def _module_missing(name: str) -> bool:
