@@ -321,7 +321,9 @@ def test_full_graph_a_kill9d_actor_restarts_on_the_latest_weights_and_its_episod
     # Lines the killed process printed just before the kill can reach the log after log_offset was read
     # (supervisord copies its output over), so the new process's episodes are those after its own ready line.
     since_ready = lambda: graph.log("actor_1")[log_offset:].partition(READY_LINE)[2]  # noqa: E731
-    wait_for(lambda: EPISODE_LINE.search(since_ready()), 120, "an episode after the restart")
+    # the restarted actor loads the weights and may be held by the replay's rate limiter until the learner samples:
+    # as slow as the learner's waits above on a loaded machine
+    wait_for(lambda: EPISODE_LINE.search(since_ready()), 240, "an episode after the restart")
     episode_id, steps, version = map(int, EPISODE_LINE.search(since_ready()).groups())
     assert version >= latest and steps >= 1                 # its first episode already ran on the latest weights
     keys = lambda: {tuple(json.loads(e["key"])) for e in json.loads(  # noqa: E731
