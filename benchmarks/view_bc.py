@@ -15,7 +15,9 @@ beside the clean frame (``data/augment.py``, the replay's augmentation, drawn pe
 batches of 16 sequences of 50 steps drawn as the replay draws them (a uniform start, continued into further
 demos), one copy per sequence. So ``--views front`` is the control arm of the same code, close to
 ``robohorizon train --agent bc`` (same network, loss, schedule and augmentation; its own draws). Reading the
-wrist camera departs from the paper; nothing in the project's trainer or nodes does it.
+wrist camera departs from the paper; the trainer does it with ``--set 'policy_views=[front, wrist]'``
+(``train.policy_views``, for BC alone and the joint agent), which gave stack_wine 62% where this script gave 60%
+(same encoder, demos and held-out seeds: 8 lost / 9 gained). This script stays the record of the rows measured with it.
 Last line: JSON {views, seed, updates, success_rate, success_ci95, grasp_rate, per_episode, ...}.
 """
 
