@@ -36,16 +36,12 @@ BATCH = 16
 
 
 def encode_views(model, images_by_view: list[np.ndarray], views: list[int], batch: int = 64) -> np.ndarray:
-    """Per view (n, H, W, 3) uint8 -> (n, N * len(views), D) float32: each view's tokens, stacked in order."""
-    import torch
+    """Per view (n, H, W, 3) uint8 -> (n, N * len(views), D) float32: each view's tokens, stacked in order (the
+    trainer's own ``FrontEncoder.encode_views``, views by VIEW_NAMES index)."""
+    from robohorizon_nodes.data.episode import VIEW_NAMES
+    from robohorizon_nodes.sense.front_encoder import FrontEncoder
 
-    parts = []
-    with torch.inference_mode():
-        for imgs, v in zip(images_by_view, views):
-            out = [model.encode_view(torch.from_numpy(np.ascontiguousarray(imgs[i:i + batch])), v).numpy()
-                   for i in range(0, len(imgs), batch)]
-            parts.append(np.concatenate(out))
-    return np.concatenate(parts, axis=1)
+    return FrontEncoder(model, views=[VIEW_NAMES[v] for v in views], batch=batch).encode_views(images_by_view)
 
 
 def demo_features(model, store, views: list[int], copies: int, replay_cfg, max_delta_m: float) -> list[dict]:
