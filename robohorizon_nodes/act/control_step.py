@@ -31,16 +31,14 @@ def encode_front(encoder: Callable[[np.ndarray], np.ndarray], front: np.ndarray)
 
 def encode_step(encoder, images: dict[str, np.ndarray]) -> np.ndarray:
     """One step's camera images by name -> the (N x views, D) features of the cameras ``encoder`` reads; ValueError
-    naming a camera the observation lacks or one of the wrong shape."""
+    naming a camera the observation lacks (or, from the encoder, one of the wrong shape)."""
     views = policy_views(encoder)
     missing = [v for v in views if v not in images]
     if missing:
         raise ValueError(f"the policy reads {list(views)}; the observation has no {missing} image")
     if views == ("front",):
         return encode_front(encoder, images["front"])
-    for view in views:
-        if np.asarray(images[view]).ndim != 3 or np.asarray(images[view]).shape[-1] != 3:
-            raise ValueError(f"{view} image must be (H, W, 3), got {np.asarray(images[view]).shape}")
+    # each image's shape is the encoder's check (encode_views names the camera)
     return encoder.encode_views([np.asarray(images[v])[None] for v in views])[0]
 
 
