@@ -33,15 +33,16 @@ def expert_demo(seed: int = 0):
         return rollout_expert(scene, TASK, seed)
 
 
-def fill_demos(root, demos: int, serve_frames: bool = False, **overrides) -> None:
+def fill_demos(root, demos: int, serve_frames: bool = False, views=("front",), **overrides) -> None:
     """Expert demos into the replay at ``root`` with the replay core, as a run fills its demo pool first (a replay
-    keeps the mode it was made in: ``serve_frames`` for a learner that trains the MAE online)."""
+    keeps the mode it was made in: ``serve_frames`` for a learner that trains the MAE online; ``views`` the cameras
+    whose features it caches, replay_node's ``policy_views``)."""
     from robohorizon_nodes.config import load_section
     from robohorizon_nodes.data.replay import Replay
     from robohorizon_nodes.sense.front_encoder import FrontEncoder
     from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
 
-    encoder = FrontEncoder.from_spec(ENCODER)
+    encoder = FrontEncoder.from_spec(ENCODER, views=views)
     replay = Replay(root, load_section("replay", preset="cpu", overrides=REPLAY_OVERRIDES | overrides), encoder,
                     KeyHorizonSegmenter.from_config(encoder.sense_cfg), max_delta_m=0.02, serve_frames=serve_frames)
     for seed in range(demos):
@@ -54,6 +55,7 @@ def make_replay(ros, tmp_path, demos: int = 1, **overrides):
     from robohorizon_nodes.nodes.replay_node import ReplayNode
 
     fill_demos(tmp_path / "replay", demos, overrides.get("serve_frames", False),
+               overrides.get("policy_views", ("front",)),
                **{k: v for k, v in overrides.items() if k == "stored_views"})
     return ros.add(ReplayNode(context=ros.context, parameter_overrides=params(
         root=str(tmp_path / "replay"), mae_run=ENCODER, stats_period_s=0.0, **(REPLAY_OVERRIDES | overrides))))

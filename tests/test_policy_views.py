@@ -1,7 +1,8 @@
 """``train.policy_views``: a policy that reads more cameras than the front one. Each camera is encoded alone by the
 frozen KMV-MAE and the token rows are stacked in the configured order, in the encoder, in the replay's cached
-features (augmented copies included), in each control step, and in a re-evaluated run; what cannot carry it (the
-graph, an encoder trained online, a front-only representation) refuses it by name.
+features (augmented copies included), in each control step, in a re-evaluated run, and in the graph (replay_node
+and actor_node take ``policy_views``; the launcher passes ``train.policy_views`` to both); what cannot carry it (an
+encoder trained online, a front-only representation) refuses it by name.
 """
 
 from __future__ import annotations
@@ -129,28 +130,86 @@ def test_the_replay_caches_every_policy_camera_clean_and_augmented_with_its_own_
         replay.encode(no_wrist.build(), "ep1")
 
 
-def test_the_train_config_and_the_trainer_refuse_what_cannot_carry_other_cameras(tmp_path):
+def test_the_train_config_checks_camera_names_and_keeps_the_papers_front_camera_by_default():
     assert load_section("train", preset="cpu").policy_views == ("front",)      # the paper's front camera
     assert load_section("train", overrides={"policy_views": ["front", "wrist"]}).policy_views == ("front", "wrist")
     with pytest.raises((ConfigError, ValueError), match="policy_views"):
         load_section("train", overrides={"policy_views": ["front", "gripper_cam"]})
-    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO))
-    graph = subprocess.run([sys.executable, "-m", "robohorizon_nodes.cli.main", "train", "--task", TASK, "--preset",
-                            "tiny", "--mae", "random:0", "--out", str(tmp_path / "g"),
-                            "--set", "policy_views=[front, wrist]"], capture_output=True, text=True, env=env,
-                           cwd=REPO, timeout=300)
-    assert graph.returncode == 2 and "encode the front camera only; add --in-process" in graph.stderr, graph.stderr
 
 
-def test_an_encoder_trained_online_refuses_other_cameras(demo_store, tmp_path):
+def test_the_graph_launcher_gives_the_replay_and_every_actor_the_runs_cameras(tmp_path):
+    from robohorizon_nodes.graph.graph_spec import GraphSettings, graph_programs
+    from robohorizon_nodes.graph.run_record import resolve_sections
+
+    def views_of(train_overrides):
+        choices = resolve_sections("cpu", train_overrides | {"graph_eval": True})
+        settings = GraphSettings(task=TASK, actors=2, run_dir=tmp_path, mae="random:0", resolution=64,
+                                 presets={k: c.preset for k, c in choices.items()},
+                                 section_overrides={k: c.overrides for k, c in choices.items() if c.overrides})
+        return {p.name: [a for a in p.argv if a.startswith("policy_views:=")]
+                for p in graph_programs(settings, REPO) if p.name.startswith(("replay", "actor"))}
+
+    both = views_of({"policy_views": ["front", "wrist"]})
+    assert set(both) == {"replay", "actor_0", "actor_1", "actor_eval"}
+    assert all(v == ["policy_views:=[front,wrist]"] for v in both.values()), both
+    assert all(v == ["policy_views:=[front]"] for v in views_of({}).values())
+
+
+def test_an_actor_or_replay_node_refuses_other_cameras_for_an_encoder_trained_online(ros, tmp_path):
+    from robohorizon_nodes.nodes.actor_node import ActorNode
+    from robohorizon_nodes.nodes.replay_node import ReplayNode
+    from tests.graph_fixtures import params
+
+    with pytest.raises(ConfigError, match=r"actor_node: policy_views \['front', 'wrist'\]: agent.mae_online"):
+        ActorNode(context=ros.context, parameter_overrides=params(
+            mae_run="random:0", run_dir=str(tmp_path / "a"), preset="tiny", mae_online=True,
+            policy_views=["front", "wrist"]))
+    with pytest.raises(ConfigError, match=r"replay_node: policy_views \['front', 'wrist'\]: serve_frames"):
+        ReplayNode(context=ros.context, parameter_overrides=params(
+            root=str(tmp_path / "r"), mae_run="random:0", serve_frames=True, policy_views=["front", "wrist"]))
+    with pytest.raises(ConfigError, match="replay_node: policy_views: expected distinct camera names"):
+        ReplayNode(context=ros.context, parameter_overrides=params(
+            root=str(tmp_path / "r"), mae_run="random:0", policy_views=["front", "gripper_cam"]))
+
+
+def test_the_graph_caches_serves_and_acts_on_every_policy_camera(ros, tmp_path):
+    """replay_node + learner_node + one pair in one process, all on [front, wrist]: the actor's policy and the
+    learner's agent are built for the stacked tokens, the actor loads the learner's weights, and an online episode's
+    cached clean features are the two-camera encoder's features of its own stored frames."""
+    from tests.graph_fixtures import make_learner, make_pair, make_replay
+
+    views = ["front", "wrist"]
+    n, d = FrontEncoder.from_spec("random:0").feat_shape
+    replay_node = make_replay(ros, tmp_path, demos=1, policy_views=views, stored_views=views)
+    replay = replay_node.replay
+    assert replay_node.encoder.views == tuple(views)
+    learner = make_learner(ros, tmp_path)
+    _, _, actor = make_pair(ros, 0, tmp_path, policy_views=views)
+    assert actor.policy.feat_shape == (2 * n, d) and actor.cycle.encoder.views == tuple(views)
+    ros.spin_until(lambda: actor.weights.version >= 2 and any(e["pool"] == "online" for e in replay.episodes),
+                   timeout_s=600, what="an online episode in the replay and the learner's second version at the actor")
+    assert tuple(learner.cycle.learner.feat_shape) == (2 * n, d)
+    assert replay.feat_shape == (2 * n, d)
+    entry = next(e for e in replay.episodes if e["pool"] == "online")
+    frames = np.asarray(replay.storage.load_frames(entry))           # (T, 2, H, W, 3): front, wrist
+    cached = np.asarray(replay.storage.load_feat(entry)[0], np.float32)
+    expected = FrontEncoder.from_spec("random:0", views=views).encode_views([frames[:, 0], frames[:, 1]])
+    # float16 storage: measured max |diff| ~1e-3 on features of magnitude ~1-3
+    np.testing.assert_allclose(cached, expected, rtol=0, atol=2e-2)
+    assert not np.allclose(cached[:, n:], cached[:, :n], atol=1e-2)     # the wrist half is not the front again
+
+
+@pytest.mark.parametrize("mode", [["--in-process"], []], ids=["in-process", "graph"])
+def test_an_encoder_trained_online_refuses_other_cameras(demo_store, tmp_path, mode):
     env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO))
-    done = subprocess.run([sys.executable, "-m", "robohorizon_nodes.cli.main", "train", "--in-process", "--task", TASK,
+    done = subprocess.run([sys.executable, "-m", "robohorizon_nodes.cli.main", "train", *mode, "--task", TASK,
                            "--preset", "tiny", "--mae", "random:0", "--demos", str(demo_store), "--out",
                            str(tmp_path / "o"), "--set", "policy_views=[front, wrist]",
                            "--agent-set", "agent.mae_online=true", "--agent-set", "replay.stored_views=[front, "
                            "left_shoulder, right_shoulder, wrist]"], capture_output=True, text=True, env=env,
                           cwd=REPO, timeout=300)
     assert done.returncode == 2 and "agent.mae_online) reads the front camera only" in done.stderr, done.stderr
+    assert not (tmp_path / "o" / "supervisord.conf").exists()       # refused before any node was started
 
 
 @pytest.fixture(scope="module")

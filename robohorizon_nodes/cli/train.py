@@ -43,8 +43,8 @@ Phases:
      (0: none, and no eval.json -- for callers that run `robohorizon eval` on the checkpoint, as run.sh does).
 Settings: config/train.yaml (presets cpu, paper, tiny; --set key=value overrides); the agent uses the `agent`
 section's preset `agent_preset`, the replay the `replay` section's `replay_preset`. --set 'policy_views=[front,
-wrist]' (--in-process, frozen encoder only) has the policy and world model read the wrist camera's tokens beside
-the front's (the paper reads the front alone; measured per task in docs/train.md).
+wrist]' (frozen encoder only; in the graph the replay and actor nodes carry it) has the policy and world model read
+the wrist camera's tokens beside the front's (the paper reads the front alone; measured per task in docs/train.md).
 
 Outputs in DIR (--in-process): metrics.jsonl (episode / progress / eval records), tb/ (TensorBoard scalars), curve.png (return and
 success vs env steps), eval.json (the final evaluation, per episode), checkpoint/learner.pt + loop_state.json
@@ -203,9 +203,10 @@ def run(args: argparse.Namespace) -> int:
     mode = "in-process" if args.in_process else "graph"
     if mode == "graph" and args.agent != "dreamer":
         return _fail(f"--agent {args.agent}: the graph trains the dreamer agent only; add --in-process")
-    if mode == "graph" and cfg.policy_views != ("front",):
-        return _fail(f"policy_views {list(cfg.policy_views)}: the graph's replay and actor nodes encode the front "
-                     f"camera only; add --in-process")
+    if mode == "graph" and cfg.policy_views != ("front",) and variant.section(
+            "agent", preset=cfg.agent_preset).mae_online:
+        return _fail(f"policy_views {list(cfg.policy_views)}: an encoder trained online (agent.mae_online) reads the "
+                     f"front camera only; keep policy_views [front] or freeze the encoder")
     if mode == "graph":
         too_big = _graph_batch_too_big(variant, cfg)
         if too_big:

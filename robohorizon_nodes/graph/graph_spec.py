@@ -174,8 +174,9 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
         sim = load_section("sim", preset=settings.presets.get("sim"), overrides=settings.section_overrides.get("sim", {}))
         replay_params = {**_section(settings, "replay"), "root": run / "replay", "seed": settings.seed,
                          "max_delta_m": sim.max_delta_m}
-        if settings.mae:
-            replay_params |= {"mae_run": settings.mae, "resolution": settings.resolution}
+        if settings.mae:   # the cameras whose features it caches: the ones the actors read (train.policy_views)
+            replay_params |= {"mae_run": settings.mae, "resolution": settings.resolution,
+                              "policy_views": list(train.policy_views)}
         # what the learner's agent trains on besides cached features (train/agent_kinds.py: replay_serving)
         replay_params |= {"serve_frames": agent.mae_online, "serve_proprio": agent.proprio}
         if settings.demos:    # the demo pool (a labelled store), filled once by replay_node at start
@@ -218,7 +219,8 @@ def graph_programs(settings: GraphSettings, root: Path) -> list[ProgramSpec]:
                 actor_params |= {"mode": "eval", "eval_dir": run / "eval",
                                  "learner_versions": run / "learner" / VERSIONS_FILE, **_train_section(settings)}
             if settings.mae:
-                actor_params |= {"mae_run": settings.mae, "sim.resolution": settings.resolution}
+                actor_params |= {"mae_run": settings.mae, "sim.resolution": settings.resolution,
+                                 "policy_views": list(train.policy_views)}
             programs.append(program("actor", f"actor_{i}", actor_params, ns))
     return programs
 

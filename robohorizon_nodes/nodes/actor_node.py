@@ -1,6 +1,7 @@
 """actor_node: the policy at control time (paper §3.5) in lock-step with one driver (msgs/DRIVER_CONTRACT.md).
 
-Per step: observation k (``observation``) -> frozen ``encode_front`` features -> ``Policy.act`` -> action k
+Per step: observation k (``observation``) -> frozen ``encode_front`` features (of every camera in ``policy_views``,
+each encoded alone and stacked: sense/front_encoder.py) -> ``Policy.act`` -> action k
 (``action``); the reward node's ``StepReward`` (``reward``) is attached by step id. An episode starts with the
 driver's ``reset`` service (seed ``seed_base + episode_id``, episode ids from a durable counter so a restarted
 actor never reuses one) and ends when the driver says ``done`` (or after ``max_episode_steps``); it then waits up to
@@ -22,7 +23,8 @@ records in ``eval_dir/metrics.jsonl``) and waits between rounds.
 Until a driver answers ``reset`` the actor waits (its topics are up), logging that once.
 
 Parameters: ``actor_id`` (default: the namespace's last part), ``mode`` (train | eval), ``task``, ``mae_run``
-(a pretraining run or ``random:<seed>``), ``run_dir`` (spool + counters in ``run_dir/<actor_id>/``),
+(a pretraining run or ``random:<seed>``), ``policy_views`` (the cameras the policy reads, ``train.policy_views``;
+default ``[front]``, the paper's; the replay must encode the same ones), ``run_dir`` (spool + counters in ``run_dir/<actor_id>/``),
 ``chunk_steps``, ``spool_max_bytes``, ``spool_max_chunks``, ``pause_unacked_chunks`` (0 = keep collecting into the
 spool whatever waits), ``seed_base``, ``policy_seed``, ``max_episode_steps``,
 ``reward_wait_s``, ``step_timeout_s``, ``service_deadline_s``, ``weights_poll_s``, ``swap_every_steps``,
@@ -59,7 +61,8 @@ from robohorizon_nodes.sense.front_encoder import FrontEncoder
 from robohorizon_nodes.sense.kmv_mae import front_encoder_state
 from robohorizon_nodes.sim.tasks import make_task
 
-PARAMETERS = {"actor_id": "", "mode": "train", "task": "phone_on_base", "mae_run": "", "run_dir": "runs/actors",
+PARAMETERS = {"actor_id": "", "mode": "train", "task": "phone_on_base", "mae_run": "", "policy_views": ["front"],
+              "run_dir": "runs/actors",
               "chunk_steps": 100, "spool_max_bytes": 1 << 30, "spool_max_chunks": 10_000,
               # our choice: ~10-20 episodes of 100-200 steps (~100 MB at 64 px) on one policy while the replay is
               # away; a replay restart under load (35-44 s to serve again) spools about 8-16 chunks per actor
@@ -81,13 +84,19 @@ class ActorNode(Node):
             torch.set_num_threads(p["threads"])
         actor_id = p["actor_id"] or self.get_namespace().rstrip("/").rsplit("/", 1)[-1] or "actor"
         explore = p["mode"] == "train"
-        encoder = FrontEncoder.from_spec(p["mae_run"])
+        online = bool(self.agent_cfg.mae_online)   # the learner trains the MAE: act on the encoder it publishes
+        try:
+            encoder = FrontEncoder.from_spec(p["mae_run"], views=p["policy_views"])
+        except ValueError as exc:
+            raise ConfigError(f"actor_node: {exc}") from exc
+        if online and encoder.views != ("front",):
+            raise ConfigError(f"actor_node: policy_views {list(encoder.views)}: agent.mae_online publishes a "
+                              f"front-camera encoder; keep policy_views [front] or freeze the encoder")
         if encoder.resolution != self.sim_cfg.resolution:
             raise ConfigError(f"actor_node: mae_run {p['mae_run']} encodes {encoder.resolution} px, the driver "
                               f"sends sim.resolution {self.sim_cfg.resolution}")
-        feat_shape = encoder(np.zeros((1, encoder.resolution, encoder.resolution, 3), np.uint8)).shape
-        online = bool(self.agent_cfg.mae_online)   # the learner trains the MAE: act on the encoder it publishes
-        self.policy = Policy(self.agent_cfg, feat_shape[1:], self.sim_cfg.max_delta_m, seed=p["policy_seed"],
+        feat_shape = encoder.feat_shape
+        self.policy = Policy(self.agent_cfg, feat_shape, self.sim_cfg.max_delta_m, seed=p["policy_seed"],
                              mae_cfg=encoder.sense_cfg if online else None)
         if online:      # until the first weights arrive, the pretrained encoder the learner starts from
             self.policy.nets["mae"].load_state_dict(front_encoder_state(encoder.model))
@@ -115,7 +124,8 @@ class ActorNode(Node):
             m.episode_id, m.step_id, m.reward, m.stage, m.program_sha256), qos.LOCKSTEP)
         self.create_timer(0.01, self.tick)
         self.get_logger().info(f"actor_node {actor_id} ready: mode={p['mode']} mae_run={p['mae_run']} "
-                               f"feat {feat_shape[1:]}, waiting for the driver's reset service")
+                               f"policy_views {list(encoder.views)} feat {feat_shape}, waiting for the driver's "
+                               f"reset service")
 
     @property
     def counts(self) -> dict[str, int]:

@@ -45,7 +45,9 @@ reward labels is refused (ConfigError: the node does not start). Without demos t
 
 Parameters: the ``replay`` config section (``preset`` and every ReplayConfig field, ros/params.py), and ``root`` (the
 replay directory, required), ``demo_store`` / ``task`` (above; "" = no demos), ``mae_run`` (a KMV-MAE pretraining run dir whose ``encode_front`` gives the features;
-``random:<seed>`` = a random cpu-preset MAE, TEST ONLY), ``max_delta_m`` (the sim's action limit, for policy-unit
+``random:<seed>`` = a random cpu-preset MAE, TEST ONLY), ``policy_views`` (the cameras whose features are cached
+and served, each encoded alone and their tokens stacked, ``train.policy_views``; default ``[front]``, the paper's;
+the actors must read the same ones), ``max_delta_m`` (the sim's action limit, for policy-unit
 actions), ``seed``, ``stats_period_s``, ``torch_threads`` (the encoder's; default 1), ``serve_frames`` /
 ``serve_proprio`` (above; the launcher sets them from the agent section).
 """
@@ -94,13 +96,20 @@ class ReplayNode(Node):
     def __init__(self, **kwargs):
         super().__init__("replay_node", namespace=kwargs.pop("namespace", graph_names.DEFAULT_NAMESPACE), **kwargs)
         self.cfg = declare_section(self, "replay")
-        p = declare_node_parameters(self, {"root": "", "demo_store": "", "task": "", "mae_run": "", "max_delta_m": SimConfig.max_delta_m,
+        p = declare_node_parameters(self, {"root": "", "demo_store": "", "task": "", "mae_run": "",
+                                           "policy_views": ["front"], "max_delta_m": SimConfig.max_delta_m,
                                            "seed": 0, "stats_period_s": 30.0, "torch_threads": 1,
                                            "serve_frames": False, "serve_proprio": False})
         if not p["root"]:
             raise ConfigError("replay_node: parameter root (the replay directory) is required")
         torch.set_num_threads(int(p["torch_threads"]))  # FINDINGS.md: 1-thread torch next to sims/learner shares best
-        self.encoder = FrontEncoder.from_spec(p["mae_run"])
+        try:
+            self.encoder = FrontEncoder.from_spec(p["mae_run"], views=p["policy_views"])
+        except ValueError as exc:
+            raise ConfigError(f"replay_node: {exc}") from exc
+        if p["serve_frames"] and self.encoder.views != ("front",):
+            raise ConfigError(f"replay_node: policy_views {list(self.encoder.views)}: serve_frames (agent.mae_online) "
+                              f"serves frames for a front-camera encoder trained online; keep policy_views [front]")
         if self.encoder.resolution != self.cfg.resolution:
             raise ConfigError(f"replay_node: mae_run {p['mae_run']} encodes {self.encoder.resolution} px, "
                               f"replay resolution is {self.cfg.resolution}")
@@ -127,7 +136,8 @@ class ReplayNode(Node):
         if p["stats_period_s"] > 0:
             self.create_timer(float(p["stats_period_s"]), lambda: self.get_logger().info(json.dumps(self.stats())),
                               callback_group=samples)
-        self.get_logger().info(f"replay_node ready: root={p['root']} mae_run={p['mae_run']} " + json.dumps(self.stats()))
+        self.get_logger().info(f"replay_node ready: root={p['root']} mae_run={p['mae_run']} "
+                               f"policy_views {list(self.encoder.views)} " + json.dumps(self.stats()))
 
     def fill_demos(self, demo_store: str, task: str) -> None:
         if task not in task_names():

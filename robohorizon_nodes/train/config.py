@@ -72,8 +72,8 @@ class TrainConfig:
     # front + wrist 60% / 62% against front 22% / 22% on stack_wine, 72% / 68% against 26% / 16% on
     # put_rubbish_in_bin's 0.01 m DART demos, but 38% / 36% against 50% / 52% on phone_on_base -- a per-task
     # choice. The joint agent (run.sh's arm) on front + wrist: put_rubbish_in_bin's DART demos 66% / 54%, stack_wine
-    # 38% / 40% (docs/train.md, "the joint agent reading the wrist camera"). One-process trainer only (the graph's
-    # nodes encode the front camera), with a frozen encoder.
+    # 38% / 40% (docs/train.md, "the joint agent reading the wrist camera"). A frozen encoder only; in the graph
+    # the launcher hands it to the replay and actor nodes (their policy_views parameter).
     policy_views: tuple[str, ...] = ("front",)
 
     def validate(self) -> None:
