@@ -130,6 +130,29 @@ def test_the_replay_caches_every_policy_camera_clean_and_augmented_with_its_own_
         replay.encode(no_wrist.build(), "ep1")
 
 
+def test_a_replay_reopens_only_for_the_cameras_it_caches_and_read_only_for_any(tmp_path):
+    """Two camera sets of one token count give features of one shape: the manifest's layout tells them apart."""
+    class FrontLeft(TwoViewEncoder):
+        views = ("front", "left_shoulder")
+
+    class FrontOnly:
+        def __call__(self, images):
+            return np.zeros((len(images), 2, 1), np.float32)
+
+    cfg = load_section("replay", preset="cpu", overrides=dict(resolution=16, stored_views=["front"]))
+    segmenter = KeyHorizonSegmenter.from_config(load_section("sense"))
+    root = tmp_path / "r"
+    Replay(root, cfg, TwoViewEncoder(), segmenter, 0.02)
+    assert json.loads((root / "manifest.json").read_text())["layout"]["policy_views"] == ["front", "wrist"]
+    for other in (FrontLeft(), FrontOnly()):
+        with pytest.raises(ValueError, match=r"another replay layout; differing: policy_views=\['front', 'wrist'\]"):
+            Replay(root, cfg, other, segmenter, 0.02)
+    assert len(Replay(root, cfg, None, segmenter, 0.02)) == 0           # read-only: whatever cameras it holds
+    Replay(root, cfg, TwoViewEncoder(), segmenter, 0.02)                 # the same cameras reopen it
+    Replay(tmp_path / "front", cfg, FrontOnly(), segmenter, 0.02)         # the front alone adds nothing to the layout
+    assert "policy_views" not in json.loads((tmp_path / "front" / "manifest.json").read_text())["layout"]
+
+
 def test_the_train_config_checks_camera_names_and_keeps_the_papers_front_camera_by_default():
     assert load_section("train", preset="cpu").policy_views == ("front",)      # the paper's front camera
     assert load_section("train", overrides={"policy_views": ["front", "wrist"]}).policy_views == ("front", "wrist")

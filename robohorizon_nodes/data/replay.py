@@ -50,7 +50,7 @@ from robohorizon_nodes.data.action_space import ACTION_DIM, sim_range_violation,
 from robohorizon_nodes.data.augment import shifted_jittered_copies
 from robohorizon_nodes.data.episode import JOINT_DIM, PROPRIO_DIM, Episode, policy_views, proprio_vector
 from robohorizon_nodes.data.replay_config import ReplayConfig, sample_batch_bytes
-from robohorizon_nodes.data.replay_storage import ReplayStorage
+from robohorizon_nodes.data.replay_storage import ReplayStorage, stored_layout
 
 Encoder = Callable[[np.ndarray], np.ndarray]  # (n, H, W, 3) uint8 -> (n, N, D) float32
 
@@ -117,6 +117,14 @@ class Replay:
                   "augment_seed": cfg.augment_seed}
         if self.serve_frames:   # only then, so replays made before the option reopen unchanged
             layout["cached_features"] = "clean_only"
+        # the cameras whose features are cached, so a replay is never reopened for another set of the same token
+        # count; recorded only beside the front camera's default, so replays made before the option reopen unchanged
+        if encoder is None:     # read-only: it inserts nothing, and reads whichever cameras the replay holds
+            views = (stored_layout(root) or {}).get("policy_views")
+        else:
+            views = None if policy_views(encoder) == ("front",) else list(policy_views(encoder))
+        if views is not None:
+            layout["policy_views"] = views
         self.storage = ReplayStorage(root, layout, verify=cfg.verify_on_open, read_only=encoder is None)
         self._loaded: dict[int, dict[str, Any]] = {}
         self._lock = threading.Lock()  # guards _loaded and the storage's entries against a concurrent commit

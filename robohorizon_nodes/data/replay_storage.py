@@ -137,6 +137,12 @@ def with_seed(seeds: dict[str, list[list[int]]], pool: str, seed: int) -> dict[s
     return dict(seeds, **{pool: merged})
 
 
+def stored_layout(root: str | os.PathLike) -> dict | None:
+    """The layout the replay at ``root`` was made with, or None where there is none yet."""
+    path = Path(root) / MANIFEST
+    return json.loads(path.read_text())["layout"] if path.is_file() else None
+
+
 class ReplayStorageError(RuntimeError):
     """The files on disk disagree with the manifest (corruption), or the root holds another layout."""
 
