@@ -95,7 +95,9 @@ def episode_sha256(episode: Episode) -> str:
 class Replay:
     """Disk-backed replay at ``root`` (created if missing; reopened with the same contents otherwise).
 
-    encoder: ``(n, H, W, 3) uint8 -> (n, N, D) float32`` (CONTRACT.md); may be None for a read-only replay.
+    encoder: ``(n, H, W, 3) uint8 -> (n, N, D) float32`` (CONTRACT.md); may be None for a read-only replay. An encoder
+    of several cameras (``views``, train.policy_views) has them recorded in the manifest: the replay reopens only for
+    the same cameras.
     segmenter: keyframes with the Sense config's thresholds (``KeyHorizonSegmenter.from_config(sense_cfg)``).
     max_delta_m: the sim's action limit (SimConfig), for policy-unit actions.
     serve_frames: batches hold uint8 ``front`` / ``frames`` for an online encoder instead of cached ``feat`` (the
