@@ -24,8 +24,8 @@ Until a driver answers ``reset`` the actor waits (its topics are up), logging th
 
 Parameters: ``actor_id`` (default: the namespace's last part), ``mode`` (train | eval), ``task``, ``mae_run``
 (a pretraining run or ``random:<seed>``), ``policy_views`` (the cameras the policy reads, ``train.policy_views``;
-default ``[front]``, the paper's; the replay must encode the same ones), ``run_dir`` (spool + counters in ``run_dir/<actor_id>/``),
-``chunk_steps``, ``spool_max_bytes``, ``spool_max_chunks``, ``pause_unacked_chunks`` (0 = keep collecting into the
+default ``[front]``, the paper's; the replay must encode the same ones), ``run_dir`` (spool + counters in
+``run_dir/<actor_id>/``), ``chunk_steps``, ``spool_max_bytes``, ``spool_max_chunks``, ``pause_unacked_chunks`` (0 = keep collecting into the
 spool whatever waits), ``seed_base``, ``policy_seed``, ``max_episode_steps``,
 ``reward_wait_s``, ``step_timeout_s``, ``service_deadline_s``, ``weights_poll_s``, ``swap_every_steps``,
 ``wait_for_weights``, ``threads``, ``eval_dir``, ``learner_versions``; and the ``sim`` section (resolution,

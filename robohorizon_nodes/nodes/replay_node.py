@@ -47,8 +47,8 @@ Parameters: the ``replay`` config section (``preset`` and every ReplayConfig fie
 replay directory, required), ``demo_store`` / ``task`` (above; "" = no demos), ``mae_run`` (a KMV-MAE pretraining run dir whose ``encode_front`` gives the features;
 ``random:<seed>`` = a random cpu-preset MAE, TEST ONLY), ``policy_views`` (the cameras whose features are cached
 and served, each encoded alone and their tokens stacked, ``train.policy_views``; default ``[front]``, the paper's;
-the actors must read the same ones), ``max_delta_m`` (the sim's action limit, for policy-unit
-actions), ``seed``, ``stats_period_s``, ``torch_threads`` (the encoder's; default 1), ``serve_frames`` /
+the actors must read the same ones; the replay directory records them), ``max_delta_m`` (the sim's action limit, for
+policy-unit actions), ``seed``, ``stats_period_s``, ``torch_threads`` (the encoder's; default 1), ``serve_frames`` /
 ``serve_proprio`` (above; the launcher sets them from the agent section).
 """
 
