@@ -217,7 +217,7 @@ def test_the_graph_caches_serves_and_acts_on_every_policy_camera(ros, tmp_path):
     frames = np.asarray(replay.storage.load_frames(entry))           # (T, 2, H, W, 3): front, wrist
     cached = np.asarray(replay.storage.load_feat(entry)[0], np.float32)
     expected = FrontEncoder.from_spec("random:0", views=views).encode_views([frames[:, 0], frames[:, 1]])
-    # float16 storage: measured max |diff| ~1e-3 on features of magnitude ~1-3
+    # float16 storage: measured max |diff| 9.8e-4 on an expert demo (features up to |3.6|, float16's half step there)
     np.testing.assert_allclose(cached, expected, rtol=0, atol=2e-2)
     assert not np.allclose(cached[:, n:], cached[:, :n], atol=1e-2)     # the wrist half is not the front again
 
