@@ -183,11 +183,11 @@ def test_an_actor_or_replay_node_refuses_other_cameras_for_an_encoder_trained_on
     from robohorizon_nodes.nodes.replay_node import ReplayNode
     from tests.graph_fixtures import params
 
-    with pytest.raises(ConfigError, match=r"actor_node: policy_views \['front', 'wrist'\]: agent.mae_online"):
+    with pytest.raises(ConfigError, match=r"actor_node: policy_views \['front', 'wrist'\]: an encoder trained online"):
         ActorNode(context=ros.context, parameter_overrides=params(
             mae_run="random:0", run_dir=str(tmp_path / "a"), preset="tiny", mae_online=True,
             policy_views=["front", "wrist"]))
-    with pytest.raises(ConfigError, match=r"replay_node: policy_views \['front', 'wrist'\]: serve_frames"):
+    with pytest.raises(ConfigError, match=r"replay_node: policy_views \['front', 'wrist'\]: an encoder trained online"):
         ReplayNode(context=ros.context, parameter_overrides=params(
             root=str(tmp_path / "r"), mae_run="random:0", serve_frames=True, policy_views=["front", "wrist"]))
     with pytest.raises(ConfigError, match="replay_node: policy_views: expected distinct camera names"):

@@ -203,14 +203,10 @@ def run(args: argparse.Namespace) -> int:
     mode = "in-process" if args.in_process else "graph"
     if mode == "graph" and args.agent != "dreamer":
         return _fail(f"--agent {args.agent}: the graph trains the dreamer agent only; add --in-process")
-    if mode == "graph" and cfg.policy_views != ("front",) and variant.section(
-            "agent", preset=cfg.agent_preset).mae_online:
-        return _fail(f"policy_views {list(cfg.policy_views)}: an encoder trained online (agent.mae_online) reads the "
-                     f"front camera only; keep policy_views [front] or freeze the encoder")
     if mode == "graph":
-        too_big = _graph_batch_too_big(variant, cfg)
-        if too_big:
-            return _fail(too_big)
+        refusal = _graph_refusal(variant, cfg)
+        if refusal:
+            return _fail(refusal)
     if args.actors < 1:
         return _fail(f"--actors {args.actors}: must be >= 1")
     out = Path(args.out or f"runs/{args.task}/train_{args.agent}")
@@ -281,13 +277,19 @@ def run(args: argparse.Namespace) -> int:
         return _fail(str(exc))
 
 
-def _graph_batch_too_big(variant, cfg) -> str | None:
-    """Why the graph's replay could never send this agent's batches, or None. agent.mae_online ships frames (the
-    paper preset's 48 x 50 four-view 96 px batch is ~330 MB): the learner asks for it in parts under
-    replay.max_message_bytes (graph/split_sampler.py), so only a single sequence over the cap cannot be sent."""
+def _graph_refusal(variant, cfg) -> str | None:
+    """Why the graph could not train this agent, or None; checked before any node starts. agent.mae_online: the
+    learner publishes a front-camera encoder, and the replay ships frames (the paper preset's 48 x 50 four-view
+    96 px batch is ~330 MB) which the learner asks for in parts under replay.max_message_bytes
+    (graph/split_sampler.py), so only a single sequence over the cap cannot be sent."""
+    from robohorizon_nodes.data.episode import check_online_encoder_views  # noqa: PLC0415
     from robohorizon_nodes.data.replay_config import sample_parts  # noqa: PLC0415
 
     agent = variant.section("agent", preset=cfg.agent_preset)
+    try:
+        check_online_encoder_views(cfg.policy_views, agent.mae_online)
+    except ValueError as exc:
+        return str(exc)
     if not agent.mae_online:
         return None
     replay = variant.section("replay", preset=cfg.replay_preset)

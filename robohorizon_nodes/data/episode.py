@@ -31,6 +31,15 @@ def check_view_names(views, what: str) -> tuple[str, ...]:
     return views
 
 
+def check_online_encoder_views(views, online: bool) -> None:
+    """ValueError unless an encoder trained online (agent.mae_online) reads the front camera alone: the learner
+    trains and publishes the KMV-MAE's front encoder, and the replay serves front images for it, so no other
+    camera's features exist to act on."""
+    if online and tuple(views) != ("front",):
+        raise ValueError(f"policy_views {list(views)}: an encoder trained online (agent.mae_online) reads the front "
+                         f"camera only; keep policy_views [front] or freeze the encoder")
+
+
 def policy_views(encoder) -> tuple[str, ...]:
     """The cameras a feature encoder reads: its ``views`` (sense/front_encoder.py), the front alone for a bare
     callable."""

@@ -46,6 +46,7 @@ from robohorizon_msgs.srv import Reset
 from robohorizon_nodes import graph_names
 from robohorizon_nodes.act.policy import Policy
 from robohorizon_nodes.config import ConfigError
+from robohorizon_nodes.data.episode import check_online_encoder_views
 from robohorizon_nodes.act.actor_cycle import ActorCycle, CycleSettings, ResetReply
 from robohorizon_nodes.graph.chunk_spool import ChunkSpool
 from robohorizon_nodes.graph.durable_counter import DurableCounter
@@ -87,11 +88,9 @@ class ActorNode(Node):
         online = bool(self.agent_cfg.mae_online)   # the learner trains the MAE: act on the encoder it publishes
         try:
             encoder = FrontEncoder.from_spec(p["mae_run"], views=p["policy_views"])
+            check_online_encoder_views(encoder.views, online)
         except ValueError as exc:
             raise ConfigError(f"actor_node: {exc}") from exc
-        if online and encoder.views != ("front",):
-            raise ConfigError(f"actor_node: policy_views {list(encoder.views)}: agent.mae_online publishes a "
-                              f"front-camera encoder; keep policy_views [front] or freeze the encoder")
         if encoder.resolution != self.sim_cfg.resolution:
             raise ConfigError(f"actor_node: mae_run {p['mae_run']} encodes {encoder.resolution} px, the driver "
                               f"sends sim.resolution {self.sim_cfg.resolution}")

@@ -69,6 +69,7 @@ from std_srvs.srv import Trigger
 from robohorizon_msgs.srv import InsertChunk, SampleBatch
 from robohorizon_nodes import graph_names
 from robohorizon_nodes.config import ConfigError
+from robohorizon_nodes.data.episode import check_online_encoder_views
 from robohorizon_nodes.data.episode_store import EpisodeStoreError
 from robohorizon_nodes.data.rate_limiter import SampleToInsertRatio
 from robohorizon_nodes.data.replay import Replay
@@ -105,11 +106,9 @@ class ReplayNode(Node):
         torch.set_num_threads(int(p["torch_threads"]))  # FINDINGS.md: 1-thread torch next to sims/learner shares best
         try:
             self.encoder = FrontEncoder.from_spec(p["mae_run"], views=p["policy_views"])
+            check_online_encoder_views(self.encoder.views, p["serve_frames"])
         except ValueError as exc:
             raise ConfigError(f"replay_node: {exc}") from exc
-        if p["serve_frames"] and self.encoder.views != ("front",):
-            raise ConfigError(f"replay_node: policy_views {list(self.encoder.views)}: serve_frames (agent.mae_online) "
-                              f"serves frames for a front-camera encoder trained online; keep policy_views [front]")
         if self.encoder.resolution != self.cfg.resolution:
             raise ConfigError(f"replay_node: mae_run {p['mae_run']} encodes {self.encoder.resolution} px, "
                               f"replay resolution is {self.cfg.resolution}")

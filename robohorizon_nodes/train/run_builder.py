@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Callable
 
 from robohorizon_nodes.config import load_section
+from robohorizon_nodes.data.episode import check_online_encoder_views
 from robohorizon_nodes.sense.front_encoder import FrontEncoder
 from robohorizon_nodes.train import demos as demo_io
 from robohorizon_nodes.train import session
@@ -66,9 +67,7 @@ def build_run(task: str, agent: str, variant, cfg: TrainConfig, out: Path, mae: 
     kind = agent_kind(agent)
     learner_cfg = kind.config(cfg, variant.section_overrides("agent"), variant.section_overrides("bc"))
     serving = kind.replay_serving(learner_cfg)
-    if serving.get("serve_frames") and encoder.views != ("front",):
-        raise ValueError(f"policy_views {list(encoder.views)}: an encoder trained online (agent.mae_online) reads the "
-                         f"front camera only; keep policy_views [front] or freeze the encoder")
+    check_online_encoder_views(encoder.views, bool(serving.get("serve_frames")))
     replay = session.open_replay(Path(out) / "replay", cfg, encoder, sim_cfg.max_delta_m,
                                  variant.section_overrides("replay"), **serving)
     demo_io.fill_demo_pool(replay, demos, task, program, recognize_cfg, printer=printer)
