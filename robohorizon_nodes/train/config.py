@@ -73,9 +73,10 @@ class TrainConfig:
     # put_rubbish_in_bin's 0.01 m DART demos, but 38% / 36% against 50% / 52% on phone_on_base -- a per-task
     # choice. The joint agent (run.sh's arm) on front + wrist: put_rubbish_in_bin's DART demos 66% / 54%, stack_wine
     # 38% / 40% at 1,000 demo-only updates, 56% / 66% at 2,500 (docs/train.md, "the joint agent reading the wrist
-    # camera" and the section after it); BC alone on put_item_in_drawer opens the drawer in 94% / 98% and succeeds in
-    # 22% / 16% (front: 76%, 4%). A frozen encoder only; in the graph
-    # the launcher hands it to the replay and actor nodes (their policy_views parameter).
+    # camera" and the two sections after it). put_item_in_drawer on front + wrist: BC alone opens the drawer in
+    # 94% / 98% and succeeds in 22% / 16% (front: 76% / 60%, 4% / 2%), the joint agent at 2,500 updates 98% / 96%,
+    # 12% / 20%. A frozen encoder only; in the graph the launcher hands it to the replay and actor nodes (their
+    # policy_views parameter).
     policy_views: tuple[str, ...] = ("front",)
 
     def validate(self) -> None:
