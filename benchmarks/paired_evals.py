@@ -6,8 +6,9 @@ one arm at 50% / 48% disagree on 15 of 50 seeds), so the rates' Wilson intervals
 paired evaluations say more: a change that loses 13 seeds and gains 4 is unlikely (p = 0.05) to be a random move.
 Several pairs (e.g. one per training seed) are pooled by adding their flips.
 
-Run:  python benchmarks/paired_evals.py BEFORE.json AFTER.json [BEFORE2.json AFTER2.json ...] [--label NAME]
-      (eval.json of a run, `robohorizon eval`'s result file, or eval_sensitivity's per-draw output is not read)
+Run:  python benchmarks/paired_evals.py BEFORE AFTER [BEFORE2 AFTER2 ...] [--label NAME]
+      each an evaluation file (a run's eval.json or `robohorizon eval`'s result file) or a run directory, which
+      stands for its eval.json (eval_sensitivity's per-draw output is not read)
 Last line: JSON {label, pairs: [{before, after, n, before_successes, after_successes, lost, gained, p}], pooled}.
 """
 
@@ -20,11 +21,19 @@ from pathlib import Path
 
 
 def outcomes(path: str) -> dict[int, bool]:
-    """seed -> success of an evaluation file (a run's eval.json or `robohorizon eval`'s result)."""
-    d = json.loads(Path(path).read_text())
-    per = d.get("per_episode") or d.get("eval", {}).get("per_episode")
+    """seed -> success of an evaluation file (a run's eval.json or `robohorizon eval`'s result), or of a run
+    directory's eval.json."""
+    file = Path(path) / "eval.json" if Path(path).is_dir() else Path(path)
+    if not file.is_file():
+        raise SystemExit(f"{file}: no such evaluation file" + (" (the run has not been evaluated yet?)"
+                                                                if Path(path).is_dir() else ""))
+    try:
+        d = json.loads(file.read_text())
+    except json.JSONDecodeError as e:
+        raise SystemExit(f"{file}: not JSON ({e})") from None
+    per = (d.get("per_episode") or (d.get("eval") or {}).get("per_episode")) if isinstance(d, dict) else None
     if not per:
-        raise SystemExit(f"{path}: no per_episode list (is it an evaluation file?)")
+        raise SystemExit(f"{file}: no per_episode list (is it an evaluation file?)")
     return {int(e["seed"]): bool(e["success"]) for e in per}
 
 
@@ -56,7 +65,7 @@ def compare(before: str, after: str) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
-    ap.add_argument("files", nargs="+", help="BEFORE AFTER pairs of evaluation JSON files")
+    ap.add_argument("files", nargs="+", help="BEFORE AFTER pairs of evaluation JSON files or run directories")
     ap.add_argument("--label", default="")
     a = ap.parse_args(argv)
     if len(a.files) % 2:
