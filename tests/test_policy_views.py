@@ -151,6 +151,14 @@ def test_a_replay_reopens_only_for_the_cameras_it_caches_and_read_only_for_any(t
     Replay(root, cfg, TwoViewEncoder(), segmenter, 0.02)                 # the same cameras reopen it
     Replay(tmp_path / "front", cfg, FrontOnly(), segmenter, 0.02)         # the front alone adds nothing to the layout
     assert "policy_views" not in json.loads((tmp_path / "front" / "manifest.json").read_text())["layout"]
+    # a layout without cameras may be a replay older than the record: the refusal says how to name them
+    with pytest.raises(ValueError, match=r"differing: policy_views=None \(asked \['front', 'wrist'\]\): .*add "
+                                         r"\"policy_views\": \["):
+        Replay(tmp_path / "front", cfg, TwoViewEncoder(), segmenter, 0.02)
+    manifest = json.loads((tmp_path / "front" / "manifest.json").read_text())
+    manifest["layout"]["policy_views"] = ["front", "wrist"]
+    (tmp_path / "front" / "manifest.json").write_text(json.dumps(manifest))
+    Replay(tmp_path / "front", cfg, TwoViewEncoder(), segmenter, 0.02)  # named as the refusal says: it reopens
 
 
 def test_the_train_config_checks_camera_names_and_keeps_the_papers_front_camera_by_default():

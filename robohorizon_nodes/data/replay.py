@@ -127,6 +127,14 @@ class Replay:
             views = None if policy_views(encoder) == ("front",) else list(policy_views(encoder))
         if views is not None:
             layout["policy_views"] = views
+            stored = stored_layout(root)
+            if (stored is not None and "policy_views" not in stored
+                    and dict(stored, policy_views=views) == json.loads(json.dumps(layout))):
+                raise ValueError(
+                    f"{root}: stored with another replay layout; differing: policy_views=None (asked {views}): it "
+                    f"holds the front camera alone, or was written before replays named their cameras; if its "
+                    f"features are of {views}, add \"policy_views\": {json.dumps(views)} to the layout in its "
+                    f"manifest.json, else give the run another directory")
         self.storage = ReplayStorage(root, layout, verify=cfg.verify_on_open, read_only=encoder is None)
         self._loaded: dict[int, dict[str, Any]] = {}
         self._lock = threading.Lock()  # guards _loaded and the storage's entries against a concurrent commit
