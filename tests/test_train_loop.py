@@ -196,11 +196,23 @@ def _finished_demo_only_run(demo_store, tmp_path):
 def test_a_demo_only_world_model_run_resumed_with_more_pretrain_updates_trains_them_and_evaluates_again(
         demo_store, tmp_path):
     args, out = _finished_demo_only_run(demo_store, tmp_path)
-    more = _run_cli(*args, "--resume", "--set", "pretrain_updates=4")
+    first = json.loads((out / "run.json").read_text())
+    more = _run_cli(*args, "--resume", "--set", "pretrain_updates=4", "--agent-set", "agent.bc_scale=10")
     assert more.returncode == 0, more.stdout[-3000:] + more.stderr[-3000:]
     state = json.loads((out / "loop_state.json").read_text())
     assert (state["env_steps"], state["updates"], state["pretrain_updates"]) == (0, 4, 4)
     assert json.loads((out / "eval.json").read_text())["updates"] == 4
+    # run.json follows what the checkpoint trained under last, and keeps what the first segment ran with
+    run = json.loads((out / "run.json").read_text())
+    assert run["config"]["pretrain_updates"] == 4 and run["agent_config"]["overrides"]["agent"]["bc_scale"] == 10
+    (resume,) = run["resumes"]
+    assert resume["at"] == {"env_steps": 0, "updates": 2, "episodes": 0}
+    assert resume["changed"]["config.pretrain_updates"] == [first["config"]["pretrain_updates"], 4]
+    assert resume["changed"]["agent_config.overrides.agent.bc_scale"] == [None, 10]
+    assert "[resume] run.json: changed since the last start" in more.stdout
+    same = _run_cli(*args, "--resume", "--set", "pretrain_updates=4", "--agent-set", "agent.bc_scale=10")
+    assert same.returncode == 0, same.stdout[-3000:] + same.stderr[-3000:]
+    assert len(json.loads((out / "run.json").read_text())["resumes"]) == 1   # nothing changed: nothing recorded
 
 
 def test_final_eval_episodes_0_evaluates_nothing_and_drops_an_earlier_segments_eval_json(demo_store, tmp_path):

@@ -268,11 +268,13 @@ def run(args: argparse.Namespace) -> int:
     if mode == "graph":
         from robohorizon_nodes.cli.train_graph import run_graph  # noqa: PLC0415
 
+        if saved is not None:
+            _record_resume(out, saved, run_info)
         _say(f"[start] graph on {args.task}: setup {time.monotonic() - t_start:.0f} s")
         mae_arg = mae if str(mae).startswith(RANDOM_PREFIX) else Path(mae).absolute()
         return run_graph(args, cfg, out, mae_arg, Path(demos).absolute(), _StopFlag())
     try:
-        return _train(args, cfg, out, Path(mae), Path(demos), program, t_start, variant)
+        return _train(args, cfg, out, Path(mae), Path(demos), program, t_start, variant, saved, run_info)
     except ValueError as exc:
         return _fail(str(exc))
 
@@ -300,7 +302,17 @@ def _graph_refusal(variant, cfg) -> str | None:
     return None
 
 
-def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float, variant) -> int:
+def _record_resume(out: Path, saved: dict, run_info: dict, at: dict | None = None) -> None:
+    """run.json follows a resumed start's changed settings and keeps the earlier ones (train/run_json.py)."""
+    from robohorizon_nodes.train.run_json import describe, record_resume  # noqa: PLC0415
+
+    changed = record_resume(out, saved, run_info, at)
+    if changed:
+        _say(f"[resume] run.json: changed since the last start: {describe(changed)} (kept under 'resumes')")
+
+
+def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float, variant, saved: dict | None,
+           run_info: dict) -> int:
     from robohorizon_nodes.train.run_builder import build_run  # noqa: PLC0415
 
     parts = build_run(args.task, args.agent, variant, cfg, out, mae, demos, program, _say)
@@ -309,6 +321,9 @@ def _train(args, cfg, out: Path, mae: Path, demos: Path, program, t_start: float
         if args.resume and loop.restore():
             s = loop.state
             _say(f"[resume] {out}: {s.env_steps} env steps, {s.updates} updates, {s.episodes} episodes")
+        if saved is not None:   # after the replay and checkpoint opened: a refused resume records nothing
+            at = {"env_steps": loop.state.env_steps, "updates": loop.state.updates, "episodes": loop.state.episodes}
+            _record_resume(out, saved, run_info, at)
         plan = (f"{cfg.pretrain_updates} demo-only updates, then {cfg.steps} env steps with 1 update / "
                 f"{cfg.train_ratio} env steps" if kind.online else
                 f"{cfg.bc_updates} BC updates on the demo pool, no online steps")
