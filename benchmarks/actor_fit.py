@@ -2,8 +2,8 @@
 when the RSSM observes the demo itself?
 
 For demo batches from the run's replay (the clean feature copy), the world model observes each sequence with the
-demo's own previous actions, and the actor's mode on each posterior state is compared with the expert's next
-action: xyz mean squared error in policy units ([-1, 1] = +-max_delta_m), gripper sign agreement on every step
+demo's own previous actions, and the actor's mode on each posterior state (and, with agent.actor_obs or without
+agent.actor_state, the observed tokens and previous xyz it reads) is compared with the expert's next action: xyz mean squared error in policy units ([-1, 1] = +-max_delta_m), gripper sign agreement on every step
 and on the steps where the expert opens or closes the gripper. Once with the posterior latent sampled (as the
 learner trains the actor) and once as its mode (as the policy acts in evaluation). A good fit here together with
 a failing closed-loop evaluation says the actor leans on the demo's own action history, not on what it sees.
@@ -24,9 +24,10 @@ import numpy as np
 def fit(learner, replay, batches: int, seed: int, sample_latent: bool) -> dict:
     import torch
 
+    from robohorizon_nodes.act.actor_input import actor_input, observed
     from robohorizon_nodes.plan.rssm import embed_observation
 
-    wm, actor = learner.world_model, learner.behavior.actor
+    wm, actor, cfg = learner.world_model, learner.behavior.actor, learner.cfg
     rng = np.random.default_rng(seed)
     generator = torch.Generator().manual_seed(seed)
     xyz, agree, opens, closes = [], [], [], []
@@ -44,7 +45,8 @@ def fit(learner, replay, batches: int, seed: int, sample_latent: bool) -> dict:
                 state = {key: v * keep.view(-1, *([1] * (v.ndim - 1))) for key, v in state.items()}
                 state, _ = wm.rssm.obs_step(state, action[:, k] * keep[:, None], embed[:, k], generator, sample_latent)
                 feats.append(wm.rssm.features(state))
-            pred = actor(torch.stack(feats, 1)).mode()[:, :-1]          # the actor's action for s_t ...
+            obs = observed(wm.encoder, feat, action) if cfg.actor_reads_obs else None   # agent.actor_obs's input
+            pred = actor(actor_input(torch.stack(feats, 1), obs, cfg.actor_state)).mode()[:, :-1]   # a for s_t ...
             target = action[:, 1:]                                      # ... against the expert's a_t
             valid = ~first[:, 1:]
             same = torch.sign(pred[..., 3]) == torch.sign(target[..., 3])
@@ -72,18 +74,14 @@ def main() -> None:
 
     torch.set_num_threads(1)
     from robohorizon_nodes.act.learner import Learner
-    from robohorizon_nodes.config import load_section
-    from robohorizon_nodes.data.replay import Replay
-    from robohorizon_nodes.results.run_dirs import read_run
-    from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
+    from robohorizon_nodes.results.run_dirs import open_replay, read_run
 
     t0 = time.time()
     info = read_run(a.run)
     if info.agent != "dreamer":
         ap.error(f"{a.run} trained agent {info.agent!r}; only a world-model run has an actor on RSSM states")
     learner = Learner.load(info.checkpoint)
-    replay = Replay(f"{info.run_dir}/replay", load_section("replay", preset="cpu", overrides={"resolution": 64}), None,
-                    KeyHorizonSegmenter.from_config(load_section("sense")), info.sim_cfg.max_delta_m)
+    replay = open_replay(info)
     result = {"run": str(info.run_dir), "updates": int(learner.updates)}
     for name, sample_latent in (("sampled", True), ("mode", False)):
         result[name] = fit(learner, replay, a.batches, a.seed, sample_latent)

@@ -72,10 +72,7 @@ def main(argv=None) -> int:
         ap.error("--batches must be >= 1 and --scales >= 0")
 
     from robohorizon_nodes.act.learner import Learner
-    from robohorizon_nodes.config import load_section
-    from robohorizon_nodes.data.replay import Replay
-    from robohorizon_nodes.results.run_dirs import read_run
-    from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
+    from robohorizon_nodes.results.run_dirs import open_replay, read_run
 
     torch.set_num_threads(1)
     t0 = time.time()
@@ -83,8 +80,7 @@ def main(argv=None) -> int:
     if info.agent != "dreamer":
         ap.error(f"{a.run_dir} trained agent {info.agent!r}; only the joint agent has an imagination term")
     learner = Learner.load(info.checkpoint)
-    replay = Replay(f"{info.run_dir}/replay", load_section("replay", preset="cpu", overrides={"resolution": 64}), None,
-                    KeyHorizonSegmenter.from_config(load_section("sense")), info.sim_cfg.max_delta_m)
+    replay = open_replay(info)
     rng = np.random.default_rng(a.seed)
     imag, bc, cos, mixed = [], [], [], {s: [] for s in a.scales}
     print(f"{a.run_dir}: {learner.updates} updates, bc_scale as trained {learner.cfg.bc_scale:g}, "

@@ -88,13 +88,11 @@ def main() -> None:
     from robohorizon_nodes.act.behavior import Actor, bc_loss
     from robohorizon_nodes.act.learner import Learner
     from robohorizon_nodes.config import load_section
-    from robohorizon_nodes.data.replay import Replay
     from robohorizon_nodes.plan.rssm import embed_observation
     from robohorizon_nodes.recognize.contract import RewardProgram
-    from robohorizon_nodes.results.run_dirs import read_run
+    from robohorizon_nodes.results.run_dirs import open_replay, read_run
     from robohorizon_nodes.results.run_eval import EVAL_SANDBOX_WALL_S, wilson_interval
     from robohorizon_nodes.sense.front_encoder import FrontEncoder
-    from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter
     from robohorizon_nodes.sim.env import RoboHorizonEnv
     from robohorizon_nodes.train.collect import Collector
     from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds, evaluate
@@ -116,8 +114,7 @@ def main() -> None:
         cfg = with_overrides(cfg, dict(parse_override(kv) for kv in a.set), where="--set")
     learner = run_learner if a.wm_updates < 0 else Learner(cfg, run_learner.feat_shape, seed=a.seed)
     wm = learner.world_model
-    replay = Replay(f"{info.run_dir}/replay", load_section("replay", preset="cpu", overrides={"resolution": 64}), None,
-                    KeyHorizonSegmenter.from_config(load_section("sense")), info.sim_cfg.max_delta_m)
+    replay = open_replay(info)
     rng, gen = np.random.default_rng(a.seed), torch.Generator().manual_seed(a.seed)
 
     def tensors(b):

@@ -27,7 +27,7 @@ from robohorizon_nodes.train.collect import Collector
 from robohorizon_nodes.train.evaluate import check_disjoint, eval_seeds, evaluate
 from robohorizon_nodes.train.reference_policies import ScriptedExpertPolicy, UniformRandomPolicy
 from robohorizon_nodes.results.results_table import FURNITUREBENCH_TASKS, build_table, load_results, task_class
-from robohorizon_nodes.results.run_dirs import IN_PROCESS_CHECKPOINT, RunDirError, read_run
+from robohorizon_nodes.results.run_dirs import IN_PROCESS_CHECKPOINT, RunDirError, open_replay, read_run
 from robohorizon_nodes.results.run_eval import RESULT_FORMAT, aggregate, evaluate_run, save_result
 
 TASK = "phone_on_base"
@@ -189,6 +189,24 @@ def test_in_process_run_reevaluated_gives_the_trainers_own_final_evaluation(in_p
         evaluate_run(in_process_run, episodes=2, seed_base=1_000_001)   # before any episode runs
     with pytest.raises(ValueError, match="demo seeds"):
         evaluate_run(in_process_run, episodes=2, seed_base=2)
+
+
+def test_a_runs_own_replay_opens_read_only_with_its_preset_for_tools_that_sample_it(in_process_run, tmp_path):
+    info = read_run(in_process_run)
+    replay = open_replay(info)
+    state = json.loads((in_process_run / "loop_state.json").read_text())
+    assert len(replay) == 3 + state["episodes"] and replay.storage.read_only
+    batch = replay.sample(2, 4, demo_only=True, rng=np.random.default_rng(0))
+    assert batch["feat"].shape[:2] == (2, 4) and batch["is_demo"].all()
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    (bare / "run.json").write_text((in_process_run / "run.json").read_text())
+    for name in ("loop_state.json", "reward_program.py"):
+        (bare / name).write_text((in_process_run / name).read_text())
+    (bare / "checkpoint").mkdir()
+    (bare / "checkpoint" / "learner.pt").write_bytes((in_process_run / "checkpoint" / "learner.pt").read_bytes())
+    with pytest.raises(RunDirError, match="no replay/manifest.json"):
+        open_replay(read_run(bare))
 
 
 @pytest.mark.slow

@@ -39,7 +39,7 @@ import yaml
 
 from robohorizon_nodes.config import ConfigError, from_dict, load_section
 from robohorizon_nodes.data.episode_store import EpisodeStore
-from robohorizon_nodes.data.replay_storage import committed_seeds
+from robohorizon_nodes.data.replay_storage import committed_seeds, stored_layout
 from robohorizon_nodes.graph.progress import LOG_STAMP, GraphProgress
 from robohorizon_nodes.recognize.compiler import compile_reward_program
 from robohorizon_nodes.recognize.hand_rewards import manual_reward_source, sparse_reward_source
@@ -104,6 +104,20 @@ def _train_cfg(values: dict, where: str, notes: list[str]):
         return from_dict(TrainConfig, {k: v for k, v in values.items() if k in known}, where=where)
     except ConfigError as exc:
         raise RunDirError(str(exc)) from exc
+
+
+def open_replay(info: RunInfo):
+    """The run's replay opened read-only (no encoder: it inserts nothing; its cameras are the stored ones), with the
+    run's replay preset at the resolution the replay was stored at, for tools that sample the run's own batches."""
+    from robohorizon_nodes.data.replay import Replay  # noqa: PLC0415
+    from robohorizon_nodes.sense.keyframes import KeyHorizonSegmenter  # noqa: PLC0415
+
+    root = info.run_dir / "replay"
+    layout = stored_layout(root)
+    if layout is None:
+        raise RunDirError(f"{info.run_dir}: no replay/manifest.json to sample from")
+    cfg = load_section("replay", preset=info.train_cfg.replay_preset, overrides={"resolution": layout["resolution"]})
+    return Replay(root, cfg, None, KeyHorizonSegmenter.from_config(load_section("sense")), info.sim_cfg.max_delta_m)
 
 
 def read_run(run_dir: str | Path) -> RunInfo:
