@@ -73,15 +73,13 @@ def main() -> None:
     import torch
 
     torch.set_num_threads(1)
-    from robohorizon_nodes.act.learner import Learner
-    from robohorizon_nodes.results.run_dirs import open_replay, read_run
+    from robohorizon_nodes.results.run_dirs import RunDirError, open_world_model_run
 
     t0 = time.time()
-    info = read_run(a.run)
-    if info.agent != "dreamer":
-        ap.error(f"{a.run} trained agent {info.agent!r}; only a world-model run has an actor on RSSM states")
-    learner = Learner.load(info.checkpoint)
-    replay = open_replay(info)
+    try:
+        info, learner, replay = open_world_model_run(a.run, "only a world-model run has an actor on RSSM states")
+    except RunDirError as exc:
+        ap.error(str(exc))
     result = {"run": str(info.run_dir), "updates": int(learner.updates)}
     for name, sample_latent in (("sampled", True), ("mode", False)):
         result[name] = fit(learner, replay, a.batches, a.seed, sample_latent)

@@ -71,17 +71,14 @@ def main(argv=None) -> int:
     if a.batches < 1 or any(s < 0 for s in a.scales):
         ap.error("--batches must be >= 1 and --scales >= 0")
 
-    from robohorizon_nodes.act.learner import Learner
-    from robohorizon_nodes.results.run_dirs import open_replay, read_run
+    from robohorizon_nodes.results.run_dirs import RunDirError, open_world_model_run
 
     torch.set_num_threads(1)
-    t0 = time.time()
-    info = read_run(a.run_dir)
-    if info.agent != "dreamer":
-        ap.error(f"{a.run_dir} trained agent {info.agent!r}; only the joint agent has an imagination term")
-    learner = Learner.load(info.checkpoint)
-    replay = open_replay(info)
-    rng = np.random.default_rng(a.seed)
+    t0, rng = time.time(), np.random.default_rng(a.seed)
+    try:
+        info, learner, replay = open_world_model_run(a.run_dir, "only the joint agent has an imagination term")
+    except RunDirError as exc:
+        ap.error(str(exc))
     imag, bc, cos, mixed = [], [], [], {s: [] for s in a.scales}
     print(f"{a.run_dir}: {learner.updates} updates, bc_scale as trained {learner.cfg.bc_scale:g}, "
           f"grad_clip {learner.cfg.grad_clip:g}, {len(replay)} episodes in the replay")

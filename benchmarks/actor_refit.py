@@ -90,7 +90,7 @@ def main() -> None:
     from robohorizon_nodes.config import load_section
     from robohorizon_nodes.plan.rssm import embed_observation
     from robohorizon_nodes.recognize.contract import RewardProgram
-    from robohorizon_nodes.results.run_dirs import open_replay, read_run
+    from robohorizon_nodes.results.run_dirs import RunDirError, open_world_model_run
     from robohorizon_nodes.results.run_eval import EVAL_SANDBOX_WALL_S, wilson_interval
     from robohorizon_nodes.sense.front_encoder import FrontEncoder
     from robohorizon_nodes.sim.env import RoboHorizonEnv
@@ -101,10 +101,11 @@ def main() -> None:
     torch.set_num_threads(1)
     torch.manual_seed(a.seed)
     t0 = time.time()
-    info = read_run(a.run)
-    if info.agent != "dreamer":
-        ap.error(f"{a.run} trained agent {info.agent!r}; a world-model run is needed (its replay and world model)")
-    run_learner = Learner.load(info.checkpoint)
+    try:
+        info, run_learner, replay = open_world_model_run(a.run, "a world-model run is needed (its replay and world "
+                                                                 "model)")
+    except RunDirError as exc:
+        ap.error(str(exc))
     cfg = run_learner.cfg
     if a.set:
         if a.wm_updates < 0:
@@ -114,7 +115,6 @@ def main() -> None:
         cfg = with_overrides(cfg, dict(parse_override(kv) for kv in a.set), where="--set")
     learner = run_learner if a.wm_updates < 0 else Learner(cfg, run_learner.feat_shape, seed=a.seed)
     wm = learner.world_model
-    replay = open_replay(info)
     rng, gen = np.random.default_rng(a.seed), torch.Generator().manual_seed(a.seed)
 
     def tensors(b):

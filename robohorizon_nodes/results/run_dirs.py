@@ -120,6 +120,17 @@ def open_replay(info: RunInfo):
     return Replay(root, cfg, None, KeyHorizonSegmenter.from_config(load_section("sense")), info.sim_cfg.max_delta_m)
 
 
+def open_world_model_run(run_dir: str | Path, needs: str):
+    """(RunInfo, its checkpoint's Learner, its replay read-only) of a joint-agent (world-model) run, for tools that
+    probe a trained learner on its own batches; RunDirError for another agent's run, saying the tool ``needs``."""
+    from robohorizon_nodes.act.learner import Learner  # noqa: PLC0415
+
+    info = read_run(run_dir)
+    if info.agent != "dreamer":
+        raise RunDirError(f"{run_dir} trained agent {info.agent!r}; {needs}")
+    return info, Learner.load(info.checkpoint), open_replay(info)
+
+
 def read_run(run_dir: str | Path) -> RunInfo:
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
