@@ -57,6 +57,12 @@ class AgentConfig(WorldModelConfig):
     # feat_standardize, 1,000 demo-only updates, 50 held-out seeds, two training seeds (docs/train.md): 10 gives
     # 34% / 20% success against 10% / 8% at 1 (22% / 18% on a second encoder), and it holds at 18-20% to 2,000
     # updates where 1 falls to 2% by 1,500; the default stays MV-MWM's until a run with env steps measures it.
+    # launch_scripts/run.sh and every joint row that met a target use 1000, where the imagination term is 0.2-0.35%
+    # of the actor's gradient (benchmarks/actor_grad_mix.py on stack_wine's and put_item_in_drawer's front + wrist
+    # runs: norm 10-21 against BC's 5-6, near orthogonal; 19-32% at 10): that actor trains as BC alone does, which
+    # is why those rows sit at BC alone's level. 8,000 env steps at 10 or 1 after 16,000 at 1000 (stack_wine, two
+    # seeds, actor_lr 1e-5): level with 1000 (10 seeds lost / 7 gained; 12 / 16), the actor moving 0.25-0.40% of
+    # its weights (docs/train.md "env steps after the 2,500-update cycle with the wrist camera").
     bc_scale: float = 1.0
     # The BC term's density: True = the truncated normal's own (MV-MWM's actor distribution, with -log Z); False =
     # the untruncated normal's, as the BC baseline. The expert's gripper is always at a bound (+-1) and its xyz
