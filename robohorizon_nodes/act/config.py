@@ -63,8 +63,8 @@ class AgentConfig(WorldModelConfig):
     # is why those rows sit at BC alone's level. 8,000 env steps at 10 or 1 after 16,000 at 1000 (stack_wine, two
     # seeds, actor_lr 1e-5): level with 1000 (10 seeds lost / 7 gained; 12 / 16), the actor moving 0.25-0.40% of
     # its weights; at 1 with actor_lr 1e-4, 62% / 72% against 1000's 52% / 70% (8 / 14) and BC alone's 62% / 50%
-    # (9 / 20, p = 0.061): not resolved by two seeds, so the default stays (docs/train.md "env steps after the
-    # 2,500-update cycle with the wrist camera").
+    # (9 / 20, p = 0.061), and 8,000 env steps later 64% / 54% (14 / 17 against BC alone): no gain, so the default
+    # stays (docs/train.md "env steps after the 2,500-update cycle with the wrist camera").
     bc_scale: float = 1.0
     # The BC term's density: True = the truncated normal's own (MV-MWM's actor distribution, with -log Z); False =
     # the untruncated normal's, as the BC baseline. The expert's gripper is always at a bound (+-1) and its xyz
